@@ -63,7 +63,14 @@ impl Inertia {
                 return Err(InertiaError::NonPositive { name, value });
             }
         }
-        Ok(Self { iz, jx, jy, jz, cap_a: iz + jx, cap_d: jz - jx })
+        Ok(Self {
+            iz,
+            jx,
+            jy,
+            jz,
+            cap_a: iz + jx,
+            cap_d: jz - jx,
+        })
     }
 
     /// The article's Figure 10 set: iz = 2, jz = 2, jx = 1, jy = 4.
@@ -151,12 +158,20 @@ impl Inertia {
     /// The phi of the a_max parallels in [0, pi): 0 when D > 0, pi/2 when D < 0 (0 when flat).
     #[inline]
     pub fn a_max_parallel(&self) -> f64 {
-        if self.cap_d >= 0.0 { 0.0 } else { std::f64::consts::FRAC_PI_2 }
+        if self.cap_d >= 0.0 {
+            0.0
+        } else {
+            std::f64::consts::FRAC_PI_2
+        }
     }
     /// The phi of the a_min parallels in [0, pi): pi/2 when D > 0, 0 when D < 0.
     #[inline]
     pub fn a_min_parallel(&self) -> f64 {
-        if self.cap_d >= 0.0 { std::f64::consts::FRAC_PI_2 } else { 0.0 }
+        if self.cap_d >= 0.0 {
+            std::f64::consts::FRAC_PI_2
+        } else {
+            0.0
+        }
     }
     /// K_max = (1 - a_min / a_max) / jy, the largest Gaussian curvature (>= 0).
     #[inline]

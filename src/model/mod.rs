@@ -6,9 +6,11 @@
 //! Invariant: an [`Inertia`] exists only through [`Inertia::new`], so every value of it is
 //! finite and strictly positive.
 
+mod free_motion;
 mod inertia;
 
-pub use inertia::{Inertia, InertiaError, InertiaWarning};
+pub use free_motion::{CLASSIFICATION_TOLERANCE, FreeMotion, classify};
+pub use inertia::{FLAT_RELATIVE_TOLERANCE, Inertia, InertiaError, InertiaWarning};
 
 /// The state of the mechanism: configuration and joint velocities (time is kept by the caller).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -26,7 +28,12 @@ pub struct State {
 impl State {
     /// A state from its four components.
     pub const fn new(theta: f64, phi: f64, theta_dot: f64, phi_dot: f64) -> Self {
-        Self { theta, phi, theta_dot, phi_dot }
+        Self {
+            theta,
+            phi,
+            theta_dot,
+            phi_dot,
+        }
     }
 
     /// True when all four components are finite.
@@ -79,14 +86,20 @@ pub fn mass_matrix(inertia: &Inertia, phi: f64) -> [[f64; 2]; 2] {
 pub fn christoffel(inertia: &Inertia, phi: f64) -> Christoffel {
     let a = inertia.a(phi);
     let da = inertia.da(phi);
-    Christoffel { theta_theta_phi: da / (2.0 * a), phi_theta_theta: -da / (2.0 * inertia.jy()) }
+    Christoffel {
+        theta_theta_phi: da / (2.0 * a),
+        phi_theta_theta: -da / (2.0 * inertia.jy()),
+    }
 }
 
 /// The Coriolis/centrifugal torque C(q, qdot) qdot = (a' thetadot phidot, -a'/2 thetadot^2), (13).
 #[inline]
 pub fn coriolis(inertia: &Inertia, s: &State) -> [f64; 2] {
     let da = inertia.da(s.phi);
-    [da * s.theta_dot * s.phi_dot, -0.5 * da * s.theta_dot * s.theta_dot]
+    [
+        da * s.theta_dot * s.phi_dot,
+        -0.5 * da * s.theta_dot * s.theta_dot,
+    ]
 }
 
 /// Gaussian curvature K(phi) = D (D cos^4 phi + 2 A cos^2 phi - A) / (jy a(phi)^2), model.md section 4.
@@ -135,7 +148,10 @@ pub fn forward_dynamics(inertia: &Inertia, s: &State, u: [f64; 2]) -> [f64; 2] {
 #[inline]
 pub fn inverse_dynamics(inertia: &Inertia, s: &State, qddot: [f64; 2]) -> [f64; 2] {
     let c = coriolis(inertia, s);
-    [inertia.a(s.phi) * qddot[0] + c[0], inertia.jy() * qddot[1] + c[1]]
+    [
+        inertia.a(s.phi) * qddot[0] + c[0],
+        inertia.jy() * qddot[1] + c[1],
+    ]
 }
 
 /// The state derivative d/dt (theta, phi, thetadot, phidot) under torque `u`.

@@ -24,12 +24,25 @@ fn validation_rejects_bad_values_and_warns_on_triangle() {
         Inertia::new(1.0, -1.0, 1.0, 1.0),
         Err(InertiaError::NonPositive { name: "jx", .. })
     ));
-    assert!(matches!(Inertia::new(1.0, 1.0, 0.0, 1.0), Err(InertiaError::NonPositive { .. })));
+    assert!(matches!(
+        Inertia::new(1.0, 1.0, 0.0, 1.0),
+        Err(InertiaError::NonPositive { .. })
+    ));
     assert!(Inertia::new(1.0, 1.0, 1.0, f64::INFINITY).is_err());
     // Figure 10: jy = 4 > jx + jz = 3.
     let w = Inertia::figure10().warnings();
-    assert_eq!(w, vec![InertiaWarning::NotPhysicallyRealizable { violated: "jy <= jx + jz" }]);
-    assert!(Inertia::new(1.0, 1.0, 1.5, 1.0).unwrap().warnings().is_empty());
+    assert_eq!(
+        w,
+        vec![InertiaWarning::NotPhysicallyRealizable {
+            violated: "jy <= jx + jz"
+        }]
+    );
+    assert!(
+        Inertia::new(1.0, 1.0, 1.5, 1.0)
+            .unwrap()
+            .warnings()
+            .is_empty()
+    );
 }
 
 #[test]
@@ -52,7 +65,12 @@ fn coriolis_matches_lagrangian_finite_differences() {
     // C(q, qdot) qdot = d/dt(M qdot) - 1/2 d/dq (qdot^T M qdot), with d/dt M = (dM/dphi) phidot.
     for inertia in inertias() {
         for k in 0..25 {
-            let s = State::new(0.1 * k as f64, -2.0 + 0.17 * k as f64, 0.7 - 0.05 * k as f64, 0.3 + 0.02 * k as f64);
+            let s = State::new(
+                0.1 * k as f64,
+                -2.0 + 0.17 * k as f64,
+                0.7 - 0.05 * k as f64,
+                0.3 + 0.02 * k as f64,
+            );
             let dm = fd(|p| mass_matrix(&inertia, p)[0][0], s.phi, 1e-5);
             let expected_theta = dm * s.phi_dot * s.theta_dot;
             let lag = |p: f64| 0.5 * mass_matrix(&inertia, p)[0][0] * s.theta_dot * s.theta_dot;
@@ -100,7 +118,11 @@ fn line_of_sight_is_unit_and_two_to_one() {
     for k in 0..30 {
         let (t, p) = (0.3 * k as f64, -1.4 + 0.1 * k as f64);
         let l = line_of_sight(t, p);
-        assert_relative_eq!(l[0] * l[0] + l[1] * l[1] + l[2] * l[2], 1.0, epsilon = 1e-15);
+        assert_relative_eq!(
+            l[0] * l[0] + l[1] * l[1] + l[2] * l[2],
+            1.0,
+            epsilon = 1e-15
+        );
         let m = line_of_sight(t + std::f64::consts::PI, std::f64::consts::PI - p);
         for i in 0..3 {
             assert_relative_eq!(l[i], m[i], epsilon = 1e-14);
