@@ -1,0 +1,98 @@
+//! The HTTP layer: axum router, wire types, the problem-details error format, OpenAPI.
+//!
+//! Thin by design: handlers parse requests into validated core types, call the session layer,
+//! and render. The OpenAPI 3.1 document is generated from the handlers' annotations
+//! ([`openapi`]); `api/openapi.json` is that document, checked by a test.
+
+pub mod error;
+pub mod extract;
+pub mod sessions;
+pub mod types;
+
+use std::sync::Arc;
+
+use axum::Router;
+use axum::extract::DefaultBodyLimit;
+use tower_http::cors::CorsLayer;
+use tower_http::trace::TraceLayer;
+use utoipa::OpenApi;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
+use utoipa_swagger_ui::SwaggerUi;
+
+use crate::session::Registry;
+pub use error::{ApiError, Problem};
+
+/// Largest accepted request body, bytes.
+pub const MAX_BODY_BYTES: usize = 256 * 1024;
+
+/// Shared state of the handlers.
+#[derive(Debug, Clone)]
+pub struct AppState {
+    /// The sessions.
+    pub registry: Arc<Registry>,
+}
+
+#[derive(OpenApi)]
+#[openapi(
+    info(
+        title = "gimbald",
+        description = "Simulation, control and exact geometry of the double-gimbal mechanism \
+                       (Osborne, Hicks, Fuentes, IEEE Control Systems Magazine 2008). Angles in radians, SI units. \
+                       Every error is an RFC 9457 problem (application/problem+json).",
+        license(name = "MIT OR Apache-2.0")
+    ),
+    tags((name = "sessions", description = "Simulation sessions"), (name = "meta", description = "Service"))
+)]
+struct ApiDoc;
+
+fn api_router() -> OpenApiRouter<AppState> {
+    OpenApiRouter::with_openapi(ApiDoc::openapi())
+        .routes(routes!(sessions::healthz))
+        .routes(routes!(sessions::create_session, sessions::list_sessions))
+        .routes(routes!(sessions::get_session, sessions::delete_session))
+        .routes(routes!(sessions::step_session))
+        .routes(routes!(sessions::get_state))
+        .routes(routes!(sessions::get_trajectory))
+}
+
+/// The OpenAPI document generated from the code.
+pub fn openapi() -> utoipa::openapi::OpenApi {
+    let (_, mut api) = api_router().split_for_parts();
+    api.info.version = env!("CARGO_PKG_VERSION").to_string();
+    api
+}
+
+/// The OpenAPI document as committed in `api/openapi.json` (pretty JSON, trailing newline).
+pub fn openapi_json() -> String {
+    let mut s = openapi()
+        .to_pretty_json()
+        .expect("the OpenAPI document serializes");
+    s.push('\n');
+    s
+}
+
+async fn not_found() -> ApiError {
+    ApiError::not_found("no such route")
+}
+
+async fn method_not_allowed() -> ApiError {
+    ApiError::new(
+        axum::http::StatusCode::METHOD_NOT_ALLOWED,
+        "method-not-allowed",
+        "method not allowed on this route",
+    )
+}
+
+/// The application router (kept apart from serving, so tests can drive it directly).
+pub fn app(registry: Arc<Registry>) -> Router {
+    let (router, _) = api_router().split_for_parts();
+    router
+        .with_state(AppState { registry })
+        .merge(SwaggerUi::new("/docs").url("/openapi.json", openapi()))
+        .fallback(not_found)
+        .method_not_allowed_fallback(method_not_allowed)
+        .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
+        .layer(CorsLayer::permissive())
+        .layer(TraceLayer::new_for_http())
+}

@@ -1,0 +1,187 @@
+//! Handlers of the sessions API. Thin: parse, call the session layer, render.
+
+use std::sync::Arc;
+
+use axum::extract::State as AxState;
+use axum::http::{StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use uuid::Uuid;
+
+use super::AppState;
+use super::error::{ApiError, Problem};
+use super::extract::{ApiJson, ApiPath, ApiQuery};
+use super::types::*;
+use crate::session::{Session, StepAmount};
+
+fn parse_id(id: &str) -> Result<Uuid, ApiError> {
+    Uuid::parse_str(id).map_err(|_| ApiError::not_found(format!("no session with id {id:?}")))
+}
+
+fn lookup(state: &AppState, id: &str) -> Result<Arc<Session>, ApiError> {
+    Ok(state.registry.get(parse_id(id)?)?)
+}
+
+/// Create a session.
+#[utoipa::path(post, path = "/v1/sessions", tag = "sessions", request_body = CreateSession,
+    responses(
+        (status = 201, description = "Created", body = SessionView),
+        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "Session cap reached", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
+        (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid parameters", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn create_session(
+    AxState(state): AxState<AppState>,
+    ApiJson(body): ApiJson<CreateSession>,
+) -> Result<Response, ApiError> {
+    let config = body.parse()?;
+    let session = state.registry.create(config)?;
+    let view = SessionView::of(&session);
+    let location = format!("/v1/sessions/{}", session.id);
+    Ok((
+        StatusCode::CREATED,
+        [(header::LOCATION, location)],
+        axum::Json(view),
+    )
+        .into_response())
+}
+
+/// List sessions.
+#[utoipa::path(get, path = "/v1/sessions", tag = "sessions",
+    responses((status = 200, description = "Live sessions", body = SessionList)))]
+pub async fn list_sessions(AxState(state): AxState<AppState>) -> ApiJson<SessionList> {
+    let sessions = state
+        .registry
+        .list()
+        .iter()
+        .map(|s| SessionView::of(s))
+        .collect();
+    ApiJson(SessionList {
+        sessions,
+        max_sessions: state.registry.max_sessions(),
+    })
+}
+
+/// Get a session.
+#[utoipa::path(get, path = "/v1/sessions/{id}", tag = "sessions",
+    params(("id" = String, Path, description = "Session id (UUID)")),
+    responses(
+        (status = 200, description = "The session", body = SessionView),
+        (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn get_session(
+    AxState(state): AxState<AppState>,
+    ApiPath(id): ApiPath<String>,
+) -> Result<ApiJson<SessionView>, ApiError> {
+    let session = lookup(&state, &id)?;
+    Ok(ApiJson(SessionView::of(&session)))
+}
+
+/// Delete a session.
+#[utoipa::path(delete, path = "/v1/sessions/{id}", tag = "sessions",
+    params(("id" = String, Path, description = "Session id (UUID)")),
+    responses(
+        (status = 204, description = "Deleted"),
+        (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn delete_session(
+    AxState(state): AxState<AppState>,
+    ApiPath(id): ApiPath<String>,
+) -> Result<StatusCode, ApiError> {
+    state.registry.remove(parse_id(&id)?)?;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+/// Advance a session by `duration` seconds or `steps` output intervals.
+#[utoipa::path(post, path = "/v1/sessions/{id}/step", tag = "sessions", request_body = StepRequest,
+    params(("id" = String, Path, description = "Session id (UUID)")),
+    responses(
+        (status = 200, description = "The new state", body = StepResponse),
+        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid request or work limit exceeded; session unchanged", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn step_session(
+    AxState(state): AxState<AppState>,
+    ApiPath(id): ApiPath<String>,
+    ApiJson(body): ApiJson<StepRequest>,
+) -> Result<ApiJson<StepResponse>, ApiError> {
+    let session = lookup(&state, &id)?;
+    let amount = match (body.duration, body.steps) {
+        (Some(d), None) => StepAmount::Duration(d),
+        (None, Some(n)) => StepAmount::Steps(n),
+        _ => {
+            return Err(ApiError::invalid(
+                "give exactly one of `duration` (s) or `steps`",
+            ));
+        }
+    };
+    let out = session.step(amount).await?;
+    Ok(ApiJson(StepResponse {
+        state: StateView::of(&out.snapshot),
+        intervals: out.intervals,
+        work: out.work.into(),
+    }))
+}
+
+/// The current state.
+#[utoipa::path(get, path = "/v1/sessions/{id}/state", tag = "sessions",
+    params(("id" = String, Path, description = "Session id (UUID)")),
+    responses(
+        (status = 200, description = "The current state", body = StateView),
+        (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn get_state(
+    AxState(state): AxState<AppState>,
+    ApiPath(id): ApiPath<String>,
+) -> Result<ApiJson<StateView>, ApiError> {
+    Ok(ApiJson(StateView::of(&lookup(&state, &id)?.snapshot())))
+}
+
+/// The recorded history, as JSON or CSV (`?format=csv`, columns as the JSON sample fields).
+#[utoipa::path(get, path = "/v1/sessions/{id}/trajectory", tag = "sessions",
+    params(("id" = String, Path, description = "Session id (UUID)"), TrajectoryQuery),
+    responses(
+        (status = 200, description = "Samples, oldest first", body = Trajectory,
+            content((Trajectory = "application/json"), (String = "text/csv"))),
+        (status = 400, description = "Bad query", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn get_trajectory(
+    AxState(state): AxState<AppState>,
+    ApiPath(id): ApiPath<String>,
+    ApiQuery(q): ApiQuery<TrajectoryQuery>,
+) -> Result<Response, ApiError> {
+    let session = lookup(&state, &id)?;
+    let inertia = session.config.inertia;
+    let (samples, evicted) = session.history();
+    let views = samples.iter().map(|s| SampleView::of(&inertia, s));
+    Ok(match q.format {
+        TrajectoryFormat::Json => axum::Json(Trajectory {
+            samples: views.collect(),
+            evicted,
+        })
+        .into_response(),
+        TrajectoryFormat::Csv => {
+            let mut out = String::with_capacity(64 + samples.len() * 160);
+            out.push_str(CSV_HEADER);
+            out.push('\n');
+            for v in views {
+                v.csv_row(&mut out);
+            }
+            ([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], out).into_response()
+        }
+    })
+}
+
+/// Liveness.
+#[utoipa::path(get, path = "/healthz", tag = "meta",
+    responses((status = 200, description = "Alive", body = Health)))]
+pub async fn healthz(AxState(state): AxState<AppState>) -> ApiJson<Health> {
+    ApiJson(Health {
+        status: "ok",
+        version: env!("CARGO_PKG_VERSION"),
+        sessions: state.registry.list().len(),
+    })
+}

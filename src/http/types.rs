@@ -1,0 +1,622 @@
+//! Wire types of the sessions API (JSON, angles in radians, SI units) and their parsing into
+//! validated core types ("parse, don't validate").
+
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+use uuid::Uuid;
+
+use super::error::ApiError;
+use crate::model::{
+    self, FreeMotion, Inertia, State, clairaut_momentum, classify, kinetic_energy, line_of_sight,
+};
+use crate::session::{
+    DEFAULT_HISTORY_CAPACITY, MAX_HISTORY_CAPACITY, Session, SessionConfig, Snapshot,
+};
+use crate::sim::{Input, Method, Sample, StepStats};
+use crate::torus::wrap_2pi;
+
+/// Inertia parameters, kg m^2, all finite and > 0.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+#[schema(example = json!({"iz": 2.0, "jx": 1.0, "jy": 4.0, "jz": 2.0}))]
+pub struct InertiaSpec {
+    /// Outer gimbal about the outer axis.
+    pub iz: f64,
+    /// Inner gimbal about the line-of-sight axis.
+    pub jx: f64,
+    /// Inner gimbal about its rotation axis.
+    pub jy: f64,
+    /// Inner gimbal about the remaining principal axis.
+    pub jz: f64,
+}
+
+impl InertiaSpec {
+    /// Validate into an [`Inertia`] (422 on non-positive values).
+    pub fn parse(&self) -> Result<Inertia, ApiError> {
+        Inertia::new(self.iz, self.jx, self.jy, self.jz)
+            .map_err(|e| ApiError::invalid(format!("inertia: {e}")))
+    }
+}
+
+impl From<&Inertia> for InertiaSpec {
+    fn from(i: &Inertia) -> Self {
+        Self {
+            iz: i.iz(),
+            jx: i.jx(),
+            jy: i.jy(),
+            jz: i.jz(),
+        }
+    }
+}
+
+/// A state of the mechanism; omitted fields are 0.
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct StateSpec {
+    /// Outer angle, rad.
+    pub theta: f64,
+    /// Inner angle, rad.
+    pub phi: f64,
+    /// Outer rate, rad/s.
+    pub theta_dot: f64,
+    /// Inner rate, rad/s.
+    pub phi_dot: f64,
+}
+
+impl StateSpec {
+    fn parse(&self) -> Result<State, ApiError> {
+        let s = State::new(self.theta, self.phi, self.theta_dot, self.phi_dot);
+        let bound = 1e12;
+        if s.to_array()
+            .iter()
+            .any(|x| !x.is_finite() || x.abs() > bound)
+        {
+            return Err(ApiError::invalid(format!(
+                "initial: every component must be finite with magnitude <= {bound:e}"
+            )));
+        }
+        Ok(s)
+    }
+}
+
+/// Integration method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum MethodName {
+    /// Classic RK4, fixed step `dt`.
+    Rk4,
+    /// Adaptive Dormand-Prince 5(4) with dense output; `dt` is the output interval.
+    Dopri5,
+    /// Symplectic implicit midpoint (canonical coordinates), fixed step `dt`.
+    ImplicitMidpoint,
+}
+
+/// Integrator settings. `dt` (s) is the step for rk4 / implicit_midpoint and the output
+/// interval for dopri5, in [1e-9, 1000]. `rtol` (default 1e-9, in [1e-14, 1]) and `atol`
+/// (default 1e-12, in [0, 1]) apply to dopri5 only.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct IntegratorSpec {
+    /// The method.
+    pub method: MethodName,
+    /// Step or output interval, s.
+    #[serde(default = "default_dt")]
+    pub dt: f64,
+    /// Relative tolerance (dopri5).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rtol: Option<f64>,
+    /// Absolute tolerance (dopri5).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub atol: Option<f64>,
+}
+
+fn default_dt() -> f64 {
+    0.01
+}
+
+impl Default for IntegratorSpec {
+    fn default() -> Self {
+        Self {
+            method: MethodName::Dopri5,
+            dt: 0.01,
+            rtol: Some(1e-9),
+            atol: Some(1e-12),
+        }
+    }
+}
+
+impl IntegratorSpec {
+    /// Validate into a [`Method`].
+    pub fn parse(&self) -> Result<Method, ApiError> {
+        let m = match self.method {
+            MethodName::Dopri5 => Method::Dopri5 {
+                dt: self.dt,
+                rtol: self.rtol.unwrap_or(1e-9),
+                atol: self.atol.unwrap_or(1e-12),
+            },
+            other => {
+                if self.rtol.is_some() || self.atol.is_some() {
+                    return Err(ApiError::invalid(format!(
+                        "integrator: rtol/atol apply to dopri5 only, not {other:?}"
+                    )));
+                }
+                if other == MethodName::Rk4 {
+                    Method::Rk4 { dt: self.dt }
+                } else {
+                    Method::ImplicitMidpoint { dt: self.dt }
+                }
+            }
+        };
+        m.validate()
+            .map_err(|e| ApiError::invalid(format!("integrator: {e}")))?;
+        Ok(m)
+    }
+
+    fn from_method(m: &Method) -> Self {
+        match *m {
+            Method::Rk4 { dt } => Self {
+                method: MethodName::Rk4,
+                dt,
+                rtol: None,
+                atol: None,
+            },
+            Method::ImplicitMidpoint { dt } => Self {
+                method: MethodName::ImplicitMidpoint,
+                dt,
+                rtol: None,
+                atol: None,
+            },
+            Method::Dopri5 { dt, rtol, atol } => Self {
+                method: MethodName::Dopri5,
+                dt,
+                rtol: Some(rtol),
+                atol: Some(atol),
+            },
+        }
+    }
+}
+
+/// The torque input.
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, ToSchema)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum InputSpec {
+    /// Free motion (u = 0).
+    #[default]
+    None,
+    /// Constant joint torques, N m.
+    ConstantTorque {
+        /// Torque on the outer axis.
+        theta: f64,
+        /// Torque on the inner axis.
+        phi: f64,
+    },
+}
+
+impl InputSpec {
+    fn parse(&self) -> Result<Input, ApiError> {
+        Ok(match *self {
+            InputSpec::None => Input::None,
+            InputSpec::ConstantTorque { theta, phi } => {
+                if !(theta.is_finite() && phi.is_finite() && theta.abs() <= 1e9 && phi.abs() <= 1e9)
+                {
+                    return Err(ApiError::invalid(
+                        "input: torques must be finite, |u| <= 1e9 N m",
+                    ));
+                }
+                Input::ConstantTorque([theta, phi])
+            }
+        })
+    }
+
+    fn from_input(i: &Input) -> Self {
+        match *i {
+            Input::None => InputSpec::None,
+            Input::ConstantTorque([theta, phi]) => InputSpec::ConstantTorque { theta, phi },
+        }
+    }
+}
+
+/// Body of `POST /v1/sessions`.
+#[derive(Debug, Clone, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+#[schema(example = json!({
+    "inertia": {"iz": 2, "jx": 1, "jy": 4, "jz": 2},
+    "initial": {"theta": 0, "phi": 0, "theta_dot": 0.6123, "phi_dot": 0.3535},
+    "integrator": {"method": "dopri5", "dt": 0.01, "rtol": 1e-10, "atol": 1e-12},
+    "input": {"type": "none"}
+}))]
+pub struct CreateSession {
+    /// Optional label, at most 200 characters.
+    #[serde(default)]
+    pub name: Option<String>,
+    /// Inertia parameters.
+    pub inertia: InertiaSpec,
+    /// Initial state at t = 0 (default: at rest at the origin).
+    #[serde(default)]
+    pub initial: StateSpec,
+    /// Integrator (default: dopri5, dt 0.01, rtol 1e-9, atol 1e-12).
+    #[serde(default)]
+    pub integrator: IntegratorSpec,
+    /// Torque input (default: none).
+    #[serde(default)]
+    pub input: InputSpec,
+    /// Samples kept in the history ring buffer (default 10000, at most 200000).
+    #[serde(default)]
+    pub history_capacity: Option<usize>,
+}
+
+impl CreateSession {
+    /// Validate into a [`SessionConfig`].
+    pub fn parse(&self) -> Result<SessionConfig, ApiError> {
+        if let Some(n) = &self.name
+            && n.chars().count() > 200
+        {
+            return Err(ApiError::invalid("name: at most 200 characters"));
+        }
+        let history_capacity = self.history_capacity.unwrap_or(DEFAULT_HISTORY_CAPACITY);
+        if !(1..=MAX_HISTORY_CAPACITY).contains(&history_capacity) {
+            return Err(ApiError::invalid(format!(
+                "history_capacity must be in [1, {MAX_HISTORY_CAPACITY}], got {history_capacity}"
+            )));
+        }
+        Ok(SessionConfig {
+            name: self.name.clone(),
+            inertia: self.inertia.parse()?,
+            method: self.integrator.parse()?,
+            input: self.input.parse()?,
+            initial: self.initial.parse()?,
+            history_capacity,
+        })
+    }
+}
+
+/// Body of `POST /v1/sessions/{id}/step`: exactly one of `duration` (s, rounded up to whole
+/// output intervals) or `steps` (output intervals). At most 1,000,000 intervals and 2,000,000
+/// internal adaptive steps per request; larger requests get 422 `work-limit`.
+#[derive(Debug, Clone, Copy, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+#[schema(example = json!({"duration": 20.0}))]
+pub struct StepRequest {
+    /// Simulated seconds to advance.
+    #[serde(default)]
+    pub duration: Option<f64>,
+    /// Output intervals to advance.
+    #[serde(default)]
+    pub steps: Option<u64>,
+}
+
+/// Kind of free motion.
+#[derive(Debug, Clone, Copy, Serialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum MotionKind {
+    /// At rest.
+    Rest,
+    /// theta constant.
+    Meridian,
+    /// phi constant at a critical point of a(phi).
+    Parallel,
+    /// phi oscillates between two turning parallels.
+    Bound,
+    /// phi tends to an unstable parallel.
+    Asymptotic,
+    /// phi runs around the circle.
+    Crossing,
+}
+
+/// The free-motion (geodesic) classification of a state, from its invariants c and E
+/// (model.md section 5). It describes the motion the state would follow with zero torque.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct Classification {
+    /// The kind.
+    pub kind: MotionKind,
+    /// For parallels: true on an a_max parallel, false on an a_min one; absent when flat.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stable: Option<bool>,
+    /// For parallels: the parallel's phi in [0, 2 pi).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub phi: Option<f64>,
+    /// For bound motions: [phi_lo, phi_hi], lifts bracketing the wrapped phi.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub turning_parallels: Option<[f64; 2]>,
+    /// For asymptotic motions: the limit parallel in [0, 2 pi).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub limit_parallel: Option<f64>,
+}
+
+impl From<FreeMotion> for Classification {
+    fn from(m: FreeMotion) -> Self {
+        let mut c = Classification {
+            kind: MotionKind::Rest,
+            stable: None,
+            phi: None,
+            turning_parallels: None,
+            limit_parallel: None,
+        };
+        match m {
+            FreeMotion::Rest => {}
+            FreeMotion::Meridian => c.kind = MotionKind::Meridian,
+            FreeMotion::Parallel { phi, stable } => {
+                c.kind = MotionKind::Parallel;
+                c.phi = Some(phi);
+                c.stable = stable;
+            }
+            FreeMotion::Bound { turning_parallels } => {
+                c.kind = MotionKind::Bound;
+                c.turning_parallels = Some(turning_parallels);
+            }
+            FreeMotion::Asymptotic { limit_parallel } => {
+                c.kind = MotionKind::Asymptotic;
+                c.limit_parallel = Some(limit_parallel);
+            }
+            FreeMotion::Crossing => c.kind = MotionKind::Crossing,
+        }
+        c
+    }
+}
+
+/// A torque pair, N m.
+#[derive(Debug, Clone, Copy, Serialize, ToSchema)]
+pub struct Torque {
+    /// Outer axis.
+    pub theta: f64,
+    /// Inner axis.
+    pub phi: f64,
+}
+
+/// Integrator work counts.
+#[derive(Debug, Clone, Copy, Serialize, ToSchema)]
+pub struct WorkView {
+    /// Accepted steps.
+    pub steps: u64,
+    /// Rejected steps (dopri5).
+    pub rejected: u64,
+    /// Right-hand-side evaluations.
+    pub evaluations: u64,
+}
+
+impl From<StepStats> for WorkView {
+    fn from(s: StepStats) -> Self {
+        Self {
+            steps: s.steps,
+            rejected: s.rejected,
+            evaluations: s.evaluations,
+        }
+    }
+}
+
+/// The current state of a session.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct StateView {
+    /// Simulated time, s.
+    pub t: f64,
+    /// Outer angle wrapped to [0, 2 pi).
+    pub theta: f64,
+    /// Inner angle wrapped to [0, 2 pi).
+    pub phi: f64,
+    /// Outer angle, unwrapped (keeps the winding).
+    pub theta_unwrapped: f64,
+    /// Inner angle, unwrapped.
+    pub phi_unwrapped: f64,
+    /// rad/s.
+    pub theta_dot: f64,
+    /// rad/s.
+    pub phi_dot: f64,
+    /// Kinetic energy, J.
+    pub energy: f64,
+    /// p_theta = a(phi) theta_dot, kg m^2 / s.
+    pub clairaut_momentum: f64,
+    /// Line of sight [x, y, z] in the base frame.
+    pub los: [f64; 3],
+    /// Free-motion classification of the current state.
+    pub classification: Classification,
+    /// Torque applied now.
+    pub torque: Torque,
+    /// Integrator work since creation.
+    pub integrator_stats: WorkView,
+}
+
+impl StateView {
+    /// The view of a simulation snapshot.
+    pub fn of(snap: &Snapshot) -> Self {
+        let sim = &snap.sim;
+        let (i, s) = (sim.inertia(), sim.state());
+        let u = sim.current_torque();
+        Self {
+            t: sim.time(),
+            theta: wrap_2pi(s.theta),
+            phi: wrap_2pi(s.phi),
+            theta_unwrapped: s.theta,
+            phi_unwrapped: s.phi,
+            theta_dot: s.theta_dot,
+            phi_dot: s.phi_dot,
+            energy: kinetic_energy(i, s),
+            clairaut_momentum: clairaut_momentum(i, s),
+            los: line_of_sight(s.theta, s.phi),
+            classification: classify(i, s).into(),
+            torque: Torque {
+                theta: u[0],
+                phi: u[1],
+            },
+            integrator_stats: sim.stats().into(),
+        }
+    }
+}
+
+/// A session.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct SessionView {
+    /// Identifier.
+    pub id: Uuid,
+    /// Label.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// Inertia.
+    pub inertia: InertiaSpec,
+    /// Initial state (t = 0).
+    pub initial: StateSpec,
+    /// Integrator settings (defaults filled in).
+    pub integrator: IntegratorSpec,
+    /// Torque input.
+    pub input: InputSpec,
+    /// History ring-buffer capacity.
+    pub history_capacity: usize,
+    /// Warnings (e.g. an inertia that no rigid body has).
+    pub warnings: Vec<String>,
+    /// Current state.
+    pub state: StateView,
+}
+
+impl SessionView {
+    /// The view of a session.
+    pub fn of(session: &Session) -> Self {
+        let snap = session.snapshot();
+        let c = &session.config;
+        Self {
+            id: session.id,
+            name: c.name.clone(),
+            inertia: (&c.inertia).into(),
+            initial: StateSpec {
+                theta: c.initial.theta,
+                phi: c.initial.phi,
+                theta_dot: c.initial.theta_dot,
+                phi_dot: c.initial.phi_dot,
+            },
+            integrator: IntegratorSpec::from_method(snap.sim.method()),
+            input: InputSpec::from_input(snap.sim.input()),
+            history_capacity: c.history_capacity,
+            warnings: session.warnings.clone(),
+            state: StateView::of(&snap),
+        }
+    }
+}
+
+/// `GET /v1/sessions`.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct SessionList {
+    /// Live sessions, sorted by id.
+    pub sessions: Vec<SessionView>,
+    /// Cap on live sessions.
+    pub max_sessions: usize,
+}
+
+/// Result of a step request.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct StepResponse {
+    /// State after the step.
+    pub state: StateView,
+    /// Output intervals advanced (each recorded as one sample).
+    pub intervals: u64,
+    /// Integrator work of this request.
+    pub work: WorkView,
+}
+
+/// One recorded sample (same fields as the CSV columns).
+#[derive(Debug, Clone, Copy, Serialize, ToSchema)]
+pub struct SampleView {
+    /// s.
+    pub t: f64,
+    /// Wrapped to [0, 2 pi).
+    pub theta: f64,
+    /// Wrapped to [0, 2 pi).
+    pub phi: f64,
+    /// Unwrapped.
+    pub theta_unwrapped: f64,
+    /// Unwrapped.
+    pub phi_unwrapped: f64,
+    /// rad/s.
+    pub theta_dot: f64,
+    /// rad/s.
+    pub phi_dot: f64,
+    /// J.
+    pub energy: f64,
+    /// kg m^2/s.
+    pub clairaut_momentum: f64,
+    /// N m.
+    pub torque_theta: f64,
+    /// N m.
+    pub torque_phi: f64,
+}
+
+/// CSV header, in the order of [`SampleView`]'s fields.
+pub const CSV_HEADER: &str = "t,theta,phi,theta_unwrapped,phi_unwrapped,theta_dot,phi_dot,energy,clairaut_momentum,torque_theta,torque_phi";
+
+impl SampleView {
+    /// The view of a sample.
+    pub fn of(inertia: &Inertia, s: &Sample) -> Self {
+        let st = &s.state;
+        Self {
+            t: s.t,
+            theta: wrap_2pi(st.theta),
+            phi: wrap_2pi(st.phi),
+            theta_unwrapped: st.theta,
+            phi_unwrapped: st.phi,
+            theta_dot: st.theta_dot,
+            phi_dot: st.phi_dot,
+            energy: model::kinetic_energy(inertia, st),
+            clairaut_momentum: model::clairaut_momentum(inertia, st),
+            torque_theta: s.torque[0],
+            torque_phi: s.torque[1],
+        }
+    }
+
+    /// One CSV row (shortest round-trip float formatting).
+    pub fn csv_row(&self, out: &mut String) {
+        use std::fmt::Write;
+        let _ = writeln!(
+            out,
+            "{},{},{},{},{},{},{},{},{},{},{}",
+            self.t,
+            self.theta,
+            self.phi,
+            self.theta_unwrapped,
+            self.phi_unwrapped,
+            self.theta_dot,
+            self.phi_dot,
+            self.energy,
+            self.clairaut_momentum,
+            self.torque_theta,
+            self.torque_phi
+        );
+    }
+}
+
+/// Trajectory output format.
+#[derive(Debug, Clone, Copy, Default, Deserialize, ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum TrajectoryFormat {
+    /// JSON `{samples, evicted, recorded}`.
+    #[default]
+    Json,
+    /// CSV with a header row.
+    Csv,
+}
+
+/// Query of `GET /v1/sessions/{id}/trajectory`.
+#[derive(Debug, Clone, Copy, Default, Deserialize, utoipa::IntoParams)]
+#[serde(deny_unknown_fields)]
+#[into_params(parameter_in = Query)]
+pub struct TrajectoryQuery {
+    /// `json` (default) or `csv`.
+    #[serde(default)]
+    pub format: TrajectoryFormat,
+}
+
+/// The recorded history.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct Trajectory {
+    /// Kept samples, oldest first; the first is t = 0 unless evicted.
+    pub samples: Vec<SampleView>,
+    /// Samples evicted from the ring buffer (oldest first).
+    pub evicted: u64,
+}
+
+/// `GET /healthz`.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct Health {
+    /// Always "ok".
+    pub status: &'static str,
+    /// Crate version.
+    pub version: &'static str,
+    /// Live sessions.
+    pub sessions: usize,
+}

@@ -1,0 +1,320 @@
+//! Sessions: a simulation plus its recorded history, kept in an in-process registry.
+//!
+//! Concurrency: each session has an async `step` lock that serializes stepping (queued, never
+//! blocking a runtime thread) and a std `Mutex` around its data, held only for short copies and
+//! commits (nothing awaits under it, as in mini-redis's `db.rs`). A step clones the simulation,
+//! runs the batch on the blocking pool, and commits the result only if the whole batch succeeded,
+//! so a failed or rejected step leaves the stored session exactly as it was.
+
+mod history;
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, MutexGuard};
+
+use uuid::Uuid;
+
+pub use history::History;
+
+use crate::model::{Inertia, State};
+use crate::sim::{Input, Method, Sample, SimError, Simulation, StepStats};
+
+/// Default history capacity (samples kept per session).
+pub const DEFAULT_HISTORY_CAPACITY: usize = 10_000;
+/// Largest history capacity a session may ask for.
+pub const MAX_HISTORY_CAPACITY: usize = 200_000;
+/// Most output intervals one step request may advance.
+pub const MAX_STEPS_PER_REQUEST: u64 = 1_000_000;
+/// Most internal adaptive steps (accepted + rejected) one step request may take.
+pub const MAX_INTERNAL_STEPS_PER_REQUEST: u64 = 2_000_000;
+/// Default cap on the number of live sessions.
+pub const DEFAULT_MAX_SESSIONS: usize = 256;
+
+/// Everything needed to create (and later replay) a session.
+#[derive(Debug, Clone)]
+pub struct SessionConfig {
+    /// Optional user label.
+    pub name: Option<String>,
+    /// Validated inertia.
+    pub inertia: Inertia,
+    /// Validated integrator.
+    pub method: Method,
+    /// Torque input.
+    pub input: Input,
+    /// Initial state at t = 0.
+    pub initial: State,
+    /// Samples kept in the history ring buffer.
+    pub history_capacity: usize,
+}
+
+/// Why a session operation failed.
+#[derive(Debug, thiserror::Error)]
+pub enum SessionError {
+    /// No session with that id.
+    #[error("no session with id {0}")]
+    NotFound(Uuid),
+    /// The registry is full.
+    #[error("session limit reached ({max} live sessions); delete one first")]
+    Capacity { max: usize },
+    /// A step request asked for more work than allowed.
+    #[error("{0}")]
+    TooMuchWork(String),
+    /// The simulation failed; nothing was committed.
+    #[error("simulation failed, session unchanged: {0}")]
+    Sim(#[from] SimError),
+    /// Invalid request parameters.
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// The mutable data of a session.
+#[derive(Debug)]
+pub struct SessionData {
+    /// The simulation at the current time.
+    pub sim: Simulation,
+    /// Recorded samples.
+    pub history: History,
+}
+
+/// A session: immutable config plus locked data.
+#[derive(Debug)]
+pub struct Session {
+    /// Identifier.
+    pub id: Uuid,
+    /// Creation config.
+    pub config: SessionConfig,
+    /// Warnings produced at creation (e.g. non-physical inertia).
+    pub warnings: Vec<String>,
+    data: Mutex<SessionData>,
+    step_lock: tokio::sync::Mutex<()>,
+}
+
+/// A consistent copy of a session's current state.
+#[derive(Debug, Clone)]
+pub struct Snapshot {
+    /// The simulation (cheap to clone).
+    pub sim: Simulation,
+    /// Samples recorded so far (kept and evicted).
+    pub recorded: u64,
+    /// Samples evicted from the ring buffer.
+    pub evicted: u64,
+}
+
+/// What a step did.
+#[derive(Debug, Clone)]
+pub struct StepOutcome {
+    /// Snapshot after the step.
+    pub snapshot: Snapshot,
+    /// Output intervals advanced.
+    pub intervals: u64,
+    /// Integrator statistics of this request alone.
+    pub work: StepStats,
+}
+
+/// How much to advance.
+#[derive(Debug, Clone, Copy)]
+pub enum StepAmount {
+    /// A number of output intervals.
+    Steps(u64),
+    /// Simulated seconds (rounded up to whole intervals, within 1e-9 relative).
+    Duration(f64),
+}
+
+impl Session {
+    fn lock(&self) -> MutexGuard<'_, SessionData> {
+        // A panic while holding the lock cannot leave the data half-written (commits are
+        // single assignments), so a poisoned lock is still safe to use.
+        self.data.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// A consistent copy of the current state.
+    pub fn snapshot(&self) -> Snapshot {
+        let d = self.lock();
+        Snapshot {
+            sim: d.sim.clone(),
+            recorded: d.history.recorded(),
+            evicted: d.history.evicted(),
+        }
+    }
+
+    /// The recorded history (copied out).
+    pub fn history(&self) -> (Vec<Sample>, u64) {
+        let d = self.lock();
+        (d.history.to_vec(), d.history.evicted())
+    }
+
+    /// Advance the session. Runs the batch on the blocking pool and commits only on success.
+    pub async fn step(self: &Arc<Self>, amount: StepAmount) -> Result<StepOutcome, SessionError> {
+        let _serial = self.step_lock.lock().await;
+        let sim = self.lock().sim.clone();
+        let n = intervals_for(amount, sim.method().dt())?;
+        let capacity = self.config.history_capacity;
+        let run = tokio::task::spawn_blocking(move || run_batch(sim, n, capacity));
+        let (sim, samples, work) = match run.await {
+            Ok(r) => r?,
+            Err(e) => return Err(SessionError::Invalid(format!("step task failed: {e}"))),
+        };
+        let mut d = self.lock();
+        d.sim = sim;
+        d.history.extend_from(samples, n);
+        let snapshot = Snapshot {
+            sim: d.sim.clone(),
+            recorded: d.history.recorded(),
+            evicted: d.history.evicted(),
+        };
+        Ok(StepOutcome {
+            snapshot,
+            intervals: n,
+            work,
+        })
+    }
+}
+
+fn intervals_for(amount: StepAmount, dt: f64) -> Result<u64, SessionError> {
+    let n = match amount {
+        StepAmount::Steps(n) => n,
+        StepAmount::Duration(d) => {
+            if !d.is_finite() || d <= 0.0 {
+                return Err(SessionError::Invalid(format!(
+                    "duration must be finite and > 0, got {d}"
+                )));
+            }
+            let k = d / dt;
+            if k > MAX_STEPS_PER_REQUEST as f64 {
+                return Err(SessionError::TooMuchWork(format!(
+                    "duration {d} s is {k:.0} intervals of dt = {dt} s; at most {MAX_STEPS_PER_REQUEST} per request"
+                )));
+            }
+            (k * (1.0 - 1e-9)).ceil().max(1.0) as u64
+        }
+    };
+    if n == 0 {
+        return Err(SessionError::Invalid("steps must be >= 1".into()));
+    }
+    if n > MAX_STEPS_PER_REQUEST {
+        return Err(SessionError::TooMuchWork(format!(
+            "{n} steps requested; at most {MAX_STEPS_PER_REQUEST} per request (split the run into several requests)"
+        )));
+    }
+    Ok(n)
+}
+
+/// Run `n` intervals on a private copy; keep only the last `capacity` samples.
+fn run_batch(
+    mut sim: Simulation,
+    n: u64,
+    capacity: usize,
+) -> Result<(Simulation, std::collections::VecDeque<Sample>, StepStats), SessionError> {
+    let before = sim.stats();
+    let mut kept = std::collections::VecDeque::with_capacity(capacity.min(n as usize));
+    for _ in 0..n {
+        let s = sim.step()?;
+        let now = sim.stats();
+        if now.steps + now.rejected - before.steps - before.rejected
+            > MAX_INTERNAL_STEPS_PER_REQUEST
+        {
+            return Err(SessionError::TooMuchWork(format!(
+                "more than {MAX_INTERNAL_STEPS_PER_REQUEST} internal integrator steps in one request \
+                 (at t = {}); loosen rtol/atol or step less at a time; session unchanged",
+                s.t
+            )));
+        }
+        if kept.len() == capacity {
+            kept.pop_front();
+        }
+        kept.push_back(s);
+    }
+    let after = sim.stats();
+    let work = StepStats {
+        steps: after.steps - before.steps,
+        rejected: after.rejected - before.rejected,
+        evaluations: after.evaluations - before.evaluations,
+    };
+    Ok((sim, kept, work))
+}
+
+/// The in-process registry of sessions, with a cap on their number.
+#[derive(Debug)]
+pub struct Registry {
+    sessions: Mutex<HashMap<Uuid, Arc<Session>>>,
+    max_sessions: usize,
+}
+
+impl Registry {
+    /// An empty registry holding at most `max_sessions`.
+    pub fn new(max_sessions: usize) -> Self {
+        Self {
+            sessions: Mutex::new(HashMap::new()),
+            max_sessions,
+        }
+    }
+
+    fn map(&self) -> MutexGuard<'_, HashMap<Uuid, Arc<Session>>> {
+        self.sessions.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Create a session; its first history sample is the initial state at t = 0.
+    pub fn create(&self, config: SessionConfig) -> Result<Arc<Session>, SessionError> {
+        let sim = Simulation::new(
+            config.inertia,
+            config.method,
+            config.input.clone(),
+            0.0,
+            config.initial,
+        )?;
+        let warnings = config
+            .inertia
+            .warnings()
+            .iter()
+            .map(ToString::to_string)
+            .collect();
+        let mut history = History::new(config.history_capacity);
+        history.push(Sample {
+            t: 0.0,
+            state: config.initial,
+            torque: sim.current_torque(),
+        });
+        let session = Arc::new(Session {
+            id: Uuid::new_v4(),
+            config,
+            warnings,
+            data: Mutex::new(SessionData { sim, history }),
+            step_lock: tokio::sync::Mutex::new(()),
+        });
+        let mut map = self.map();
+        if map.len() >= self.max_sessions {
+            return Err(SessionError::Capacity {
+                max: self.max_sessions,
+            });
+        }
+        map.insert(session.id, session.clone());
+        Ok(session)
+    }
+
+    /// Look a session up.
+    pub fn get(&self, id: Uuid) -> Result<Arc<Session>, SessionError> {
+        self.map()
+            .get(&id)
+            .cloned()
+            .ok_or(SessionError::NotFound(id))
+    }
+
+    /// Remove a session.
+    pub fn remove(&self, id: Uuid) -> Result<(), SessionError> {
+        self.map()
+            .remove(&id)
+            .map(|_| ())
+            .ok_or(SessionError::NotFound(id))
+    }
+
+    /// All sessions, oldest id order not guaranteed; sorted by id for stable listings.
+    pub fn list(&self) -> Vec<Arc<Session>> {
+        let mut v: Vec<_> = self.map().values().cloned().collect();
+        v.sort_by_key(|s| s.id);
+        v
+    }
+
+    /// The cap.
+    pub fn max_sessions(&self) -> usize {
+        self.max_sessions
+    }
+}
