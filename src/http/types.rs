@@ -126,6 +126,19 @@ impl Default for IntegratorSpec {
 }
 
 impl IntegratorSpec {
+    /// Warnings about settings that the method ignores (so switching `method` stays a
+    /// one-field change).
+    pub fn warnings(&self) -> Vec<String> {
+        if self.method != MethodName::Dopri5 && (self.rtol.is_some() || self.atol.is_some()) {
+            vec![format!(
+                "integrator: rtol/atol are ignored by the fixed-step method {:?}",
+                self.method
+            )]
+        } else {
+            Vec::new()
+        }
+    }
+
     /// Validate into a [`Method`].
     pub fn parse(&self) -> Result<Method, ApiError> {
         let m = match self.method {
@@ -134,18 +147,8 @@ impl IntegratorSpec {
                 rtol: self.rtol.unwrap_or(1e-9),
                 atol: self.atol.unwrap_or(1e-12),
             },
-            other => {
-                if self.rtol.is_some() || self.atol.is_some() {
-                    return Err(ApiError::invalid(format!(
-                        "integrator: rtol/atol apply to dopri5 only, not {other:?}"
-                    )));
-                }
-                if other == MethodName::Rk4 {
-                    Method::Rk4 { dt: self.dt }
-                } else {
-                    Method::ImplicitMidpoint { dt: self.dt }
-                }
-            }
+            MethodName::Rk4 => Method::Rk4 { dt: self.dt },
+            MethodName::ImplicitMidpoint => Method::ImplicitMidpoint { dt: self.dt },
         };
         m.validate()
             .map_err(|e| ApiError::invalid(format!("integrator: {e}")))?;
@@ -266,6 +269,7 @@ impl CreateSession {
             input: self.input.parse()?,
             initial: self.initial.parse()?,
             history_capacity,
+            notes: self.integrator.warnings(),
         })
     }
 }

@@ -44,6 +44,8 @@ pub struct SessionConfig {
     pub initial: State,
     /// Samples kept in the history ring buffer.
     pub history_capacity: usize,
+    /// Warnings found while parsing the request (reported with the session).
+    pub notes: Vec<String>,
 }
 
 /// Why a session operation failed.
@@ -261,12 +263,13 @@ impl Registry {
             0.0,
             config.initial,
         )?;
-        let warnings = config
+        let mut warnings: Vec<String> = config
             .inertia
             .warnings()
             .iter()
             .map(ToString::to_string)
             .collect();
+        warnings.extend(config.notes.iter().cloned());
         let mut history = History::new(config.history_capacity);
         history.push(Sample {
             t: 0.0,

@@ -8,6 +8,9 @@
 //! * [`implicit_midpoint_step`]: the symplectic implicit midpoint rule y1 = y0 + h f((y0 + y1)/2),
 //!   solved by fixed-point iteration; symplectic when applied in canonical coordinates.
 
+// Index loops over several same-length arrays read like the formulas they implement.
+#![allow(clippy::needless_range_loop)]
+
 use super::SimError;
 
 /// One classic RK4 step of size `h` from (t, x).
@@ -252,10 +255,8 @@ impl<const N: usize> Dopri5<N> {
         if self.have_dense && t_out >= self.t_old && t_out <= self.t {
             return Ok(self.dense(t_out));
         }
-        if t_out <= self.t && !self.have_dense {
-            if t_out == self.t {
-                return Ok(self.x);
-            }
+        if !self.have_dense && t_out == self.t {
+            return Ok(self.x);
         }
         if !self.have_k1 {
             self.k1 = f(self.t, &self.x);
