@@ -1,0 +1,34 @@
+#!/usr/bin/env python3
+"""Check docker/Dockerfile with Docker's own parser (PyPI `dockerfile`) and docker/compose.yaml
+with a YAML parser: the checks that can be made without a Docker engine."""
+import sys
+
+import dockerfile
+import yaml
+
+cmds = dockerfile.parse_file("docker/Dockerfile")
+froms = [c for c in cmds if c.cmd == "FROM"]
+errors = []
+if len(froms) < 2:
+    errors.append("expected a multi-stage build (>= 2 FROM)")
+if not any("rust:1.95" in c.value[0] for c in froms):
+    errors.append("build stage must use the pinned toolchain rust:1.95")
+runs = " ".join(" ".join(c.value) for c in cmds if c.cmd == "RUN")
+if "cargo build --release --locked" not in runs:
+    errors.append("build stage must run the locked release build")
+users = [c for c in cmds if c.cmd == "USER"]
+if not users or users[-1].value[0].split(":")[0] in ("0", "root"):
+    errors.append("runtime stage must run as a non-root user")
+if not any(c.cmd == "HEALTHCHECK" and "/healthz" in " ".join(c.value) for c in cmds):
+    errors.append("HEALTHCHECK on /healthz missing")
+envs = " ".join(" ".join(c.value) for c in cmds if c.cmd == "ENV")
+if "0.0.0.0:8080" not in envs:
+    errors.append("must listen on 0.0.0.0 inside the container")
+compose = yaml.safe_load(open("docker/compose.yaml"))
+svc = compose["services"]["gimbald"]
+if svc["build"]["dockerfile"] != "docker/Dockerfile":
+    errors.append("compose must build docker/Dockerfile")
+for e in errors:
+    print("docker check:", e, file=sys.stderr)
+print(f"docker/Dockerfile: {len(cmds)} instructions, {len(froms)} stages; compose: ok" if not errors else "")
+sys.exit(1 if errors else 0)
