@@ -22,7 +22,12 @@ fn baseline_rk4(x: [f64; 4], u: [f64; 2], big_a: f64, d: f64, jy: f64, h: f64) -
         let (s, c) = x[1].sin_cos();
         let a = big_a + d * c * c;
         let da = -2.0 * d * s * c;
-        [x[2], x[3], (u[0] - da * x[2] * x[3]) / a, (u[1] + 0.5 * da * x[2] * x[2]) / jy]
+        [
+            x[2],
+            x[3],
+            (u[0] - da * x[2] * x[3]) / a,
+            (u[1] + 0.5 * da * x[2] * x[2]) / jy,
+        ]
     }
     let k1 = f(&x, u, big_a, d, jy);
     let mut y = x;
@@ -50,7 +55,11 @@ fn rk4(c: &mut Criterion) {
     let s0 = State::new(0.0, 0.0, 0.6123, 0.3535);
     for (name, input, u) in [
         ("free", Input::None, [0.0, 0.0]),
-        ("constant_torque", Input::ConstantTorque([0.2, -0.1]), [0.2, -0.1]),
+        (
+            "constant_torque",
+            Input::ConstantTorque([0.2, -0.1]),
+            [0.2, -0.1],
+        ),
     ] {
         let mut group = c.benchmark_group(format!("rk4_step/{name}"));
         let mut sim = Simulation::new(inertia, Method::Rk4 { dt: DT }, input, 0.0, s0).unwrap();
@@ -70,10 +79,18 @@ fn rk4(c: &mut Criterion) {
 fn dopri5(c: &mut Criterion) {
     let inertia = Inertia::figure10();
     let s0 = State::new(0.0, 0.0, 0.6123, 0.3535);
-    let m = Method::Dopri5 { dt: 1.0, rtol: 1e-9, atol: 1e-12 };
+    let m = Method::Dopri5 {
+        dt: 1.0,
+        rtol: 1e-9,
+        atol: 1e-12,
+    };
     let sim = Simulation::new(inertia, m, Input::None, 0.0, s0).unwrap();
     c.bench_function("dopri5/one_simulated_second_rtol_1e-9", |b| {
-        b.iter_batched(|| sim.clone(), |mut s| black_box(s.step().unwrap()), BatchSize::SmallInput)
+        b.iter_batched(
+            || sim.clone(),
+            |mut s| black_box(s.step().unwrap()),
+            BatchSize::SmallInput,
+        )
     });
 }
 
