@@ -1,7 +1,11 @@
 //! gimbald: simulation, control and exact geometry of the double-gimbal mechanism.
 
+pub mod analysis;
+pub mod control;
 pub mod http;
 pub mod model;
+pub mod plant;
+pub mod reference;
 pub mod server;
 pub mod session;
 pub mod sim;

@@ -67,6 +67,7 @@ mod tests {
             t,
             state: State::default(),
             torque: [0.0; 2],
+            control: None,
         }
     }
 

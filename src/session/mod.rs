@@ -275,6 +275,7 @@ impl Registry {
             t: 0.0,
             state: config.initial,
             torque: sim.current_torque(),
+            control: sim.control_report(),
         });
         let session = Arc::new(Session {
             id: Uuid::new_v4(),

@@ -11,9 +11,17 @@
 //!   coordinates (q, p = M(q) qdot) so that it is symplectic for free motion; it conserves the
 //!   Clairaut momentum p_theta exactly and keeps the energy error bounded.
 
+mod closed;
 pub mod integrators;
 
+use std::sync::Arc;
+
+use crate::control::{ControlError, Controller};
 use crate::model::{Inertia, State, state_derivative};
+use crate::plant::Plant;
+use crate::reference::Reference;
+use closed::Closed;
+pub use closed::{ControlLoop, ControlReport};
 pub use integrators::{Dopri5, StepStats, implicit_midpoint_step, rk4_step};
 
 /// Why a simulation step failed. The simulation is left unchanged by a failed step.
@@ -36,6 +44,12 @@ pub enum SimError {
     /// Invalid integrator settings.
     #[error("invalid integrator setting {name}: {reason}")]
     InvalidSetting { name: &'static str, reason: String },
+    /// The controller refused to evaluate (e.g. non-finite input).
+    #[error("controller failed: {0}")]
+    Control(#[from] ControlError),
+    /// Invalid controller / reference / plant combination.
+    #[error("{0}")]
+    InvalidControl(String),
 }
 
 /// Integration method and its settings.
@@ -129,8 +143,10 @@ pub struct Sample {
     pub t: f64,
     /// State with unwrapped angles.
     pub state: State,
-    /// Torque applied at this instant, N m.
+    /// Actuator torque at this instant (after saturation, without disturbance), N m.
     pub torque: [f64; 2],
+    /// Closed-loop details (reference, measured state), absent in open loop.
+    pub control: Option<ControlReport>,
 }
 
 /// A deterministic simulation of the double gimbal.
@@ -145,6 +161,8 @@ pub struct Simulation {
     state: State,
     dopri: Option<Dopri5<4>>,
     stats: StepStats,
+    /// The closed-loop machinery; `None` for open-loop inputs on the ideal plant (the fast path).
+    closed: Option<Box<Closed>>,
 }
 
 /// Fixed-point tolerance of the implicit midpoint solve (relative, per component).
@@ -179,7 +197,67 @@ impl Simulation {
             state,
             dopri,
             stats: StepStats::default(),
+            closed: None,
         })
+    }
+
+    /// A closed-loop simulation: `control` steers the (possibly non-ideal) `plant`.
+    pub fn with_control(
+        inertia: Inertia,
+        method: Method,
+        control: ControlLoop,
+        plant: Plant,
+        t0: f64,
+        state: State,
+    ) -> Result<Self, SimError> {
+        let mut sim = Self::new(inertia, method, Input::None, t0, state)?;
+        sim.dopri = None;
+        let mut closed = Closed::new(&inertia, &method, control, plant, t0, &state)?;
+        closed.init(&inertia, t0, &mut sim.state)?;
+        sim.closed = Some(Box::new(closed));
+        Ok(sim)
+    }
+
+    /// Replace the controller (closed loop only); its integral states restart at zero.
+    pub fn set_controller(&mut self, controller: Arc<dyn Controller>) -> Result<(), SimError> {
+        let t = self.time();
+        let Some(c) = self.closed.as_mut() else {
+            return Err(SimError::InvalidControl(
+                "open-loop simulation has no controller".into(),
+            ));
+        };
+        c.set_controller(&self.inertia, controller, t, &mut self.state)
+    }
+
+    /// Replace the reference (closed loop only).
+    pub fn set_reference(&mut self, reference: Option<Reference>) -> Result<(), SimError> {
+        let t = self.time();
+        let Some(c) = self.closed.as_mut() else {
+            return Err(SimError::InvalidControl(
+                "open-loop simulation has no reference".into(),
+            ));
+        };
+        c.set_reference(&self.inertia, reference, t, &mut self.state)
+    }
+
+    /// The closed loop, if any.
+    pub fn control(&self) -> Option<&ControlLoop> {
+        self.closed.as_ref().map(|c| &c.control)
+    }
+
+    /// The plant options (the ideal plant in open loop).
+    pub fn plant(&self) -> Plant {
+        self.closed
+            .as_ref()
+            .map(|c| c.plant.clone())
+            .unwrap_or_default()
+    }
+
+    /// Closed-loop report at the current instant.
+    pub fn control_report(&self) -> Option<ControlReport> {
+        self.closed
+            .as_ref()
+            .map(|c| c.report(&self.inertia, self.time(), &self.state))
     }
 
     /// Current simulated time, s.
@@ -204,14 +282,20 @@ impl Simulation {
     }
     /// Accumulated step statistics.
     pub fn stats(&self) -> StepStats {
+        if let Some(c) = &self.closed {
+            return c.stats(&self.stats);
+        }
         match &self.dopri {
             Some(d) => d.stats(),
             None => self.stats,
         }
     }
-    /// The torque that applies now.
+    /// The actuator torque that applies now.
     pub fn current_torque(&self) -> [f64; 2] {
-        self.input.torque(self.time(), &self.state)
+        match &self.closed {
+            Some(c) => c.report(&self.inertia, self.time(), &self.state).torque,
+            None => self.input.torque(self.time(), &self.state),
+        }
     }
 
     /// Replace the input; the adaptive integrator restarts at the current state.
@@ -225,6 +309,9 @@ impl Simulation {
 
     /// Advance by one output interval. On error the simulation is unchanged.
     pub fn step(&mut self) -> Result<Sample, SimError> {
+        if self.closed.is_some() {
+            return self.step_closed();
+        }
         let dt = self.method.dt();
         let t = self.time();
         let t1 = self.t0 + (self.n + 1) as f64 * dt;
@@ -272,6 +359,35 @@ impl Simulation {
             t: t1,
             state: s,
             torque: self.input.torque(t1, &s),
+            control: None,
+        })
+    }
+
+    fn step_closed(&mut self) -> Result<Sample, SimError> {
+        let dt = self.method.dt();
+        let t = self.time();
+        let t1 = self.t0 + (self.n + 1) as f64 * dt;
+        let closed = self.closed.as_mut().expect("checked by step");
+        let mut state = self.state;
+        let mut stats = self.stats;
+        closed.step(
+            &self.inertia,
+            &self.method,
+            self.n,
+            t,
+            t1,
+            &mut state,
+            &mut stats,
+        )?;
+        let report = closed.report(&self.inertia, t1, &state);
+        self.stats = stats;
+        self.state = state;
+        self.n += 1;
+        Ok(Sample {
+            t: t1,
+            state,
+            torque: report.torque,
+            control: Some(report),
         })
     }
 }

@@ -1,0 +1,295 @@
+//! Critical points of a control potential on T2 (see the module docs of [`crate::analysis`]).
+
+use super::linalg::sym_eigen;
+use super::solver::{norm2, solve, torus_dist, trace_curve};
+use crate::control::{Controller, Potential, RefSample};
+use crate::torus::wrap_2pi;
+use std::f64::consts::TAU;
+
+/// Betti numbers of T2 (b_0, b_1, b_2), model.md section 8.
+pub const TORUS_BETTI: [usize; 3] = [1, 2, 1];
+
+/// Why an analysis could not run.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum AnalysisError {
+    /// The controller has no smooth control potential on T2.
+    #[error(
+        "controller {controller} has no smooth control potential on T2 (analysis supports pointing and augmented_pd)"
+    )]
+    NoSmoothPotential { controller: &'static str },
+    /// Options out of range.
+    #[error("analysis option {name} is invalid: {value}")]
+    BadOption { name: &'static str, value: f64 },
+}
+
+/// Numerical settings; the defaults suit potentials with a few oscillations per turn.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AnalysisOptions {
+    /// Seeds per axis of the uniform grid on [0, 2 pi)^2.
+    pub grid: usize,
+    /// Converged when |grad V| <= gradient_tol * scale (scale: largest |grad| or |Hessian| on the grid).
+    pub gradient_tol: f64,
+    /// Two critical points closer than this on the torus (rad, max norm) are the same.
+    pub dedup_distance: f64,
+    /// An eigenvalue with |lambda| <= degenerate_tol * scale counts as zero.
+    pub degenerate_tol: f64,
+    /// Continuation step along a critical curve (rad).
+    pub curve_step: f64,
+}
+
+impl Default for AnalysisOptions {
+    fn default() -> Self {
+        Self {
+            grid: 24,
+            gradient_tol: 1e-11,
+            dedup_distance: 1e-6,
+            degenerate_tol: 1e-7,
+            curve_step: 0.05,
+        }
+    }
+}
+
+/// Stability label from the Morse index.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EquilibriumKind {
+    /// Index 0 (a minimum of V: asymptotically stable with damping).
+    Stable,
+    /// Index 1.
+    Saddle,
+    /// Index 2 (a maximum).
+    Unstable,
+    /// A zero Hessian eigenvalue: not a Morse critical point.
+    Degenerate,
+}
+
+/// An isolated critical point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Equilibrium {
+    /// (theta, phi) wrapped into [0, 2 pi).
+    pub q: [f64; 2],
+    /// V(q), J.
+    pub value: f64,
+    /// Number of negative Hessian eigenvalues (for a degenerate point: of the nonzero ones).
+    pub morse_index: usize,
+    /// Ascending, N m / rad.
+    pub hessian_eigenvalues: [f64; 2],
+    pub kind: EquilibriumKind,
+    /// The LOS is vertical here (cos phi = 0): the outer angle is lost.
+    pub gimbal_lock: bool,
+}
+
+/// A curve of critical points (not isolated), e.g. pointing at the zenith: phi = pi/2 for every theta.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CriticalCurve {
+    /// V on the curve (constant along a connected critical set), J.
+    pub value: f64,
+    /// Points along the curve, spaced about `curve_step`, wrapped into [0, 2 pi).
+    pub points: Vec<[f64; 2]>,
+    /// The curve closes on itself.
+    pub closed: bool,
+    /// Length in the coordinate (flat) metric, rad.
+    pub length: f64,
+    /// The Hessian eigenvalue across the curve (at the first point).
+    pub normal_eigenvalue: f64,
+    /// Stable (V minimal across the curve), Unstable (maximal) or Degenerate.
+    pub kind: EquilibriumKind,
+    /// Every point of the curve is at gimbal lock.
+    pub gimbal_lock: bool,
+}
+
+/// The result of [`find_equilibria`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct EquilibriumReport {
+    /// Isolated critical points, sorted by (morse index, theta, phi).
+    pub equilibria: Vec<Equilibrium>,
+    /// Non-isolated critical sets (reported instead of sample points).
+    pub non_isolated: Vec<CriticalCurve>,
+    /// Number of nondegenerate isolated critical points of index 0, 1, 2.
+    pub counts: [usize; 3],
+    /// (1, 2, 1).
+    pub betti_numbers: [usize; 3],
+    /// Every critical point is isolated and nondegenerate.
+    pub morse_function: bool,
+    /// The Morse inequalities for T2; None when V is not a Morse function.
+    pub morse_inequalities_hold: Option<bool>,
+}
+
+/// The analysis for a controller with a smooth potential (pointing, augmented_pd) and reference r.
+pub fn controller_equilibria(
+    controller: &dyn Controller,
+    r: &RefSample,
+    opts: &AnalysisOptions,
+) -> Result<EquilibriumReport, AnalysisError> {
+    if !controller.has_smooth_potential() || controller.potential([0.0; 2], r).is_none() {
+        return Err(AnalysisError::NoSmoothPotential {
+            controller: controller.name(),
+        });
+    }
+    find_equilibria(|q| controller.potential(q, r).expect("checked above"), opts)
+}
+
+/// Find and classify every critical point of the smooth potential `f` on T2.
+pub fn find_equilibria<F: Fn([f64; 2]) -> Potential>(
+    f: F,
+    opts: &AnalysisOptions,
+) -> Result<EquilibriumReport, AnalysisError> {
+    if opts.grid < 4 {
+        return Err(AnalysisError::BadOption {
+            name: "grid",
+            value: opts.grid as f64,
+        });
+    }
+    for (name, value) in [
+        ("gradient_tol", opts.gradient_tol),
+        ("dedup_distance", opts.dedup_distance),
+        ("degenerate_tol", opts.degenerate_tol),
+        ("curve_step", opts.curve_step),
+    ] {
+        if !(value.is_finite() && value > 0.0) {
+            return Err(AnalysisError::BadOption { name, value });
+        }
+    }
+    let n = opts.grid;
+    let seeds: Vec<[f64; 2]> = (0..n * n)
+        .map(|k| {
+            [
+                TAU * (k / n) as f64 / n as f64,
+                TAU * (k % n) as f64 / n as f64,
+            ]
+        })
+        .collect();
+    let mut scale: f64 = 0.0;
+    for &s in &seeds {
+        let p = f(s);
+        let h = p.hessian;
+        scale = scale
+            .max(norm2(p.gradient))
+            .max((h[0][0].powi(2) + 2.0 * h[0][1].powi(2) + h[1][1].powi(2)).sqrt());
+    }
+    if scale == 0.0 {
+        scale = 1.0;
+    }
+    let tol = opts.gradient_tol * scale;
+    let zero = opts.degenerate_tol * scale;
+
+    let mut found: Vec<[f64; 2]> = Vec::new();
+    for &s in &seeds {
+        if let Some(q) = solve(&f, s, tol, scale) {
+            let q = [wrap_2pi(q[0]), wrap_2pi(q[1])];
+            if !found
+                .iter()
+                .any(|&p| torus_dist(p, q) < opts.dedup_distance)
+            {
+                found.push(q);
+            }
+        }
+    }
+
+    let classify = |q: [f64; 2]| {
+        let p = f(q);
+        let e = sym_eigen(p.hessian);
+        let index = e.values.iter().filter(|&&l| l < -zero).count();
+        let degenerate = e.values.iter().any(|&l| l.abs() <= zero);
+        (p, e, index, degenerate)
+    };
+
+    let mut equilibria = Vec::new();
+    let mut degenerate_points = Vec::new();
+    for &q in &found {
+        let (p, e, index, degenerate) = classify(q);
+        let kind = if degenerate {
+            EquilibriumKind::Degenerate
+        } else {
+            [
+                EquilibriumKind::Stable,
+                EquilibriumKind::Saddle,
+                EquilibriumKind::Unstable,
+            ][index]
+        };
+        let eq = Equilibrium {
+            q,
+            value: p.value,
+            morse_index: index,
+            hessian_eigenvalues: e.values,
+            kind,
+            gimbal_lock: q[1].cos().abs() < 1e-9,
+        };
+        if degenerate {
+            degenerate_points.push(eq)
+        } else {
+            equilibria.push(eq)
+        }
+    }
+
+    // Continuation along the kernel of the Hessian from each degenerate point not yet on a curve.
+    let mut curves: Vec<CriticalCurve> = Vec::new();
+    for d in &degenerate_points {
+        if curves.iter().any(|c| {
+            c.points
+                .iter()
+                .any(|&p| torus_dist(p, d.q) < opts.curve_step)
+        }) {
+            continue;
+        }
+        match trace_curve(&f, d.q, tol, zero, scale, opts.curve_step) {
+            Some(mut c) => {
+                let (_, e, _, _) = classify(d.q);
+                let normal = if e.values[0].abs() <= zero {
+                    e.values[1]
+                } else {
+                    e.values[0]
+                };
+                c.normal_eigenvalue = normal;
+                c.kind = if normal > zero {
+                    EquilibriumKind::Stable
+                } else if normal < -zero {
+                    EquilibriumKind::Unstable
+                } else {
+                    EquilibriumKind::Degenerate
+                };
+                c.value = d.value;
+                c.gimbal_lock = c.points.iter().all(|p| p[1].cos().abs() < 1e-6);
+                curves.push(c);
+            }
+            None => equilibria.push(*d),
+        }
+    }
+
+    equilibria.sort_by(|a, b| {
+        (
+            a.kind == EquilibriumKind::Degenerate,
+            a.morse_index,
+            a.q[0],
+            a.q[1],
+        )
+            .partial_cmp(&(
+                b.kind == EquilibriumKind::Degenerate,
+                b.morse_index,
+                b.q[0],
+                b.q[1],
+            ))
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    let mut counts = [0; 3];
+    for e in equilibria
+        .iter()
+        .filter(|e| e.kind != EquilibriumKind::Degenerate)
+    {
+        counts[e.morse_index] += 1;
+    }
+    let morse_function = curves.is_empty()
+        && equilibria
+            .iter()
+            .all(|e| e.kind != EquilibriumKind::Degenerate);
+    let [b0, b1, b2] = TORUS_BETTI.map(|b| b as i64);
+    let [c0, c1, c2] = counts.map(|c| c as i64);
+    let holds = c0 >= b0 && c1 - c0 >= b1 - b0 && c2 - c1 + c0 == b2 - b1 + b0;
+    Ok(EquilibriumReport {
+        equilibria,
+        non_isolated: curves,
+        counts,
+        betti_numbers: TORUS_BETTI,
+        morse_function,
+        morse_inequalities_hold: morse_function.then_some(holds),
+    })
+}

@@ -1,0 +1,165 @@
+//! Numerical kernels of the equilibrium analysis: a Levenberg-Marquardt/Newton solver for grad V = 0
+//! and the continuation that follows a curve of degenerate critical points.
+
+use super::equilibria::{CriticalCurve, EquilibriumKind};
+use super::linalg::sym_eigen;
+use crate::control::Potential;
+use crate::torus::{shortest_diff, wrap_2pi};
+use std::f64::consts::TAU;
+
+/// Euclidean norm of a 2-vector.
+pub(crate) fn norm2(v: [f64; 2]) -> f64 {
+    v[0].hypot(v[1])
+}
+
+/// Max-norm distance on the torus: the larger |shortest_diff| of the two coordinates (rad).
+pub(crate) fn torus_dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    shortest_diff(a[0], b[0])
+        .abs()
+        .max(shortest_diff(a[1], b[1]).abs())
+}
+
+/// Levenberg-Marquardt on grad V = 0 with Jacobian H (H symmetric):
+/// delta = -(H^2 + mu I)^-1 H g, mu -> 0 on success (quadratic Newton convergence at nondegenerate
+/// points), mu grows on failure (robust at singular H). Returns the end point if |g| <= tol.
+pub(crate) fn solve<F: Fn([f64; 2]) -> Potential>(
+    f: &F,
+    mut q: [f64; 2],
+    tol: f64,
+    scale: f64,
+) -> Option<[f64; 2]> {
+    let mut p = f(q);
+    let mut mu = 1e-6 * scale * scale;
+    for _ in 0..200 {
+        let g = p.gradient;
+        if norm2(g) <= tol {
+            return Some(q);
+        }
+        let h = p.hessian;
+        // A = H^2 + mu I, rhs = H g.
+        let a00 = h[0][0] * h[0][0] + h[0][1] * h[1][0] + mu;
+        let a01 = h[0][0] * h[0][1] + h[0][1] * h[1][1];
+        let a11 = h[1][0] * h[0][1] + h[1][1] * h[1][1] + mu;
+        let b = [
+            h[0][0] * g[0] + h[0][1] * g[1],
+            h[1][0] * g[0] + h[1][1] * g[1],
+        ];
+        let det = a00 * a11 - a01 * a01;
+        if det == 0.0 || !det.is_finite() {
+            mu = mu.max(1e-300) * 10.0;
+            continue;
+        }
+        let mut d = [
+            -(a11 * b[0] - a01 * b[1]) / det,
+            -(a00 * b[1] - a01 * b[0]) / det,
+        ];
+        let len = norm2(d);
+        if len > 0.5 {
+            d = [d[0] * 0.5 / len, d[1] * 0.5 / len];
+        }
+        let trial = [q[0] + d[0], q[1] + d[1]];
+        let pt = f(trial);
+        if norm2(pt.gradient) < norm2(g) {
+            q = trial;
+            p = pt;
+            mu *= 0.01;
+        } else {
+            mu = mu.max(1e-12 * scale * scale) * 10.0;
+            if mu > 1e12 * scale * scale {
+                return None;
+            }
+        }
+    }
+    (norm2(p.gradient) <= tol).then_some(q)
+}
+
+/// Follow the critical set through the degenerate critical point `start` along the Hessian's kernel:
+/// predict q + h v, correct with [`solve`], repeat, until the curve closes (back within h of the
+/// start after leaving it) or ends. None when no step from `start` stays critical (an isolated
+/// degenerate point).
+pub(crate) fn trace_curve<F: Fn([f64; 2]) -> Potential>(
+    f: &F,
+    start: [f64; 2],
+    tol: f64,
+    zero: f64,
+    scale: f64,
+    h: f64,
+) -> Option<CriticalCurve> {
+    let kernel = |q: [f64; 2]| -> Option<[f64; 2]> {
+        let e = sym_eigen(f(q).hessian);
+        if e.values[0].abs() <= zero {
+            Some(e.vectors[0])
+        } else if e.values[1].abs() <= zero {
+            Some(e.vectors[1])
+        } else {
+            None
+        }
+    };
+    let max_steps = (8.0 * TAU / h).ceil() as usize;
+    let mut branches: Vec<(Vec<[f64; 2]>, bool, f64)> = Vec::new();
+    for sign in [1.0, -1.0] {
+        let mut pts = vec![start];
+        let mut q = start;
+        let mut dir = kernel(start)?;
+        dir = [sign * dir[0], sign * dir[1]];
+        let mut closed = false;
+        let mut length = 0.0;
+        for step in 0..max_steps {
+            let pred = [q[0] + h * dir[0], q[1] + h * dir[1]];
+            let Some(next) = solve(f, pred, tol, scale) else {
+                break;
+            };
+            let moved = [next[0] - q[0], next[1] - q[1]];
+            let len = norm2(moved);
+            // The corrector must not jump back or far: stay on this branch.
+            if len < 0.5 * h || len > 2.0 * h {
+                break;
+            }
+            let Some(mut nd) = kernel(next) else { break };
+            if nd[0] * dir[0] + nd[1] * dir[1] < 0.0 {
+                nd = [-nd[0], -nd[1]];
+            }
+            length += len;
+            q = next;
+            dir = nd;
+            if step >= 2 && torus_dist(q, start) < 0.75 * h {
+                closed = true;
+                break;
+            }
+            pts.push([wrap_2pi(q[0]), wrap_2pi(q[1])]);
+        }
+        if pts.len() == 1 && !closed {
+            branches.push((pts, false, 0.0));
+            continue;
+        }
+        if closed {
+            return Some(CriticalCurve {
+                value: 0.0,
+                points: pts,
+                closed: true,
+                length: length + 0.0,
+                normal_eigenvalue: 0.0,
+                kind: EquilibriumKind::Degenerate,
+                gimbal_lock: false,
+            });
+        }
+        branches.push((pts, false, length));
+    }
+    // Open curve: join the two branches (reverse the backward one).
+    let (fwd, _, lf) = branches[0].clone();
+    let (bwd, _, lb) = branches[1].clone();
+    if fwd.len() == 1 && bwd.len() == 1 {
+        return None;
+    }
+    let mut points: Vec<[f64; 2]> = bwd.into_iter().skip(1).rev().collect();
+    points.extend(fwd);
+    Some(CriticalCurve {
+        value: 0.0,
+        points,
+        closed: false,
+        length: lf + lb,
+        normal_eigenvalue: 0.0,
+        kind: EquilibriumKind::Degenerate,
+        gimbal_lock: false,
+    })
+}

@@ -1,0 +1,16 @@
+//! No control: u = 0.
+
+use super::{ControlContext, ControlError, Controller};
+
+/// The zero controller (free motion: geodesics, model.md section 5).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct NoControl;
+
+impl Controller for NoControl {
+    fn torque(&self, _ctx: &ControlContext) -> Result<[f64; 2], ControlError> {
+        Ok([0.0; 2])
+    }
+    fn name(&self) -> &'static str {
+        "none"
+    }
+}
