@@ -9,4 +9,5 @@ pub mod reference;
 pub mod server;
 pub mod session;
 pub mod sim;
+pub mod spec;
 pub mod torus;

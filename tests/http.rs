@@ -213,9 +213,14 @@ async fn session_lifecycle_with_real_numbers() {
         );
     }
     // Row 1235 equals JSON sample 1234 field by field (shortest round-trip formatting).
-    let row: Vec<f64> = lines[1235].split(',').map(|x| x.parse().unwrap()).collect();
+    // Optional columns (reference, measured state) are empty in an open-loop session.
+    let row: Vec<&str> = lines[1235].split(',').collect();
+    assert_eq!(row.len(), header.len());
     for (k, key) in header.iter().enumerate() {
-        assert_eq!(row[k], samples[1234][*key].as_f64().unwrap(), "{key}");
+        match samples[1234].get(*key) {
+            Some(v) => assert_eq!(row[k].parse::<f64>().unwrap(), v.as_f64().unwrap(), "{key}"),
+            None => assert_eq!(row[k], "", "{key}"),
+        }
     }
 
     let r = app

@@ -52,6 +52,8 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(sessions::create_session, sessions::list_sessions))
         .routes(routes!(sessions::get_session, sessions::delete_session))
         .routes(routes!(sessions::step_session))
+        .routes(routes!(sessions::put_controller))
+        .routes(routes!(sessions::put_reference))
         .routes(routes!(sessions::get_state))
         .routes(routes!(sessions::get_trajectory))
 }

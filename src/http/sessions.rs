@@ -11,7 +11,7 @@ use super::AppState;
 use super::error::{ApiError, Problem};
 use super::extract::{ApiJson, ApiPath, ApiQuery};
 use super::types::*;
-use crate::session::{Session, StepAmount};
+use crate::session::{Change, Session, StepAmount};
 
 fn parse_id(id: &str) -> Result<Uuid, ApiError> {
     Uuid::parse_str(id).map_err(|_| ApiError::not_found(format!("no session with id {id:?}")))
@@ -125,6 +125,48 @@ pub async fn step_session(
     }))
 }
 
+/// Replace the controller of a live session (its integral states restart at zero).
+#[utoipa::path(put, path = "/v1/sessions/{id}/controller", tag = "sessions", request_body = ControllerSpec,
+    params(("id" = String, Path, description = "Session id (UUID)")),
+    responses(
+        (status = 200, description = "The session with its new controller", body = SessionView),
+        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
+        (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid controller; session unchanged", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn put_controller(
+    AxState(state): AxState<AppState>,
+    ApiPath(id): ApiPath<String>,
+    ApiJson(body): ApiJson<ControllerSpec>,
+) -> Result<ApiJson<SessionView>, ApiError> {
+    let session = lookup(&state, &id)?;
+    session.change(Change::Controller(body)).await?;
+    Ok(ApiJson(SessionView::of(&session)))
+}
+
+/// Replace the reference of a live session (`null` removes it).
+#[utoipa::path(put, path = "/v1/sessions/{id}/reference", tag = "sessions", request_body = Option<ReferenceSpec>,
+    params(("id" = String, Path, description = "Session id (UUID)")),
+    responses(
+        (status = 200, description = "The session with its new reference", body = SessionView),
+        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
+        (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid reference; session unchanged", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn put_reference(
+    AxState(state): AxState<AppState>,
+    ApiPath(id): ApiPath<String>,
+    ApiJson(body): ApiJson<Option<ReferenceSpec>>,
+) -> Result<ApiJson<SessionView>, ApiError> {
+    let session = lookup(&state, &id)?;
+    session.change(Change::Reference(body)).await?;
+    Ok(ApiJson(SessionView::of(&session)))
+}
+
 /// The current state.
 #[utoipa::path(get, path = "/v1/sessions/{id}/state", tag = "sessions",
     params(("id" = String, Path, description = "Session id (UUID)")),
@@ -158,11 +200,20 @@ pub async fn get_trajectory(
     let (samples, evicted) = session.history();
     let views = samples.iter().map(|s| SampleView::of(&inertia, s));
     Ok(match q.format {
-        TrajectoryFormat::Json => axum::Json(Trajectory {
-            samples: views.collect(),
-            evicted,
-        })
-        .into_response(),
+        TrajectoryFormat::Json => {
+            let events = session
+                .control_specs()
+                .1
+                .iter()
+                .map(EventView::from)
+                .collect();
+            axum::Json(Trajectory {
+                samples: views.collect(),
+                evicted,
+                events,
+            })
+            .into_response()
+        }
         TrajectoryFormat::Csv => {
             let mut out = String::with_capacity(64 + samples.len() * 160);
             out.push_str(CSV_HEADER);

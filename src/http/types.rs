@@ -9,10 +9,12 @@ use super::error::ApiError;
 use crate::model::{
     self, FreeMotion, Inertia, State, clairaut_momentum, classify, kinetic_energy, line_of_sight,
 };
+use crate::reference::Preimage;
 use crate::session::{
-    DEFAULT_HISTORY_CAPACITY, MAX_HISTORY_CAPACITY, Session, SessionConfig, Snapshot,
+    ControlSpecs, DEFAULT_HISTORY_CAPACITY, MAX_HISTORY_CAPACITY, Session, SessionConfig, Snapshot,
 };
-use crate::sim::{Input, Method, Sample, StepStats};
+use crate::sim::{ControlReport, Input, Method, Sample, StepStats};
+pub use crate::spec::{ControllerSpec, PlantSpec, ReferenceSpec};
 use crate::torus::wrap_2pi;
 
 /// Inertia parameters, kg m^2, all finite and > 0.
@@ -210,13 +212,6 @@ impl InputSpec {
             }
         })
     }
-
-    fn from_input(i: &Input) -> Self {
-        match *i {
-            Input::None => InputSpec::None,
-            Input::ConstantTorque([theta, phi]) => InputSpec::ConstantTorque { theta, phi },
-        }
-    }
 }
 
 /// Body of `POST /v1/sessions`.
@@ -240,15 +235,62 @@ pub struct CreateSession {
     /// Integrator (default: dopri5, dt 0.01, rtol 1e-9, atol 1e-12).
     #[serde(default)]
     pub integrator: IntegratorSpec,
-    /// Torque input (default: none).
+    /// Open-loop torque input (default: none). Kept for compatibility: prefer `controller`
+    /// (`none` and `constant_torque` are controllers too); giving both is an error.
     #[serde(default)]
-    pub input: InputSpec,
+    pub input: Option<InputSpec>,
+    /// The controller (default: none).
+    #[serde(default)]
+    pub controller: Option<ControllerSpec>,
+    /// The reference the controller tracks (required by every controller but `none` and
+    /// `constant_torque`).
+    #[serde(default)]
+    pub reference: Option<ReferenceSpec>,
+    /// Realism options (all off by default).
+    #[serde(default)]
+    pub plant: PlantSpec,
+    /// Run the controller as sampled-data firmware at this rate (zero-order hold); the period
+    /// must be a whole multiple of `integrator.dt`. Required with a sensor model. Default:
+    /// continuous (evaluated in every integrator stage).
+    #[serde(default)]
+    pub control_rate_hz: Option<f64>,
+    /// Seed of every random stream (default: drawn at creation and reported, so any session
+    /// can be replayed bit-for-bit).
+    #[serde(default)]
+    pub seed: Option<u64>,
     /// Samples kept in the history ring buffer (default 10000, at most 200000).
     #[serde(default)]
     pub history_capacity: Option<usize>,
 }
 
 impl CreateSession {
+    fn control_specs(&self) -> Result<ControlSpecs, ApiError> {
+        let controller = match (&self.input, &self.controller) {
+            (Some(_), Some(_)) => {
+                return Err(ApiError::invalid(
+                    "give either `input` or `controller`, not both",
+                ));
+            }
+            (Some(i), None) => {
+                i.parse()?;
+                match *i {
+                    InputSpec::None => ControllerSpec::None,
+                    InputSpec::ConstantTorque { theta, phi } => {
+                        ControllerSpec::ConstantTorque { theta, phi }
+                    }
+                }
+            }
+            (None, Some(c)) => c.clone(),
+            (None, None) => ControllerSpec::None,
+        };
+        Ok(ControlSpecs {
+            controller,
+            reference: self.reference.clone(),
+            plant: self.plant,
+            control_rate_hz: self.control_rate_hz,
+        })
+    }
+
     /// Validate into a [`SessionConfig`].
     pub fn parse(&self) -> Result<SessionConfig, ApiError> {
         if let Some(n) = &self.name
@@ -266,7 +308,10 @@ impl CreateSession {
             name: self.name.clone(),
             inertia: self.inertia.parse()?,
             method: self.integrator.parse()?,
-            input: self.input.parse()?,
+            control: self.control_specs()?,
+            seed: self
+                .seed
+                .unwrap_or_else(|| uuid::Uuid::new_v4().as_u64_pair().0 >> 11),
             initial: self.initial.parse()?,
             history_capacity,
             notes: self.integrator.warnings(),
@@ -415,8 +460,56 @@ pub struct StateView {
     pub classification: Classification,
     /// Torque applied now.
     pub torque: Torque,
-    /// Integrator work since creation.
+    /// Integrator work since creation (restarts when a live change rebuilds the loop).
     pub integrator_stats: WorkView,
+    /// The controller's name.
+    pub controller: &'static str,
+    /// The reference sample the controller tracks now.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reference: Option<ReferenceView>,
+    /// Tracking error: shortest signed differences q - r and their metric norm.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tracking_error: Option<TrackingErrorView>,
+    /// Angle between the LOS and the target direction (direction references), rad.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pointing_error: Option<f64>,
+    /// The controller's potential energy where it has one, J.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub potential_energy: Option<f64>,
+    /// The state the controller sees (present when it differs from the true one: sensor model on).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub measured: Option<StateSpec>,
+    /// Disturbance torque now, N m (present when a disturbance is configured).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub disturbance: Option<Torque>,
+}
+
+/// A reference sample.
+#[derive(Debug, Clone, Copy, Serialize, ToSchema)]
+pub struct ReferenceView {
+    /// rad (as the reference gives it, possibly unwrapped).
+    pub theta: f64,
+    /// rad.
+    pub phi: f64,
+    /// rad/s.
+    pub theta_dot: f64,
+    /// rad/s.
+    pub phi_dot: f64,
+    /// For a direction reference: which preimage configuration was chosen, `primary`
+    /// (azimuth, elevation) or `flipped` (azimuth + pi, pi - elevation).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub preimage: Option<&'static str>,
+}
+
+/// Tracking error.
+#[derive(Debug, Clone, Copy, Serialize, ToSchema)]
+pub struct TrackingErrorView {
+    /// shortest_diff(theta, theta_r), rad.
+    pub theta: f64,
+    /// shortest_diff(phi, phi_r), rad.
+    pub phi: f64,
+    /// sqrt(a(phi) e_theta^2 + jy e_phi^2).
+    pub norm: f64,
 }
 
 impl StateView {
@@ -442,7 +535,72 @@ impl StateView {
                 phi: u[1],
             },
             integrator_stats: sim.stats().into(),
+            controller: sim.control().map_or(
+                match sim.input() {
+                    Input::None => "none",
+                    Input::ConstantTorque(_) => "constant_torque",
+                },
+                |c| c.controller.name(),
+            ),
+            reference: None,
+            tracking_error: None,
+            pointing_error: None,
+            potential_energy: None,
+            measured: None,
+            disturbance: None,
         }
+        .with_report(
+            sim.control_report(),
+            !sim.plant().disturbance.eq(&Default::default()),
+        )
+    }
+
+    fn with_report(mut self, report: Option<ControlReport>, disturbed: bool) -> Self {
+        let Some(r) = report else { return self };
+        self.reference = r.reference.map(|x| ReferenceView {
+            theta: x.q[0],
+            phi: x.q[1],
+            theta_dot: x.qdot[0],
+            phi_dot: x.qdot[1],
+            preimage: r.preimage.map(preimage_name),
+        });
+        self.tracking_error = r.tracking.map(|e| TrackingErrorView {
+            theta: e.e[0],
+            phi: e.e[1],
+            norm: e.norm,
+        });
+        self.pointing_error = r.pointing_error;
+        self.potential_energy = r.potential;
+        let m = r.measured;
+        if m.to_array()
+            != [
+                self.theta_unwrapped,
+                self.phi_unwrapped,
+                self.theta_dot,
+                self.phi_dot,
+            ]
+        {
+            self.measured = Some(StateSpec {
+                theta: m.theta,
+                phi: m.phi,
+                theta_dot: m.theta_dot,
+                phi_dot: m.phi_dot,
+            });
+        }
+        if disturbed {
+            self.disturbance = Some(Torque {
+                theta: r.disturbance[0],
+                phi: r.disturbance[1],
+            });
+        }
+        self
+    }
+}
+
+fn preimage_name(p: Preimage) -> &'static str {
+    match p {
+        Preimage::Primary => "primary",
+        Preimage::Flipped => "flipped",
     }
 }
 
@@ -460,8 +618,18 @@ pub struct SessionView {
     pub initial: StateSpec,
     /// Integrator settings (defaults filled in).
     pub integrator: IntegratorSpec,
-    /// Torque input.
-    pub input: InputSpec,
+    /// The controller now.
+    pub controller: ControllerSpec,
+    /// The reference now.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reference: Option<ReferenceSpec>,
+    /// Realism options.
+    pub plant: PlantSpec,
+    /// Sampled-data control rate, Hz (absent: continuous).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub control_rate_hz: Option<f64>,
+    /// Seed of every random stream.
+    pub seed: u64,
     /// History ring-buffer capacity.
     pub history_capacity: usize,
     /// Warnings (e.g. an inertia that no rigid body has).
@@ -474,6 +642,7 @@ impl SessionView {
     /// The view of a session.
     pub fn of(session: &Session) -> Self {
         let snap = session.snapshot();
+        let (specs, _) = session.control_specs();
         let c = &session.config;
         Self {
             id: session.id,
@@ -486,7 +655,11 @@ impl SessionView {
                 phi_dot: c.initial.phi_dot,
             },
             integrator: IntegratorSpec::from_method(snap.sim.method()),
-            input: InputSpec::from_input(snap.sim.input()),
+            controller: specs.controller,
+            reference: specs.reference,
+            plant: specs.plant,
+            control_rate_hz: specs.control_rate_hz,
+            seed: c.seed,
             history_capacity: c.history_capacity,
             warnings: session.warnings.clone(),
             state: StateView::of(&snap),
@@ -539,16 +712,35 @@ pub struct SampleView {
     pub torque_theta: f64,
     /// N m.
     pub torque_phi: f64,
+    /// Reference theta, rad (closed loop with a reference).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub theta_ref: Option<f64>,
+    /// Reference phi, rad.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub phi_ref: Option<f64>,
+    /// Measured theta (the controller's view; sensor model on), rad.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub measured_theta: Option<f64>,
+    /// Measured phi, rad.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub measured_phi: Option<f64>,
+    /// Measured theta_dot, rad/s.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub measured_theta_dot: Option<f64>,
+    /// Measured phi_dot, rad/s.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub measured_phi_dot: Option<f64>,
 }
 
 /// CSV header, in the order of [`SampleView`]'s fields.
-pub const CSV_HEADER: &str = "t,theta,phi,theta_unwrapped,phi_unwrapped,theta_dot,phi_dot,energy,clairaut_momentum,torque_theta,torque_phi";
+/// Optional columns are empty when absent.
+pub const CSV_HEADER: &str = "t,theta,phi,theta_unwrapped,phi_unwrapped,theta_dot,phi_dot,energy,clairaut_momentum,torque_theta,torque_phi,theta_ref,phi_ref,measured_theta,measured_phi,measured_theta_dot,measured_phi_dot";
 
 impl SampleView {
     /// The view of a sample.
     pub fn of(inertia: &Inertia, s: &Sample) -> Self {
         let st = &s.state;
-        Self {
+        let mut v = Self {
             t: s.t,
             theta: wrap_2pi(st.theta),
             phi: wrap_2pi(st.phi),
@@ -560,13 +752,32 @@ impl SampleView {
             clairaut_momentum: model::clairaut_momentum(inertia, st),
             torque_theta: s.torque[0],
             torque_phi: s.torque[1],
+            theta_ref: None,
+            phi_ref: None,
+            measured_theta: None,
+            measured_phi: None,
+            measured_theta_dot: None,
+            measured_phi_dot: None,
+        };
+        if let Some(c) = &s.control {
+            if let Some(r) = c.reference {
+                v.theta_ref = Some(r.q[0]);
+                v.phi_ref = Some(r.q[1]);
+            }
+            if c.measured != s.state {
+                v.measured_theta = Some(c.measured.theta);
+                v.measured_phi = Some(c.measured.phi);
+                v.measured_theta_dot = Some(c.measured.theta_dot);
+                v.measured_phi_dot = Some(c.measured.phi_dot);
+            }
         }
+        v
     }
 
     /// One CSV row (shortest round-trip float formatting).
     pub fn csv_row(&self, out: &mut String) {
         use std::fmt::Write;
-        let _ = writeln!(
+        let _ = write!(
             out,
             "{},{},{},{},{},{},{},{},{},{},{}",
             self.t,
@@ -581,6 +792,20 @@ impl SampleView {
             self.torque_theta,
             self.torque_phi
         );
+        for x in [
+            self.theta_ref,
+            self.phi_ref,
+            self.measured_theta,
+            self.measured_phi,
+            self.measured_theta_dot,
+            self.measured_phi_dot,
+        ] {
+            out.push(',');
+            if let Some(x) = x {
+                let _ = write!(out, "{x}");
+            }
+        }
+        out.push('\n');
     }
 }
 
@@ -612,6 +837,43 @@ pub struct Trajectory {
     pub samples: Vec<SampleView>,
     /// Samples evicted from the ring buffer (oldest first).
     pub evicted: u64,
+    /// Live controller/reference changes, stamped with their simulated time.
+    pub events: Vec<EventView>,
+}
+
+/// A live change to a session.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct EventView {
+    /// Simulated time of the change, s: samples with t > this time ran under the new setting.
+    pub t: f64,
+    /// `controller` or `reference`.
+    pub kind: &'static str,
+    /// The new controller (kind = controller).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub controller: Option<ControllerSpec>,
+    /// The new reference (kind = reference; absent when it was removed).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reference: Option<ReferenceSpec>,
+}
+
+impl From<&crate::session::Event> for EventView {
+    fn from(e: &crate::session::Event) -> Self {
+        use crate::session::Change;
+        match &e.change {
+            Change::Controller(c) => Self {
+                t: e.t,
+                kind: "controller",
+                controller: Some(c.clone()),
+                reference: None,
+            },
+            Change::Reference(r) => Self {
+                t: e.t,
+                kind: "reference",
+                controller: None,
+                reference: r.clone(),
+            },
+        }
+    }
 }
 
 /// `GET /healthz`.

@@ -16,7 +16,8 @@ use uuid::Uuid;
 pub use history::History;
 
 use crate::model::{Inertia, State};
-use crate::sim::{Input, Method, Sample, SimError, Simulation, StepStats};
+use crate::sim::{ControlLoop, Input, Method, Sample, SimError, Simulation, StepStats};
+use crate::spec::{ControllerSpec, PlantSpec, ReferenceSpec};
 
 /// Default history capacity (samples kept per session).
 pub const DEFAULT_HISTORY_CAPACITY: usize = 10_000;
@@ -38,8 +39,10 @@ pub struct SessionConfig {
     pub inertia: Inertia,
     /// Validated integrator.
     pub method: Method,
-    /// Torque input.
-    pub input: Input,
+    /// Controller, reference, plant and control rate, as given.
+    pub control: ControlSpecs,
+    /// Seed of every random stream (sensor noise, disturbance noise).
+    pub seed: u64,
     /// Initial state at t = 0.
     pub initial: State,
     /// Samples kept in the history ring buffer.
@@ -47,6 +50,113 @@ pub struct SessionConfig {
     /// Warnings found while parsing the request (reported with the session).
     pub notes: Vec<String>,
 }
+
+/// The control configuration of a session in its wire form (kept to echo it back).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ControlSpecs {
+    /// The controller (`none` for free motion).
+    pub controller: ControllerSpec,
+    /// The reference, if any.
+    pub reference: Option<ReferenceSpec>,
+    /// Realism options.
+    pub plant: PlantSpec,
+    /// Sampled-data rate, Hz (`None`: continuous control).
+    pub control_rate_hz: Option<f64>,
+}
+
+impl Default for ControlSpecs {
+    fn default() -> Self {
+        Self {
+            controller: ControllerSpec::None,
+            reference: None,
+            plant: PlantSpec::default(),
+            control_rate_hz: None,
+        }
+    }
+}
+
+impl ControlSpecs {
+    /// Build a simulation at time `t0` in `state` (the open-loop fast path when nothing needs the
+    /// closed loop).
+    pub fn simulation(
+        &self,
+        inertia: Inertia,
+        method: Method,
+        seed: u64,
+        t0: f64,
+        state: State,
+    ) -> Result<Simulation, SessionError> {
+        let controller = self
+            .controller
+            .build(&inertia)
+            .map_err(|e| SessionError::Invalid(format!("controller: {e}")))?;
+        if self.reference.is_none() && self.plant.is_ideal() && self.control_rate_hz.is_none() {
+            match self.controller {
+                ControllerSpec::None => {
+                    return Ok(Simulation::new(inertia, method, Input::None, t0, state)?);
+                }
+                ControllerSpec::ConstantTorque { theta, phi } => {
+                    return Ok(Simulation::new(
+                        inertia,
+                        method,
+                        Input::ConstantTorque([theta, phi]),
+                        t0,
+                        state,
+                    )?);
+                }
+                _ => {}
+            }
+        }
+        let reference = match &self.reference {
+            Some(r) => {
+                Some(Arc::new(r.build().map_err(|e| {
+                    SessionError::Invalid(format!("reference: {e}"))
+                })?))
+            }
+            None => None,
+        };
+        let plant = self
+            .plant
+            .build(seed)
+            .map_err(|e| SessionError::Invalid(format!("plant: {e}")))?;
+        let control = ControlLoop {
+            controller,
+            reference,
+            control_rate_hz: self.control_rate_hz,
+        };
+        Simulation::with_control(inertia, method, control, plant, t0, state).map_err(setup_error)
+    }
+}
+
+/// Errors of setting a loop up are the request's fault (422), not the simulation's.
+fn setup_error(e: SimError) -> SessionError {
+    match e {
+        SimError::InvalidControl(m) => SessionError::Invalid(m),
+        SimError::Control(c) => SessionError::Invalid(c.to_string()),
+        other => SessionError::Sim(other),
+    }
+}
+
+/// A change made to a live session, stamped with its simulated time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Event {
+    /// Simulated time of the change, s.
+    pub t: f64,
+    /// What changed.
+    pub change: Change,
+}
+
+/// What a live change replaced.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Change {
+    /// A new controller.
+    Controller(ControllerSpec),
+    /// A new reference.
+    Reference(Option<ReferenceSpec>),
+}
+
+/// Most events kept per session (oldest dropped first).
+pub const MAX_EVENTS: usize = 1000;
 
 /// Why a session operation failed.
 #[derive(Debug, thiserror::Error)]
@@ -75,6 +185,10 @@ pub struct SessionData {
     pub sim: Simulation,
     /// Recorded samples.
     pub history: History,
+    /// The current control configuration.
+    pub specs: ControlSpecs,
+    /// Live changes, oldest first.
+    pub events: std::collections::VecDeque<Event>,
 }
 
 /// A session: immutable config plus locked data.
@@ -142,6 +256,67 @@ impl Session {
     pub fn history(&self) -> (Vec<Sample>, u64) {
         let d = self.lock();
         (d.history.to_vec(), d.history.evicted())
+    }
+
+    /// The current control configuration and the live changes so far.
+    pub fn control_specs(&self) -> (ControlSpecs, Vec<Event>) {
+        let d = self.lock();
+        (d.specs.clone(), d.events.iter().cloned().collect())
+    }
+
+    /// Replace the controller (and/or reference) of a live session; stamped as an event.
+    pub async fn change(self: &Arc<Self>, change: Change) -> Result<Snapshot, SessionError> {
+        let _serial = self.step_lock.lock().await;
+        let mut d = self.lock();
+        let mut specs = d.specs.clone();
+        match &change {
+            Change::Controller(c) => specs.controller = c.clone(),
+            Change::Reference(r) => specs.reference = r.clone(),
+        }
+        let t = d.sim.time();
+        let state = *d.sim.state();
+        let mut sim = d.sim.clone();
+        let in_place = match (&change, sim.control().is_some()) {
+            (Change::Controller(c), true) => {
+                let ctl = c
+                    .build(&self.config.inertia)
+                    .map_err(|e| SessionError::Invalid(format!("controller: {e}")))?;
+                sim.set_controller(ctl).map(|_| true)
+            }
+            (Change::Reference(r), true) => {
+                let built = match r {
+                    Some(r) => Some(
+                        r.build()
+                            .map_err(|e| SessionError::Invalid(format!("reference: {e}")))?,
+                    ),
+                    None => None,
+                };
+                sim.set_reference(built).map(|_| true)
+            }
+            _ => Ok(false),
+        }
+        .map_err(setup_error)?;
+        if !in_place {
+            // Open loop (or a change that needs the other path): rebuild at the current instant.
+            sim = specs.simulation(
+                self.config.inertia,
+                *sim.method(),
+                self.config.seed,
+                t,
+                state,
+            )?;
+        }
+        d.sim = sim;
+        d.specs = specs;
+        if d.events.len() == MAX_EVENTS {
+            d.events.pop_front();
+        }
+        d.events.push_back(Event { t, change });
+        Ok(Snapshot {
+            sim: d.sim.clone(),
+            recorded: d.history.recorded(),
+            evicted: d.history.evicted(),
+        })
     }
 
     /// Advance the session. Runs the batch on the blocking pool and commits only on success.
@@ -256,10 +431,10 @@ impl Registry {
 
     /// Create a session; its first history sample is the initial state at t = 0.
     pub fn create(&self, config: SessionConfig) -> Result<Arc<Session>, SessionError> {
-        let sim = Simulation::new(
+        let sim = config.control.simulation(
             config.inertia,
             config.method,
-            config.input.clone(),
+            config.seed,
             0.0,
             config.initial,
         )?;
@@ -277,11 +452,17 @@ impl Registry {
             torque: sim.current_torque(),
             control: sim.control_report(),
         });
+        let specs = config.control.clone();
         let session = Arc::new(Session {
             id: Uuid::new_v4(),
             config,
             warnings,
-            data: Mutex::new(SessionData { sim, history }),
+            data: Mutex::new(SessionData {
+                sim,
+                history,
+                specs,
+                events: Default::default(),
+            }),
             step_lock: tokio::sync::Mutex::new(()),
         });
         let mut map = self.map();
