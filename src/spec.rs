@@ -262,6 +262,11 @@ impl ReferenceSpec {
                 Reference::Samples(Samples::new(t.clone(), theta.clone(), phi.clone()).map_err(e)?)
             }
             ReferenceSpec::Direction { azimuth, elevation } => {
+                if elevation.abs() > std::f64::consts::FRAC_PI_2 {
+                    return Err(format!(
+                        "direction: elevation must be in [-pi/2, pi/2], got {elevation}"
+                    ));
+                }
                 Reference::Direction(Direction::new(*azimuth, *elevation).map_err(e)?)
             }
         })

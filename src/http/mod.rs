@@ -4,6 +4,7 @@
 //! and render. The OpenAPI 3.1 document is generated from the handlers' annotations
 //! ([`openapi`]); `api/openapi.json` is that document, checked by a test.
 
+pub mod analysis;
 pub mod error;
 pub mod extract;
 pub mod sessions;
@@ -42,7 +43,7 @@ pub struct AppState {
                        Every error is an RFC 9457 problem (application/problem+json).",
         license(name = "MIT OR Apache-2.0")
     ),
-    tags((name = "sessions", description = "Simulation sessions"), (name = "meta", description = "Service"))
+    tags((name = "sessions", description = "Simulation sessions"), (name = "analysis", description = "Equilibria of control potentials"), (name = "meta", description = "Service"))
 )]
 struct ApiDoc;
 
@@ -54,6 +55,7 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(sessions::step_session))
         .routes(routes!(sessions::put_controller))
         .routes(routes!(sessions::put_reference))
+        .routes(routes!(analysis::equilibria))
         .routes(routes!(sessions::get_state))
         .routes(routes!(sessions::get_trajectory))
 }

@@ -1,0 +1,452 @@
+//! Closed-loop physics through the library's `Simulation` (the code path sessions use), each
+//! checked against a closed form or an independent integration written here.
+
+use std::f64::consts::PI;
+use std::sync::Arc;
+
+use gimbald::model::{Inertia, State, line_of_sight};
+use gimbald::plant::Plant;
+use gimbald::sim::{ControlLoop, Dopri5, Method, Sample, Simulation};
+use gimbald::spec::{Axes, ControllerSpec, FrictionSpec, PlantSpec, ReferenceSpec, SensorSpec};
+
+fn closed(
+    inertia: Inertia,
+    method: Method,
+    controller: ControllerSpec,
+    reference: Option<ReferenceSpec>,
+    plant: PlantSpec,
+    rate: Option<f64>,
+    seed: u64,
+    s0: State,
+) -> Simulation {
+    let control = ControlLoop {
+        controller: controller.build(&inertia).unwrap(),
+        reference: reference.map(|r| Arc::new(r.build().unwrap())),
+        control_rate_hz: rate,
+    };
+    Simulation::with_control(
+        inertia,
+        method,
+        control,
+        plant.build(seed).unwrap(),
+        0.0,
+        s0,
+    )
+    .unwrap()
+}
+
+fn run(sim: &mut Simulation, n: usize) -> Vec<Sample> {
+    (0..n).map(|_| sim.step().unwrap()).collect()
+}
+
+fn wrap(x: f64) -> f64 {
+    gimbald::torus::wrap_pi(x)
+}
+
+#[test]
+fn pd_to_setpoint_matches_an_independent_integration() {
+    // The case: pid with ki = 0, kp = kd = 4, from rest at (0, 0) to (1, 0.5), Figure 10
+    // inertia, RK4 dt = 1e-3 for 10 s, against the PD law written out here and integrated with
+    // Dormand-Prince at 1e-12.
+    let i = Inertia::figure10();
+    let pid = ControllerSpec::Pid {
+        kp: [4.0, 4.0],
+        ki: [0.0, 0.0],
+        kd: [4.0, 4.0],
+        unwrapped: false,
+        derivative: Default::default(),
+        integral_limit: None,
+    };
+    let r = ReferenceSpec::Setpoint {
+        theta: 1.0,
+        phi: 0.5,
+    };
+    let mut sim = closed(
+        i,
+        Method::Rk4 { dt: 1e-3 },
+        pid,
+        Some(r),
+        PlantSpec::default(),
+        None,
+        0,
+        State::default(),
+    );
+    let end = run(&mut sim, 10_000).pop().unwrap().state;
+
+    let (a_cap, d, jy) = (i.cap_a(), i.cap_d(), i.jy());
+    let mut f = |_t: f64, x: &[f64; 4]| {
+        let u = [
+            -4.0 * wrap(x[0] - 1.0) - 4.0 * x[2],
+            -4.0 * wrap(x[1] - 0.5) - 4.0 * x[3],
+        ];
+        let a = a_cap + d * x[1].cos().powi(2);
+        let da = -d * (2.0 * x[1]).sin();
+        [
+            x[2],
+            x[3],
+            (u[0] - da * x[2] * x[3]) / a,
+            (u[1] + 0.5 * da * x[2] * x[2]) / jy,
+        ]
+    };
+    let mut dp = Dopri5::new(0.0, [0.0; 4], 1e-12, 1e-14);
+    let x = dp.advance_to(&mut f, 10.0, 10_000_000).unwrap();
+    for (k, (a, b)) in end.to_array().iter().zip(x).enumerate() {
+        assert!((a - b).abs() < 1e-9, "component {k}: {a} vs {b}");
+    }
+    assert!(
+        (end.theta - 1.0).abs() < 0.05,
+        "converging to the setpoint: {end:?}"
+    );
+}
+
+#[test]
+fn computed_torque_error_obeys_the_linear_error_system() {
+    // e'' + kd e' + kp e = 0 per axis; kp = 4, kd = 4 is critically damped (double root -2):
+    // e(t) = (e0 + (e0' + 2 e0) t) exp(-2 t).
+    let i = Inertia::new(0.3, 0.2, 1.5, 5.0).unwrap();
+    let amp = Axes {
+        theta: 0.5,
+        phi: 0.3,
+    };
+    let freq = Axes {
+        theta: 0.2,
+        phi: 0.1,
+    };
+    let r = ReferenceSpec::Sinusoid {
+        center: Axes::default(),
+        amplitude: amp,
+        frequency_hz: freq,
+        phase: Axes::default(),
+    };
+    let ct = ControllerSpec::ComputedTorque {
+        kp: [4.0, 4.0],
+        kd: [4.0, 4.0],
+    };
+    let m = Method::Dopri5 {
+        dt: 0.01,
+        rtol: 1e-12,
+        atol: 1e-14,
+    };
+    let s0 = State::new(0.3, -0.2, 0.0, 0.0);
+    let mut sim = closed(i, m, ct, Some(r), PlantSpec::default(), None, 0, s0);
+    let e0 = [0.3, -0.2];
+    let ed0 = [-2.0 * PI * 0.2 * 0.5, -2.0 * PI * 0.1 * 0.3];
+    let mut worst = 0.0_f64;
+    for smp in run(&mut sim, 1000) {
+        let t = smp.t;
+        let rq = [
+            0.5 * (2.0 * PI * 0.2 * t).sin(),
+            0.3 * (2.0 * PI * 0.1 * t).sin(),
+        ];
+        let q = [smp.state.theta, smp.state.phi];
+        for k in 0..2 {
+            let exact = (e0[k] + (ed0[k] + 2.0 * e0[k]) * t) * (-2.0 * t).exp();
+            worst = worst.max((wrap(q[k] - rq[k]) - exact).abs());
+        }
+    }
+    assert!(
+        worst < 1e-7,
+        "max deviation from the analytic error {worst:e}"
+    );
+}
+
+#[test]
+fn flat_geometric_pd_error_obeys_its_error_system() {
+    // e'' + alpha e' + beta e = 0 with beta = 4, alpha = 5: roots -1 and -4.
+    let i = Inertia::new(1.0, 0.5, 2.0, 0.5).unwrap();
+    let g = ControllerSpec::GeometricPd {
+        beta: 4.0,
+        alpha: 5.0,
+    };
+    let r = ReferenceSpec::Setpoint {
+        theta: 3.0,
+        phi: -2.5,
+    };
+    let m = Method::Dopri5 {
+        dt: 0.01,
+        rtol: 1e-12,
+        atol: 1e-14,
+    };
+    // Start across the seam from the setpoint in theta: the minimal displacement wraps.
+    let s0 = State::new(-3.0, 2.9, 0.1, 0.0);
+    let mut sim = closed(i, m, g, Some(r), PlantSpec::default(), None, 0, s0);
+    let e0 = [wrap(-3.0 - 3.0), wrap(2.9 + 2.5)];
+    let ed0 = [0.1, 0.0];
+    let mut worst = 0.0_f64;
+    for smp in run(&mut sim, 1000) {
+        let t = smp.t;
+        for k in 0..2 {
+            let c2 = -(ed0[k] + e0[k]) / 3.0;
+            let c1 = e0[k] - c2;
+            let exact = c1 * (-t).exp() + c2 * (-4.0 * t).exp();
+            let q = [smp.state.theta, smp.state.phi][k];
+            worst = worst.max((wrap(q - [3.0, -2.5][k]) - exact).abs());
+        }
+    }
+    assert!(worst < 1e-7, "max deviation {worst:e}");
+}
+
+#[test]
+fn pointing_brings_the_los_to_the_target_from_random_rest_states() {
+    let i = Inertia::figure10();
+    let (alpha, psi) = (0.7, 0.4);
+    let target = line_of_sight(alpha, psi);
+    let mut rng = gimbald::plant::Xoshiro256StarStar::seed_from_u64(42);
+    for _ in 0..20 {
+        let th = rng.next_f64() * 2.0 * PI;
+        let ph = rng.next_f64() * 2.0 * PI;
+        let p = ControllerSpec::Pointing {
+            kp: 4.0,
+            kd: [3.0, 3.0],
+        };
+        let r = ReferenceSpec::Direction {
+            azimuth: alpha,
+            elevation: psi,
+        };
+        let m = Method::Dopri5 {
+            dt: 1.0,
+            rtol: 1e-10,
+            atol: 1e-12,
+        };
+        let mut sim = closed(
+            i,
+            m,
+            p,
+            Some(r),
+            PlantSpec::default(),
+            None,
+            0,
+            State::new(th, ph, 0.0, 0.0),
+        );
+        let end = run(&mut sim, 80).pop().unwrap();
+        let los = line_of_sight(end.state.theta, end.state.phi);
+        let c = (los[0] * target[0] + los[1] * target[1] + los[2] * target[2]).clamp(-1.0, 1.0);
+        let err = (1.0 - c).max(0.0).sqrt() * 2f64.sqrt(); // ~ angle for small angles
+        let reported = end.control.unwrap().pointing_error.unwrap();
+        assert!(
+            reported < 1e-6,
+            "from ({th}, {ph}): pointing error {reported}"
+        );
+        assert!(err < 1e-5);
+    }
+}
+
+#[test]
+fn saturation_is_never_exceeded() {
+    let i = Inertia::figure10();
+    let pid = ControllerSpec::Pid {
+        kp: [20.0, 20.0],
+        ki: [0.0; 2],
+        kd: [5.0, 5.0],
+        unwrapped: false,
+        derivative: Default::default(),
+        integral_limit: None,
+    };
+    let plant = PlantSpec {
+        torque_limit: Some([0.5, 0.3]),
+        ..Default::default()
+    };
+    let r = ReferenceSpec::Setpoint {
+        theta: 2.0,
+        phi: -1.0,
+    };
+    let mut sim = closed(
+        i,
+        Method::Rk4 { dt: 1e-3 },
+        pid,
+        Some(r),
+        plant,
+        None,
+        0,
+        State::default(),
+    );
+    let samples = run(&mut sim, 20_000);
+    let mut hit = false;
+    for s in &samples {
+        assert!(
+            s.torque[0].abs() <= 0.5 && s.torque[1].abs() <= 0.3,
+            "{:?}",
+            s.torque
+        );
+        hit |= s.torque[0].abs() == 0.5;
+    }
+    assert!(
+        hit,
+        "the limit was never reached: the test would not test anything"
+    );
+}
+
+#[test]
+fn stiction_holds_below_breakaway_and_releases_above() {
+    let i = Inertia::figure10();
+    let friction = FrictionSpec {
+        viscous: [0.0; 2],
+        coulomb: [0.5, 0.5],
+        breakaway: Some([1.0, 1.0]),
+    };
+    let plant = PlantSpec {
+        friction: Some(friction),
+        ..Default::default()
+    };
+    let s0 = State::new(0.2, 0.3, 0.0, 0.0);
+    let below = ControllerSpec::ConstantTorque {
+        theta: 0.9,
+        phi: -0.9,
+    };
+    let mut sim = closed(i, Method::Rk4 { dt: 1e-3 }, below, None, plant, None, 0, s0);
+    for s in run(&mut sim, 2000) {
+        assert_eq!(s.state, s0, "moved under a torque below breakaway");
+    }
+    // Above breakaway on theta only: theta accelerates at (u - coulomb) / a(phi) (phi stays stuck,
+    // so a is constant and thetadot(t) = (1.2 - 0.5) t / a(0.3)).
+    let above = ControllerSpec::ConstantTorque {
+        theta: 1.2,
+        phi: 0.0,
+    };
+    let mut sim = closed(i, Method::Rk4 { dt: 1e-3 }, above, None, plant, None, 0, s0);
+    let end = run(&mut sim, 1000).pop().unwrap();
+    assert_eq!(end.state.phi, 0.3);
+    let expected = 0.7 / i.a(0.3);
+    assert!(
+        (end.state.theta_dot - expected).abs() < 1e-3 * expected,
+        "{} vs {expected}",
+        end.state.theta_dot
+    );
+}
+
+#[test]
+fn same_seed_replays_bit_for_bit_and_another_seed_differs() {
+    let i = Inertia::figure10();
+    let pid = ControllerSpec::Pid {
+        kp: [4.0, 4.0],
+        ki: [0.5, 0.5],
+        kd: [3.0, 3.0],
+        unwrapped: false,
+        derivative: Default::default(),
+        integral_limit: Some([0.1, 0.1]),
+    };
+    let plant = PlantSpec {
+        sensor: Some(SensorSpec {
+            angle_noise_std: 1e-3,
+            rate_noise_std: 1e-2,
+            counts_per_rev: Some(4096),
+        }),
+        disturbance: Some(gimbald::spec::DisturbanceSpec::Noise {
+            std: Axes {
+                theta: 0.05,
+                phi: 0.05,
+            },
+            bandwidth_hz: 5.0,
+        }),
+        ..Default::default()
+    };
+    let r = ReferenceSpec::Setpoint {
+        theta: 1.0,
+        phi: 0.5,
+    };
+    let go = |seed| {
+        let mut sim = closed(
+            i,
+            Method::Rk4 { dt: 1e-3 },
+            pid.clone(),
+            Some(r.clone()),
+            plant,
+            Some(100.0),
+            seed,
+            State::default(),
+        );
+        run(&mut sim, 10_000)
+            .iter()
+            .map(|s| s.state.to_array())
+            .collect::<Vec<_>>()
+    };
+    let (a, b, c) = (go(7), go(7), go(8));
+    assert_eq!(a, b);
+    assert_ne!(a, c);
+    // Sanity: the noisy loop still reaches the setpoint neighbourhood.
+    let last = a.last().unwrap();
+    assert!(
+        (last[0] - 1.0).abs() < 0.05 && (last[1] - 0.5).abs() < 0.05,
+        "{last:?}"
+    );
+}
+
+#[test]
+fn unwrapped_pid_goes_the_long_way_and_wrapped_crosses_the_seam() {
+    let i = Inertia::figure10();
+    let s0 = State::new(PI - 0.1, 0.0, 0.0, 0.0);
+    let r = ReferenceSpec::Setpoint {
+        theta: -PI + 0.1,
+        phi: 0.0,
+    };
+    let go = |unwrapped| {
+        let pid = ControllerSpec::Pid {
+            kp: [4.0, 4.0],
+            ki: [0.0; 2],
+            kd: [4.0, 4.0],
+            unwrapped,
+            derivative: Default::default(),
+            integral_limit: None,
+        };
+        let mut sim = closed(
+            i,
+            Method::Rk4 { dt: 1e-3 },
+            pid,
+            Some(r.clone()),
+            PlantSpec::default(),
+            None,
+            0,
+            s0,
+        );
+        run(&mut sim, 30_000)
+            .iter()
+            .map(|s| s.state.theta)
+            .collect::<Vec<_>>()
+    };
+    let long = go(true);
+    let short = go(false);
+    // Unwrapped: theta (unwrapped) passes through 0 on its way from pi - 0.1 down to -pi + 0.1.
+    assert!(
+        long.iter().any(|t| t.abs() < 1e-2),
+        "unwrapped PID never passed theta = 0"
+    );
+    assert!((long.last().unwrap() - (-PI + 0.1)).abs() < 1e-3);
+    // Wrapped: theta rises across the seam at pi to pi + 0.1 (= -pi + 0.1) and never nears 0.
+    assert!(
+        short.iter().all(|t| *t > PI - 0.2),
+        "wrapped PID went the long way"
+    );
+    assert!(
+        short.iter().any(|t| *t > PI),
+        "wrapped PID did not cross the seam"
+    );
+    assert!((short.last().unwrap() - (PI + 0.1)).abs() < 1e-3);
+}
+
+#[test]
+fn sampled_control_without_rate_for_a_sensor_is_refused() {
+    let i = Inertia::figure10();
+    let control = ControlLoop {
+        controller: ControllerSpec::None.build(&i).unwrap(),
+        reference: None,
+        control_rate_hz: None,
+    };
+    let plant = PlantSpec {
+        sensor: Some(SensorSpec::default()),
+        ..Default::default()
+    }
+    .build(1)
+    .unwrap();
+    assert!(
+        Simulation::with_control(
+            i,
+            Method::Rk4 { dt: 1e-3 },
+            control,
+            plant,
+            0.0,
+            State::default()
+        )
+        .is_err()
+    );
+    let _ = Plant::default();
+}
