@@ -9,6 +9,7 @@ use gimbald::plant::Plant;
 use gimbald::sim::{ControlLoop, Dopri5, Method, Sample, Simulation};
 use gimbald::spec::{Axes, ControllerSpec, FrictionSpec, PlantSpec, ReferenceSpec, SensorSpec};
 
+#[allow(clippy::too_many_arguments)]
 fn closed(
     inertia: Inertia,
     method: Method,
