@@ -10,6 +10,9 @@ use tokio::net::TcpListener;
 use crate::http;
 use crate::session::Registry;
 
+/// Per-connection kernel send buffer, bytes.
+pub const SEND_BUFFER_BYTES: usize = 64 * 1024;
+
 /// Server settings.
 #[derive(Debug, Clone)]
 pub struct Settings {

@@ -131,6 +131,7 @@ impl From<SessionError> for ApiError {
                 detail,
             ),
             SessionError::Invalid(_) => Self::invalid(detail),
+            SessionError::Running => Self::new(StatusCode::CONFLICT, "session-running", detail),
         }
     }
 }

@@ -8,6 +8,7 @@ pub mod analysis;
 pub mod error;
 pub mod extract;
 pub mod sessions;
+pub mod stream;
 pub mod types;
 
 use std::sync::Arc;
@@ -43,7 +44,7 @@ pub struct AppState {
                        Every error is an RFC 9457 problem (application/problem+json).",
         license(name = "MIT OR Apache-2.0")
     ),
-    tags((name = "sessions", description = "Simulation sessions"), (name = "analysis", description = "Equilibria of control potentials"), (name = "meta", description = "Service"))
+    tags((name = "sessions", description = "Simulation sessions"), (name = "streams", description = "Websocket state streams"), (name = "analysis", description = "Equilibria of control potentials"), (name = "meta", description = "Service"))
 )]
 struct ApiDoc;
 
@@ -53,6 +54,9 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(sessions::create_session, sessions::list_sessions))
         .routes(routes!(sessions::get_session, sessions::delete_session))
         .routes(routes!(sessions::step_session))
+        .routes(routes!(sessions::run_session))
+        .routes(routes!(sessions::pause_session))
+        .routes(routes!(sessions::stream_session))
         .routes(routes!(sessions::put_controller))
         .routes(routes!(sessions::put_reference))
         .routes(routes!(analysis::equilibria))

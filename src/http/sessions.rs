@@ -100,6 +100,9 @@ pub async fn delete_session(
         (status = 200, description = "The new state", body = StepResponse),
         (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "The session is running", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
+        (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid request or work limit exceeded; session unchanged", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn step_session(
@@ -167,6 +170,72 @@ pub async fn put_reference(
     Ok(ApiJson(SessionView::of(&session)))
 }
 
+/// Start running in real time x `rate` (or as fast as possible with `"max"`, which needs
+/// `until`). Calling it on a running session changes its rate.
+#[utoipa::path(post, path = "/v1/sessions/{id}/run", tag = "sessions", request_body = RunRequest,
+    params(("id" = String, Path, description = "Session id (UUID)")),
+    responses(
+        (status = 200, description = "Running", body = StateView),
+        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
+        (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid rate or until", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn run_session(
+    AxState(state): AxState<AppState>,
+    ApiPath(id): ApiPath<String>,
+    ApiJson(body): ApiJson<RunRequest>,
+) -> Result<ApiJson<StateView>, ApiError> {
+    let session = lookup(&state, &id)?;
+    session.run(body.rate.into(), body.until)?;
+    Ok(ApiJson(StateView::of(&session.snapshot())))
+}
+
+/// Stop a running session (no-op when it is not running).
+#[utoipa::path(post, path = "/v1/sessions/{id}/pause", tag = "sessions",
+    params(("id" = String, Path, description = "Session id (UUID)")),
+    responses(
+        (status = 200, description = "Paused", body = StateView),
+        (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn pause_session(
+    AxState(state): AxState<AppState>,
+    ApiPath(id): ApiPath<String>,
+) -> Result<ApiJson<StateView>, ApiError> {
+    let session = lookup(&state, &id)?;
+    session.pause();
+    Ok(ApiJson(StateView::of(&session.snapshot())))
+}
+
+/// Stream the session's state over a websocket (see the README for the frame layout and
+/// commands). Unknown sessions are a 404 before the upgrade.
+#[utoipa::path(get, path = "/v1/sessions/{id}/stream", tag = "streams",
+    params(("id" = String, Path, description = "Session id (UUID)"), super::stream::StreamQuery),
+    responses(
+        (status = 101, description = "Switching to the websocket protocol"),
+        (status = 400, description = "Bad query or not a websocket request", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid hz or every", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn stream_session(
+    AxState(state): AxState<AppState>,
+    ApiPath(id): ApiPath<String>,
+    ApiQuery(q): ApiQuery<super::stream::StreamQuery>,
+    ws: Result<
+        axum::extract::WebSocketUpgrade,
+        axum::extract::ws::rejection::WebSocketUpgradeRejection,
+    >,
+) -> Result<Response, ApiError> {
+    let session = lookup(&state, &id)?;
+    let pace = q.pace()?;
+    let ws = ws
+        .map_err(|r| ApiError::new(StatusCode::BAD_REQUEST, "websocket-required", r.body_text()))?;
+    let registry = state.registry.clone();
+    let format = q.format;
+    Ok(ws.on_upgrade(move |socket| super::stream::serve(socket, session, registry, pace, format)))
+}
+
 /// The current state.
 #[utoipa::path(get, path = "/v1/sessions/{id}/state", tag = "sessions",
     params(("id" = String, Path, description = "Session id (UUID)")),
@@ -197,7 +266,7 @@ pub async fn get_trajectory(
 ) -> Result<Response, ApiError> {
     let session = lookup(&state, &id)?;
     let inertia = session.config.inertia;
-    let (samples, evicted) = session.history();
+    let (samples, evicted) = session.history_since(q.since);
     let views = samples.iter().map(|s| SampleView::of(&inertia, s));
     Ok(match q.format {
         TrajectoryFormat::Json => {

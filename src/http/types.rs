@@ -10,6 +10,7 @@ use crate::model::{
     self, FreeMotion, Inertia, State, clairaut_momentum, classify, kinetic_energy, line_of_sight,
 };
 use crate::reference::Preimage;
+use crate::session::RunRate;
 use crate::session::{
     ControlSpecs, DEFAULT_HISTORY_CAPACITY, MAX_HISTORY_CAPACITY, Session, SessionConfig, Snapshot,
 };
@@ -482,6 +483,19 @@ pub struct StateView {
     /// Disturbance torque now, N m (present when a disturbance is configured).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub disturbance: Option<Torque>,
+    /// Advancing on its own (`POST .../run`).
+    pub running: bool,
+    /// Rate of the current or last run: a number (x wall clock) or "max".
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<Object>)]
+    pub rate: Option<RateSpec>,
+    /// Simulated seconds the run trails wall clock x rate.
+    pub lag: f64,
+    /// Why the last run stopped by itself, if it did.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub run_stopped: Option<String>,
+    /// Samples evicted from the history ring buffer so far.
+    pub evicted: u64,
 }
 
 /// A reference sample.
@@ -548,6 +562,11 @@ impl StateView {
             potential_energy: None,
             measured: None,
             disturbance: None,
+            running: snap.run.running,
+            rate: snap.run.rate.map(RateSpec::from),
+            lag: snap.run.lag,
+            run_stopped: snap.run.stopped.clone(),
+            evicted: snap.evicted,
         }
         .with_report(
             sim.control_report(),
@@ -820,6 +839,60 @@ pub enum TrajectoryFormat {
     Csv,
 }
 
+/// A run rate: simulated seconds per wall-clock second (0.01 to 1000), or "max".
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum RateSpec {
+    /// x wall clock.
+    Factor(f64),
+    /// "max": as fast as possible.
+    Word(MaxWord),
+}
+
+/// The word "max".
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum MaxWord {
+    /// As fast as possible.
+    Max,
+}
+
+impl From<RunRate> for RateSpec {
+    fn from(r: RunRate) -> Self {
+        match r {
+            RunRate::Realtime(f) => RateSpec::Factor(f),
+            RunRate::Max => RateSpec::Word(MaxWord::Max),
+        }
+    }
+}
+
+impl From<RateSpec> for RunRate {
+    fn from(r: RateSpec) -> Self {
+        match r {
+            RateSpec::Factor(f) => RunRate::Realtime(f),
+            RateSpec::Word(_) => RunRate::Max,
+        }
+    }
+}
+
+/// Body of `POST /v1/sessions/{id}/run`.
+#[derive(Debug, Clone, Copy, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+#[schema(example = json!({"rate": 1.0, "until": 30.0}))]
+pub struct RunRequest {
+    /// Simulated seconds per wall-clock second (0.01 to 1000, default 1) or "max" (needs `until`).
+    #[serde(default = "default_rate")]
+    #[schema(value_type = Object)]
+    pub rate: RateSpec,
+    /// Stop at this simulated time, s.
+    #[serde(default)]
+    pub until: Option<f64>,
+}
+
+fn default_rate() -> RateSpec {
+    RateSpec::Factor(1.0)
+}
+
 /// Query of `GET /v1/sessions/{id}/trajectory`.
 #[derive(Debug, Clone, Copy, Default, Deserialize, utoipa::IntoParams)]
 #[serde(deny_unknown_fields)]
@@ -828,6 +901,9 @@ pub struct TrajectoryQuery {
     /// `json` (default) or `csv`.
     #[serde(default)]
     pub format: TrajectoryFormat,
+    /// Only samples with t > since (resume after a reconnect without gaps).
+    #[serde(default)]
+    pub since: Option<f64>,
 }
 
 /// The recorded history.

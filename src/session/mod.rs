@@ -7,6 +7,8 @@
 //! so a failed or rejected step leaves the stored session exactly as it was.
 
 mod history;
+mod publish;
+mod run;
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -14,6 +16,8 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use uuid::Uuid;
 
 pub use history::History;
+pub use publish::Published;
+pub use run::{MAX_RATE, MIN_RATE, RUN_TICK, RunInfo, RunRate};
 
 use crate::model::{Inertia, State};
 use crate::sim::{ControlLoop, Input, Method, Sample, SimError, Simulation, StepStats};
@@ -176,6 +180,9 @@ pub enum SessionError {
     /// Invalid request parameters.
     #[error("{0}")]
     Invalid(String),
+    /// The session is running; pause it first.
+    #[error("session is running; pause it before stepping it by hand")]
+    Running,
 }
 
 /// The mutable data of a session.
@@ -202,6 +209,10 @@ pub struct Session {
     pub warnings: Vec<String>,
     data: Mutex<SessionData>,
     step_lock: tokio::sync::Mutex<()>,
+    run: Mutex<run::RunControl>,
+    updates: tokio::sync::watch::Sender<Arc<Published>>,
+    closed: tokio::sync::watch::Sender<bool>,
+    shutdown: tokio::sync::watch::Receiver<bool>,
 }
 
 /// A consistent copy of a session's current state.
@@ -213,6 +224,8 @@ pub struct Snapshot {
     pub recorded: u64,
     /// Samples evicted from the ring buffer.
     pub evicted: u64,
+    /// Run state.
+    pub run: RunInfo,
 }
 
 /// What a step did.
@@ -242,14 +255,61 @@ impl Session {
         self.data.lock().unwrap_or_else(|e| e.into_inner())
     }
 
+    fn run_control(&self) -> MutexGuard<'_, run::RunControl> {
+        self.run.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
     /// A consistent copy of the current state.
     pub fn snapshot(&self) -> Snapshot {
+        let run = self.run_info();
         let d = self.lock();
         Snapshot {
             sim: d.sim.clone(),
             recorded: d.history.recorded(),
             evicted: d.history.evicted(),
+            run,
         }
+    }
+
+    /// Mark the session deleted: its run stops and its streams close.
+    pub fn close(&self) {
+        self.pause();
+        self.closed.send_replace(true);
+    }
+
+    /// Samples with t > `since` (all when `None`), and the evicted count.
+    pub fn history_since(&self, since: Option<f64>) -> (Vec<Sample>, u64) {
+        let d = self.lock();
+        let v = match since {
+            None => d.history.to_vec(),
+            Some(s) => d.history.since(s),
+        };
+        (v, d.history.evicted())
+    }
+
+    /// Advance `n` intervals inline (for small runner batches); commits only on success.
+    async fn advance_inline(&self, n: u64) -> Result<(), SessionError> {
+        let _serial = self.step_lock.lock().await;
+        let sim = self.lock().sim.clone();
+        let (sim, samples, _) = run_batch(sim, n, self.config.history_capacity)?;
+        let mut d = self.lock();
+        d.sim = sim;
+        d.history.extend_from(samples, n);
+        Ok(())
+    }
+
+    /// Advance `n` intervals on the blocking pool; commits only on success.
+    async fn advance_blocking(&self, n: u64) -> Result<(), SessionError> {
+        let _serial = self.step_lock.lock().await;
+        let sim = self.lock().sim.clone();
+        let capacity = self.config.history_capacity;
+        let (sim, samples, _) = tokio::task::spawn_blocking(move || run_batch(sim, n, capacity))
+            .await
+            .map_err(|e| SessionError::Invalid(format!("step task failed: {e}")))??;
+        let mut d = self.lock();
+        d.sim = sim;
+        d.history.extend_from(samples, n);
+        Ok(())
     }
 
     /// The recorded history (copied out).
@@ -312,16 +372,20 @@ impl Session {
             d.events.pop_front();
         }
         d.events.push_back(Event { t, change });
-        Ok(Snapshot {
-            sim: d.sim.clone(),
-            recorded: d.history.recorded(),
-            evicted: d.history.evicted(),
-        })
+        drop(d);
+        self.publish_now();
+        Ok(self.snapshot())
     }
 
     /// Advance the session. Runs the batch on the blocking pool and commits only on success.
     pub async fn step(self: &Arc<Self>, amount: StepAmount) -> Result<StepOutcome, SessionError> {
+        if self.run_info().running {
+            return Err(SessionError::Running);
+        }
         let _serial = self.step_lock.lock().await;
+        if self.run_info().running {
+            return Err(SessionError::Running);
+        }
         let sim = self.lock().sim.clone();
         let n = intervals_for(amount, sim.method().dt())?;
         let capacity = self.config.history_capacity;
@@ -333,11 +397,9 @@ impl Session {
         let mut d = self.lock();
         d.sim = sim;
         d.history.extend_from(samples, n);
-        let snapshot = Snapshot {
-            sim: d.sim.clone(),
-            recorded: d.history.recorded(),
-            evicted: d.history.evicted(),
-        };
+        drop(d);
+        self.publish_now();
+        let snapshot = self.snapshot();
         Ok(StepOutcome {
             snapshot,
             intervals: n,
@@ -414,6 +476,7 @@ fn run_batch(
 pub struct Registry {
     sessions: Mutex<HashMap<Uuid, Arc<Session>>>,
     max_sessions: usize,
+    shutdown: tokio::sync::watch::Sender<bool>,
 }
 
 impl Registry {
@@ -422,7 +485,18 @@ impl Registry {
         Self {
             sessions: Mutex::new(HashMap::new()),
             max_sessions,
+            shutdown: tokio::sync::watch::Sender::new(false),
         }
+    }
+
+    /// Tell every run and stream that the server is stopping.
+    pub fn shutdown(&self) {
+        self.shutdown.send_replace(true);
+    }
+
+    /// Resolves (`wait_for(|s| *s)`) when the server is stopping.
+    pub fn shutdown_signal(&self) -> tokio::sync::watch::Receiver<bool> {
+        self.shutdown.subscribe()
     }
 
     fn map(&self) -> MutexGuard<'_, HashMap<Uuid, Arc<Session>>> {
@@ -464,7 +538,12 @@ impl Registry {
                 events: Default::default(),
             }),
             step_lock: tokio::sync::Mutex::new(()),
+            run: Mutex::new(run::RunControl::default()),
+            updates: tokio::sync::watch::Sender::new(Arc::new(Published::placeholder())),
+            closed: tokio::sync::watch::Sender::new(false),
+            shutdown: self.shutdown.subscribe(),
         });
+        session.publish_now();
         let mut map = self.map();
         if map.len() >= self.max_sessions {
             return Err(SessionError::Capacity {
@@ -485,10 +564,9 @@ impl Registry {
 
     /// Remove a session.
     pub fn remove(&self, id: Uuid) -> Result<(), SessionError> {
-        self.map()
-            .remove(&id)
-            .map(|_| ())
-            .ok_or(SessionError::NotFound(id))
+        let session = self.map().remove(&id).ok_or(SessionError::NotFound(id))?;
+        session.close();
+        Ok(())
     }
 
     /// All sessions, oldest id order not guaranteed; sorted by id for stable listings.
