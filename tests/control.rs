@@ -220,10 +220,11 @@ fn pointing_brings_the_los_to_the_target_from_random_rest_states() {
             State::new(th, ph, 0.0, 0.0),
         );
         let end = run(&mut sim, 80).pop().unwrap();
+        let reported = sim.control_report().unwrap().pointing_error.unwrap();
         let los = line_of_sight(end.state.theta, end.state.phi);
         let c = (los[0] * target[0] + los[1] * target[1] + los[2] * target[2]).clamp(-1.0, 1.0);
         let err = (1.0 - c).max(0.0).sqrt() * 2f64.sqrt(); // ~ angle for small angles
-        let reported = end.control.unwrap().pointing_error.unwrap();
+
         assert!(
             reported < 1e-6,
             "from ({th}, {ph}): pointing error {reported}"

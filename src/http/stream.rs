@@ -483,15 +483,22 @@ pub async fn serve(
                 pending_dropped += skip as u64;
                 let mut failed = false;
                 for s in picked.into_iter().skip(skip) {
-                    let c = s.control.as_ref();
+                    let c = s.control.as_deref();
+                    let reference = c.and_then(|c| c.reference);
+                    let seen = c.and_then(|c| c.measured).unwrap_or(s.state);
+                    let error = reference.map(|r| {
+                        let rs = crate::control::RefSample { q: [r[0], r[1]], qdot: [r[2], r[3]], qddot: [0.0; 2] };
+                        let e = crate::control::tracking_error(&inertia, &seen, &rs);
+                        [e.e[0], e.e[1], e.norm]
+                    });
                     let f = FrameData {
                         t: s.t,
                         step: (s.t / dt).round() as u64,
                         state: s.state,
                         torque: s.torque,
-                        reference: c.and_then(|c| c.reference).map(|r| [r.q[0], r.q[1], r.qdot[0], r.qdot[1]]),
-                        error: c.and_then(|c| c.tracking).map(|e| [e.e[0], e.e[1], e.norm]),
-                        pointing_error: c.and_then(|c| c.pointing_error),
+                        reference,
+                        error,
+                        pointing_error: None,
                         energy: crate::model::kinetic_energy(&inertia, &s.state),
                         running: p.running,
                         lag: p.lag,

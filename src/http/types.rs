@@ -780,14 +780,14 @@ impl SampleView {
         };
         if let Some(c) = &s.control {
             if let Some(r) = c.reference {
-                v.theta_ref = Some(r.q[0]);
-                v.phi_ref = Some(r.q[1]);
+                v.theta_ref = Some(r[0]);
+                v.phi_ref = Some(r[1]);
             }
-            if c.measured != s.state {
-                v.measured_theta = Some(c.measured.theta);
-                v.measured_phi = Some(c.measured.phi);
-                v.measured_theta_dot = Some(c.measured.theta_dot);
-                v.measured_phi_dot = Some(c.measured.phi_dot);
+            if let Some(m) = c.measured {
+                v.measured_theta = Some(m.theta);
+                v.measured_phi = Some(m.phi);
+                v.measured_theta_dot = Some(m.theta_dot);
+                v.measured_phi_dot = Some(m.phi_dot);
             }
         }
         v

@@ -54,12 +54,12 @@ impl History {
     /// Copy of the kept samples with t > `since`, oldest first (binary search: O(log n + k)).
     pub fn since(&self, since: f64) -> Vec<Sample> {
         let start = self.samples.partition_point(|s| s.t <= since);
-        self.samples.range(start..).copied().collect()
+        self.samples.range(start..).cloned().collect()
     }
 
     /// Copy of the kept samples, oldest first.
     pub fn to_vec(&self) -> Vec<Sample> {
-        self.samples.iter().copied().collect()
+        self.samples.iter().cloned().collect()
     }
 }
 

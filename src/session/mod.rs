@@ -524,7 +524,9 @@ impl Registry {
             t: 0.0,
             state: config.initial,
             torque: sim.current_torque(),
-            control: sim.control_report(),
+            control: sim
+                .control_report()
+                .map(|r| Box::new(crate::sim::SampleControl::of(&r, &config.initial))),
         });
         let specs = config.control.clone();
         let session = Arc::new(Session {

@@ -137,7 +137,7 @@ impl Input {
 }
 
 /// One recorded instant.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Sample {
     /// Simulated time, s.
     pub t: f64,
@@ -145,8 +145,30 @@ pub struct Sample {
     pub state: State,
     /// Actuator torque at this instant (after saturation, without disturbance), N m.
     pub torque: [f64; 2],
-    /// Closed-loop details (reference, measured state), absent in open loop.
-    pub control: Option<ControlReport>,
+    /// Closed-loop details (reference, measured state), absent in open loop. Boxed so that
+    /// open-loop samples (and the step that returns them) stay small.
+    pub control: Option<Box<SampleControl>>,
+}
+
+/// What a closed-loop sample records beyond the true state and torque.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SampleControl {
+    /// Reference (theta_r, phi_r, theta_r_dot, phi_r_dot), if there is a reference.
+    pub reference: Option<[f64; 4]>,
+    /// The measured state, when a sensor model makes it differ from the true one.
+    pub measured: Option<State>,
+}
+
+impl SampleControl {
+    /// The compact record of a report at true state `truth`.
+    pub fn of(report: &ControlReport, truth: &State) -> Self {
+        Self {
+            reference: report
+                .reference
+                .map(|r| [r.q[0], r.q[1], r.qdot[0], r.qdot[1]]),
+            measured: (report.measured != *truth).then_some(report.measured),
+        }
+    }
 }
 
 /// A deterministic simulation of the double gimbal.
@@ -387,7 +409,7 @@ impl Simulation {
             t: t1,
             state,
             torque: report.torque,
-            control: Some(report),
+            control: Some(Box::new(SampleControl::of(&report, &state))),
         })
     }
 }
