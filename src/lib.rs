@@ -2,6 +2,7 @@
 
 pub mod analysis;
 pub mod control;
+pub mod geometry;
 pub mod http;
 pub mod model;
 pub mod plant;

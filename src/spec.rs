@@ -8,8 +8,8 @@ use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use crate::control::{
-    AugmentedPd, ComputedTorque, ConstantTorque, Controller, DerivativeMode, GeometricPdFlat,
-    NoControl, Pid, Pointing,
+    AugmentedPd, ComputedTorque, ConstantTorque, Controller, DerivativeMode, GeometricPd,
+    GeometricPdFlat, NoControl, Pid, Pointing,
 };
 use crate::model::Inertia;
 use crate::plant::{BandLimitedNoise, Disturbance, Friction, Plant, Sensor, TorqueLimit};
@@ -97,7 +97,8 @@ pub enum ControllerSpec {
         /// Damping, N m s / rad.
         kd: [f64; 2],
     },
-    /// Geometric PD (model.md 9.5): flat inertias only until the exact log map lands.
+    /// Geometric PD (model.md 9.5, 9.6): u = beta M log_q(r) - alpha M (qdot - P rdot) + feedforward,
+    /// with the closed form on flat inertias and the exact log map otherwise.
     GeometricPd {
         /// Stiffness, 1/s^2.
         beta: f64,
@@ -142,9 +143,12 @@ impl ControllerSpec {
             ControllerSpec::AugmentedPd { k, kd } => {
                 Arc::new(AugmentedPd::new(*k, *kd).map_err(e)?)
             }
-            ControllerSpec::GeometricPd { beta, alpha } => {
-                GeometricPdFlat::check_inertia(inertia).map_err(e)?;
+            // Flat: the closed form (exact, cheapest); curved: the exact log map.
+            ControllerSpec::GeometricPd { beta, alpha } if inertia.is_flat() => {
                 Arc::new(GeometricPdFlat::new(*beta, *alpha).map_err(e)?)
+            }
+            ControllerSpec::GeometricPd { beta, alpha } => {
+                Arc::new(GeometricPd::new(*beta, *alpha).map_err(e)?)
             }
         })
     }

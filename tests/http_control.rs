@@ -114,6 +114,29 @@ async fn every_controller_and_reference_is_creatable_and_steppable() {
     )
     .await;
     assert_eq!(s, StatusCode::CREATED, "{v}");
+    // And on a curved inertia (exact log map): steppable, reports the cut-locus flag.
+    let body = base(
+        json!({"type": "geometric_pd", "beta": 4, "alpha": 4}),
+        json!({"type": "setpoint", "theta": 1, "phi": 1}),
+    );
+    let (s, v) = call(
+        &c,
+        reqwest::Method::POST,
+        format!("{url}/v1/sessions"),
+        Some(&body),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CREATED, "{v}");
+    let id = v["id"].as_str().unwrap();
+    let (s, v) = call(
+        &c,
+        reqwest::Method::POST,
+        format!("{url}/v1/sessions/{id}/step"),
+        Some(&json!({"duration": 0.2})),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+    assert_eq!(v["state"]["on_cut_locus"], false);
 }
 
 #[tokio::test]
@@ -295,9 +318,8 @@ async fn bad_controller_reference_and_plant_settings_are_4xx() {
             sp.clone(),
         ),
         base(json!({"type": "teleport"}), sp.clone()),
-        // Non-flat geometric PD needs the exact log map (the geometry issue).
         base(
-            json!({"type": "geometric_pd", "beta": 1, "alpha": 1}),
+            json!({"type": "geometric_pd", "beta": -1, "alpha": 1}),
             sp.clone(),
         ),
         base(
@@ -331,9 +353,7 @@ async fn bad_controller_reference_and_plant_settings_are_4xx() {
         );
         assert_eq!(r.headers()["content-type"], "application/problem+json");
         let v: Value = r.json().await.unwrap();
-        if body["controller"]["type"] == "geometric_pd" {
-            assert!(v["detail"].as_str().unwrap().contains("geometry"), "{v}");
-        }
+        assert!(!v["detail"].as_str().unwrap().is_empty(), "{v}");
     }
     let mut sensor_without_rate = base(
         json!({"type": "pid", "kp": [4, 4], "kd": [4, 4]}),

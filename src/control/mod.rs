@@ -12,6 +12,7 @@
 mod augmented_pd;
 mod computed_torque;
 mod constant_torque;
+mod geometric_pd;
 mod geometric_pd_flat;
 mod none;
 mod pid;
@@ -22,6 +23,7 @@ pub(crate) mod testing;
 pub use augmented_pd::AugmentedPd;
 pub use computed_torque::ComputedTorque;
 pub use constant_torque::ConstantTorque;
+pub use geometric_pd::GeometricPd;
 pub use geometric_pd_flat::GeometricPdFlat;
 pub use none::NoControl;
 pub use pid::{DerivativeMode, Pid};
@@ -83,6 +85,25 @@ pub trait Controller: Send + Sync + std::fmt::Debug {
         false
     }
     fn name(&self) -> &'static str;
+    /// The torque with per-loop scratch state (warm starts) that the simulator owns and carries
+    /// from one evaluation to the next. Default: [`Controller::torque`].
+    fn torque_with(
+        &self,
+        ctx: &ControlContext,
+        _scratch: &mut Scratch,
+    ) -> Result<[f64; 2], ControlError> {
+        self.torque(ctx)
+    }
+}
+
+/// Per-loop scratch state of a controller (owned by the simulator, part of the loop state so a
+/// failed step rolls it back): warm-start hints and what the last evaluation found.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Scratch {
+    /// Warm start of the log map (geometric PD).
+    pub log_hint: crate::geometry::log::LogHint,
+    /// The last evaluation found the state on the cut locus of the reference (geometric PD).
+    pub on_cut_locus: bool,
 }
 
 /// Why a controller could not be built or evaluated.
@@ -121,6 +142,12 @@ pub enum ControlError {
         controller: &'static str,
         jx: f64,
         jz: f64,
+    },
+    /// A geometric computation (log map, transport) failed.
+    #[error("{controller}: geometry failed: {detail}")]
+    Geometry {
+        controller: &'static str,
+        detail: String,
     },
     /// The state or reference handed to the controller is not finite.
     #[error("{controller}: non-finite input {what}")]

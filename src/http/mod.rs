@@ -7,6 +7,7 @@
 pub mod analysis;
 pub mod error;
 pub mod extract;
+pub mod geometry;
 pub mod sessions;
 pub mod stream;
 pub mod types;
@@ -44,7 +45,7 @@ pub struct AppState {
                        Every error is an RFC 9457 problem (application/problem+json).",
         license(name = "MIT OR Apache-2.0")
     ),
-    tags((name = "sessions", description = "Simulation sessions"), (name = "streams", description = "Websocket state streams"), (name = "analysis", description = "Equilibria of control potentials"), (name = "meta", description = "Service"))
+    tags((name = "sessions", description = "Simulation sessions"), (name = "streams", description = "Websocket state streams"), (name = "geometry", description = "Exact geometry of the double-gimbal torus"), (name = "analysis", description = "Equilibria of control potentials"), (name = "meta", description = "Service"))
 )]
 struct ApiDoc;
 
@@ -60,6 +61,13 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(sessions::put_controller))
         .routes(routes!(sessions::put_reference))
         .routes(routes!(analysis::equilibria))
+        .routes(routes!(geometry::distance))
+        .routes(routes!(geometry::log))
+        .routes(routes!(geometry::geodesic))
+        .routes(routes!(geometry::parallel_transport))
+        .routes(routes!(geometry::cut_locus))
+        .routes(routes!(geometry::injectivity_radius))
+        .routes(routes!(geometry::curvature))
         .routes(routes!(sessions::get_state))
         .routes(routes!(sessions::get_trajectory))
 }

@@ -393,7 +393,7 @@ pub async fn serve(
     let mut updates = session.subscribe();
     let mut closed = session.closed_signal();
     let mut shutdown = registry.shutdown_signal();
-    let dt = session.snapshot().sim.method().dt();
+    let dt = session.time_dt().1;
     let mut ping =
         tokio::time::interval_at(tokio::time::Instant::now() + PING_INTERVAL, PING_INTERVAL);
     let period = match pace {

@@ -477,6 +477,11 @@ pub struct StateView {
     /// The controller's potential energy where it has one, J.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub potential_energy: Option<f64>,
+    /// Geometric PD: the state is on (or within tolerance of) the cut locus of the reference,
+    /// where the log map is multi-valued and the documented tie-break (smallest
+    /// counter-clockwise frame angle) applies.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub on_cut_locus: Option<bool>,
     /// The state the controller sees (present when it differs from the true one: sensor model on).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub measured: Option<StateSpec>,
@@ -560,6 +565,7 @@ impl StateView {
             tracking_error: None,
             pointing_error: None,
             potential_energy: None,
+            on_cut_locus: None,
             measured: None,
             disturbance: None,
             running: snap.run.running,
@@ -590,6 +596,7 @@ impl StateView {
         });
         self.pointing_error = r.pointing_error;
         self.potential_energy = r.potential;
+        self.on_cut_locus = r.on_cut_locus;
         let m = r.measured;
         if m.to_array()
             != [

@@ -259,6 +259,12 @@ impl Session {
         self.run.lock().unwrap_or_else(|e| e.into_inner())
     }
 
+    /// Current simulated time and output interval (cheap: no copy of the simulation).
+    pub fn time_dt(&self) -> (f64, f64) {
+        let d = self.lock();
+        (d.sim.time(), d.sim.method().dt())
+    }
+
     /// A consistent copy of the current state.
     pub fn snapshot(&self) -> Snapshot {
         let run = self.run_info();

@@ -94,7 +94,7 @@ impl Session {
                 "rate must be in [{MIN_RATE}, {MAX_RATE}] or \"max\", got {r}"
             )));
         }
-        let t = self.snapshot().sim.time();
+        let t = self.time_dt().0;
         if let Some(u) = until
             && !(u.is_finite() && u > t)
         {
@@ -178,8 +178,7 @@ impl Session {
                 }
                 (rc.info.rate, rc.info.until, rc.wall0, rc.sim0)
             };
-            let snap = self.snapshot();
-            let (t, dt) = (snap.sim.time(), snap.sim.method().dt());
+            let (t, dt) = self.time_dt();
             let target = match rate {
                 Some(RunRate::Realtime(r)) => sim0 + wall0.elapsed().as_secs_f64() * r,
                 _ => f64::INFINITY,
@@ -209,7 +208,7 @@ impl Session {
                     return;
                 }
             }
-            let t_now = self.snapshot().sim.time();
+            let t_now = self.time_dt().0;
             let done = until.is_some_and(|u| t_now + 0.5 * dt >= u);
             {
                 let mut rc = self.run_control();

@@ -17,8 +17,8 @@ use std::sync::Arc;
 use super::integrators::{Dopri5, StepStats, implicit_midpoint_step, rk4_step};
 use super::{MAX_INTERNAL_STEPS_PER_INTERVAL, Method, SimError};
 use crate::control::{
-    ControlContext, ControlError, Controller, RefSample, TrackingError, pointing_error_angle,
-    tracking_error,
+    ControlContext, ControlError, Controller, RefSample, Scratch, TrackingError,
+    pointing_error_angle, tracking_error,
 };
 use crate::model::{Inertia, State};
 use crate::plant::{Plant, StickSlip};
@@ -56,6 +56,9 @@ pub struct ControlReport {
     pub potential: Option<f64>,
     /// The controller's integral states.
     pub integral: [f64; 2],
+    /// For the geometric PD: the state is on (or within tolerance of) the cut locus of the
+    /// reference, where the log map is multi-valued and a documented tie-break applies.
+    pub on_cut_locus: Option<bool>,
 }
 
 /// The mutable part of the loop (copied per step so a failed step changes nothing).
@@ -69,6 +72,7 @@ struct LoopState {
     measurements: u64,
     next_update: u64,
     dopri: Option<Dopri5<6>>,
+    scratch: Scratch,
 }
 
 /// The closed-loop machinery owned by a [`super::Simulation`].
@@ -149,6 +153,7 @@ impl Closed {
             measurements: 0,
             next_update: 0,
             dopri,
+            scratch: Scratch::default(),
         };
         Ok(Self {
             control,
@@ -284,7 +289,7 @@ impl Closed {
             inertia,
             integral: ls.integral,
         };
-        let u = self.control.controller.torque(&ctx)?;
+        let u = self.control.controller.torque_with(&ctx, &mut ls.scratch)?;
         let rate = self.control.controller.integral_rate(&ctx);
         ls.integral = [
             ls.integral[0] + rate[0] * self.period,
@@ -316,7 +321,8 @@ impl Closed {
             inertia,
             integral: ls.integral,
         };
-        self.control.controller.torque(&ctx)
+        let mut scratch = ls.scratch;
+        self.control.controller.torque_with(&ctx, &mut scratch)
     }
 
     /// Advance one output interval [t, t1] (output index n -> n + 1); commits only on success.
@@ -343,6 +349,7 @@ impl Closed {
         let sampled = self.period_steps.is_some();
         let mut failure: Option<ControlError> = None;
         let (held, stick, integral0) = (ls.held, ls.stick, ls.integral);
+        let mut scratch = ls.scratch;
         let controller = self.control.controller.as_ref();
         let plant = &self.plant;
         let this = &*self;
@@ -359,7 +366,7 @@ impl Closed {
                     inertia,
                     integral: [x[4], x[5]],
                 };
-                match controller.torque(&ctx) {
+                match controller.torque_with(&ctx, &mut scratch) {
                     Ok(u) => (u, controller.integral_rate(&ctx)),
                     Err(e) => {
                         failure.get_or_insert(e);
@@ -393,6 +400,9 @@ impl Closed {
         };
         if let Some(e) = failure {
             return Err(SimError::Control(e));
+        }
+        if !sampled {
+            ls.scratch = scratch;
         }
         let mut next = State::new(x1[0], x1[1], x1[2], x1[3]);
         if !next.is_finite() || !x1[4].is_finite() || !x1[5].is_finite() {
@@ -433,11 +443,13 @@ impl Closed {
                 inertia,
                 integral: ls.integral,
             };
-            (
-                *state,
-                rp,
-                self.control.controller.torque(&ctx).unwrap_or([0.0; 2]),
-            )
+            let mut scratch = ls.scratch;
+            let u = self
+                .control
+                .controller
+                .torque_with(&ctx, &mut scratch)
+                .unwrap_or([0.0; 2]);
+            (*state, rp, u)
         };
         let has_ref = self.control.reference.is_some();
         ControlReport {
@@ -459,6 +471,8 @@ impl Closed {
                 .potential([measured.theta, measured.phi], &r)
                 .map(|p| p.value),
             integral: ls.integral,
+            on_cut_locus: (self.control.controller.name() == "geometric_pd")
+                .then_some(ls.scratch.on_cut_locus),
         }
     }
 }

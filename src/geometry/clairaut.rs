@@ -1,0 +1,463 @@
+//! Clairaut quadratures for unit-speed geodesics of ds^2 = a(phi) dtheta^2 + jy dphi^2
+//! (model.md sections 5 and 10).
+//!
+//! Band coordinate: psi = phi - phi*, phi* the a_max parallel, so that
+//! a(psi) = a_max - delta sin^2 psi, delta = |D|, a_min = a_max - delta (period pi, even).
+//! A "cell" is psi in [-pi/2, pi/2]: the band of the a_max parallel psi = 0 between two a_min
+//! parallels. With s = c^2 (c = a theta' the Clairaut constant of a unit-speed geodesic),
+//! along an arc on which psi is monotone (model.md section 10):
+//!
+//! ```text
+//! dtheta = c sqrt(jy) I1,  I1 = int dpsi / sqrt(a (a - s))
+//! L      = sqrt(jy) (s I1 + I2),  I2 = int sqrt((a - s) / a) dpsi
+//! ```
+//!
+//! Both are computed from one signed antiderivative [`Band::half`] (int_0^x for x in
+//! [0, pi/2]) by symmetry and periodicity. Substitutions (each makes the integrand analytic
+//! in a strip around the real axis, so fixed-node Gauss-Legendre converges geometrically):
+//!
+//! * crossing (s < a_min), core |psi| <= pi/3: psi itself;
+//! * crossing, edge near the a_min parallel, y = pi/2 - psi, eps = a_min - s:
+//!   tan y = r sinh w, r = sqrt(eps / (eps + delta)) gives dpsi / sqrt(a - s) =
+//!   cos y dw / sqrt(eps + delta) (the log(1/eps) growth becomes the length of the w range);
+//! * bound (s >= a_min), k^2 = (a_max - s) / delta: sin psi = k sin tau gives
+//!   dpsi / sqrt(a - s) = dtau / (sqrt(delta) cos psi), removing the turning-point singularity
+//!   (a half-oscillation is tau in [-pi/2, pi/2]);
+//! * bound near the separatrix (k > sin(pi/3)), tau = pi/2 - sigma, tan sigma = k' sinh w,
+//!   k' = sqrt(1 - k^2): dpsi / sqrt(a - s) = cos sigma dw / sqrt(delta).
+
+use crate::model::Inertia;
+use std::f64::consts::{FRAC_PI_2, PI};
+
+use super::quad::{integrate2, integrate3};
+
+/// A pair of integrals (I1, I2) as defined in the module docs.
+pub type Pair = (f64, f64);
+/// (I1, I2, dI1/ds).
+pub type Triple = (f64, f64, f64);
+
+const PSI_C: f64 = PI / 3.0;
+const SIN_PSI_C: f64 = 0.866_025_403_784_438_6; // sin(pi/3)
+const COT_PSI_C: f64 = 0.577_350_269_189_625_8; // cot(pi/3)
+const HMAX_PSI: f64 = 1.05;
+const HMAX_TAU: f64 = 1.6;
+const HMAX_W: f64 = 3.2;
+
+/// The Clairaut parameter of a unit-speed geodesic held three ways, each computed directly by
+/// the caller so that none loses precision: s = c^2, top = a_max - s = delta k^2 (small near the
+/// a_max parallel) and eps = a_min - s (small near the separatrix; > 0 crossing, <= 0 bound).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Param {
+    pub s: f64,
+    pub top: f64,
+    pub eps: f64,
+    /// k^2 = top / delta (turning point sin^2 psi_t in the bound regime).
+    pub k2: f64,
+    /// k'^2 = -eps / delta = 1 - k^2 (cos^2 psi_t in the bound regime).
+    pub kp2: f64,
+}
+
+impl Param {
+    /// From s = c^2.
+    pub fn from_s(b: &Band, s: f64) -> Self {
+        let (top, eps) = (b.a_max - s, b.a_min - s);
+        Self {
+            s,
+            top,
+            eps,
+            k2: top / b.delta,
+            kp2: -eps / b.delta,
+        }
+    }
+    /// From top = a_max - s.
+    pub fn from_top(b: &Band, top: f64) -> Self {
+        let eps = top - b.delta;
+        Self {
+            s: b.a_max - top,
+            top,
+            eps,
+            k2: top / b.delta,
+            kp2: -eps / b.delta,
+        }
+    }
+    /// From eps = a_min - s.
+    pub fn from_eps(b: &Band, eps: f64) -> Self {
+        let top = b.delta + eps;
+        Self {
+            s: b.a_min - eps,
+            top,
+            eps,
+            k2: top / b.delta,
+            kp2: -eps / b.delta,
+        }
+    }
+    /// Bound regime with turning point sin^2 psi_t = sin2 + cos2 (1 - e^-v), where
+    /// sin2 + cos2 = 1 are given exactly (v = 0: the turning point is the end with those values,
+    /// so the turning-point test in [`Band::half`] is exact there).
+    pub fn bound(b: &Band, sin2: f64, cos2: f64, v: f64) -> Self {
+        let e = (-v).exp();
+        let kp2 = cos2 * e;
+        let k2 = sin2 + cos2 * -(-v).exp_m1();
+        Self {
+            s: b.a_min + b.delta * kp2,
+            top: b.delta * k2,
+            eps: -b.delta * kp2,
+            k2,
+            kp2,
+        }
+    }
+}
+
+/// Precomputed constants of the band coordinate for one (non-flat) inertia.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Band {
+    /// a_max = iz + max(jx, jz).
+    pub a_max: f64,
+    /// a_min = iz + min(jx, jz).
+    pub a_min: f64,
+    /// delta = |jz - jx| = a_max - a_min.
+    pub delta: f64,
+    /// jy.
+    pub jy: f64,
+    /// phi of the a_max parallel in [0, pi) (psi = phi - phi_star).
+    pub phi_star: f64,
+    sqrt_delta: f64,
+    sqrt_jy: f64,
+}
+
+#[inline]
+fn add(a: Pair, b: Pair) -> Pair {
+    (a.0 + b.0, a.1 + b.1)
+}
+#[inline]
+fn scale(a: Pair, k: f64) -> Pair {
+    (a.0 * k, a.1 * k)
+}
+
+impl Band {
+    /// Band constants of `inertia` (delta may be 0 for a flat inertia; callers use the closed
+    /// form then).
+    pub fn new(inertia: &Inertia) -> Self {
+        let delta = inertia.cap_d().abs();
+        Self {
+            a_max: inertia.a_max(),
+            a_min: inertia.a_min(),
+            delta,
+            jy: inertia.jy(),
+            phi_star: inertia.a_max_parallel(),
+            sqrt_delta: delta.sqrt(),
+            sqrt_jy: inertia.jy().sqrt(),
+        }
+    }
+
+    /// sqrt(jy).
+    #[inline]
+    pub fn sqrt_jy(&self) -> f64 {
+        self.sqrt_jy
+    }
+
+    /// a(psi) = a_max - delta sin^2 psi.
+    #[inline]
+    pub fn a(&self, psi: f64) -> f64 {
+        let s = psi.sin();
+        self.a_max - self.delta * s * s
+    }
+
+    /// theta advance and length of a unit-speed arc with Clairaut constant c = sqrt(s) >= 0
+    /// whose integrals are `i`: (c sqrt(jy) I1, sqrt(jy) (s I1 + I2)).
+    #[inline]
+    pub fn dtheta_length(&self, cp: Param, i: Pair) -> (f64, f64) {
+        (
+            cp.s.sqrt() * self.sqrt_jy * i.0,
+            self.sqrt_jy * (cp.s * i.0 + i.1),
+        )
+    }
+
+    /// int_0^x (I1, I2) for x in [0, pi/2] (clamped), at s = c^2 in [0, a_max]. In the bound
+    /// regime x is clamped to the turning point, so `half(s, pi/2)` is the quarter
+    /// oscillation (tau from 0 to pi/2) and, in the crossing regime, a quarter cell.
+    pub fn half(&self, cp: Param, x: f64) -> Pair {
+        let x = x.clamp(0.0, FRAC_PI_2);
+        if x == 0.0 {
+            return (0.0, 0.0);
+        }
+        let (a_max, delta) = (self.a_max, self.delta);
+        if cp.eps > 0.0 {
+            let r = self.crossing_half3(cp, x);
+            (r.0, r.1)
+        } else {
+            // bound regime: k^2 = top / delta <= 1
+            let k2 = cp.k2.max(0.0);
+            let k = k2.sqrt();
+            let sx = x.sin();
+            let tau_x = if sx * sx >= k2 {
+                FRAC_PI_2
+            } else {
+                (sx / k).asin().min(FRAC_PI_2)
+            };
+            let sd = self.sqrt_delta;
+            let core = |tau_hi: f64| {
+                integrate2(0.0, tau_hi, HMAX_TAU, |tau| {
+                    let (st, ct) = tau.sin_cos();
+                    let sp2 = k2 * st * st;
+                    let m = 1.0 / (sd * (1.0 - sp2).sqrt());
+                    let ra = 1.0 / (a_max - delta * sp2).sqrt();
+                    (m * ra, m * delta * k2 * ct * ct * ra)
+                })
+            };
+            if k <= SIN_PSI_C {
+                return core(tau_x);
+            }
+            let tau_c = (SIN_PSI_C / k).asin();
+            let mut r = core(tau_x.min(tau_c));
+            if sx > SIN_PSI_C {
+                let kp = cp.kp2.max(1e-40).sqrt();
+                // k^2 - sin^2 x = cos^2 x - k'^2, both terms accurate near the separatrix
+                let cx = if x >= FRAC_PI_2 { 0.0 } else { x.cos() };
+                let rem = (cx * cx - cp.kp2).max(0.0);
+                let w_x = (rem.sqrt() / sx / kp).asinh();
+                let w_c = ((k2 - 0.75).max(0.0).sqrt() / SIN_PSI_C / kp).asinh();
+                let e = integrate2(w_x, w_c, HMAX_W, |w| {
+                    let t = kp * w.sinh();
+                    let cs = 1.0 / (1.0 + t * t).sqrt();
+                    let ss = t * cs;
+                    let ra = 1.0 / (a_max - delta * k2 * cs * cs).sqrt();
+                    (cs * ra, cs * delta * k2 * ss * ss * ra)
+                });
+                r = add(r, scale(e, 1.0 / sd));
+            }
+            r
+        }
+    }
+
+    /// Crossing regime (eps > 0) only: int_0^x of (I1, I2, J) with
+    /// J = d I1 / ds = int dpsi / (2 sqrt(a) (a - s)^(3/2)) (smooth there: no turning point),
+    /// for Newton's method on the Clairaut constant.
+    pub fn crossing_half3(&self, cp: Param, x: f64) -> Triple {
+        let x = x.clamp(0.0, FRAC_PI_2);
+        if x == 0.0 {
+            return (0.0, 0.0, 0.0);
+        }
+        let (a_max, delta, top) = (self.a_max, self.delta, cp.top);
+        let xc = x.min(PSI_C);
+        let mut r = integrate3(0.0, xc, HMAX_PSI, |psi| {
+            let sn = psi.sin();
+            let d = delta * sn * sn;
+            let ra = 1.0 / (a_max - d).sqrt();
+            let rs = (top - d).sqrt();
+            let i1 = ra / rs;
+            (i1, rs * ra, 0.5 * i1 / (rs * rs))
+        });
+        if x > PSI_C {
+            let eps = cp.eps.max(delta * 1e-40);
+            let rr = (eps / (eps + delta)).sqrt();
+            let (sx, cx) = x.sin_cos();
+            // cos(FRAC_PI_2) = 6e-17, not 0: start exactly at the a_min parallel there
+            let w_lo = if x >= FRAC_PI_2 {
+                0.0
+            } else {
+                (cx / sx / rr).asinh()
+            };
+            let w_hi = (COT_PSI_C / rr).asinh();
+            let a_min = self.a_min;
+            let e = integrate3(w_lo, w_hi, HMAX_W, |w| {
+                let t = rr * w.sinh();
+                let cy = 1.0 / (1.0 + t * t).sqrt();
+                let sy2 = (t * cy) * (t * cy);
+                let ra = 1.0 / (a_min + delta * sy2).sqrt();
+                let as_ = eps + delta * sy2;
+                (cy * ra, cy * as_ * ra, 0.5 * cy * ra / as_)
+            });
+            let k = 1.0 / (eps + delta).sqrt();
+            r = (r.0 + k * e.0, r.1 + k * e.1, r.2 + k * e.2);
+        }
+        r
+    }
+
+    /// (I1, I2, J) over a psi-monotone arc psi0 -> psi1, crossing regime only (see
+    /// [`Band::crossing_half3`] and [`Band::monotone`]).
+    pub fn crossing_monotone3(&self, cp: Param, psi0: f64, psi1: f64) -> Triple {
+        let h = |psi: f64| {
+            let j = (psi / PI).round();
+            let y = psi - j * PI;
+            let a = self.crossing_half3(cp, y.abs());
+            let sg = y.signum();
+            let mut r = (sg * a.0, sg * a.1, sg * a.2);
+            if j != 0.0 {
+                let q = self.crossing_half3(cp, FRAC_PI_2);
+                r = (
+                    r.0 + 2.0 * j * q.0,
+                    r.1 + 2.0 * j * q.1,
+                    r.2 + 2.0 * j * q.2,
+                );
+            }
+            r
+        };
+        let (a, b) = (h(psi1), h(psi0));
+        let sg = if psi1 >= psi0 { 1.0 } else { -1.0 };
+        (sg * (a.0 - b.0), sg * (a.1 - b.1), sg * (a.2 - b.2))
+    }
+
+    /// Signed antiderivative H(psi) = int_0^psi (I1, I2) for any real psi in the crossing regime
+    /// (periodic part 2 j half(s, pi/2) for psi near j pi); in the bound regime psi must lie in
+    /// the band of the cell |psi| <= pi/2.
+    pub fn antiderivative(&self, s: Param, psi: f64) -> Pair {
+        let j = (psi / PI).round();
+        let y = psi - j * PI;
+        let h = scale(self.half(s, y.abs()), y.signum());
+        if j == 0.0 {
+            h
+        } else {
+            add(h, scale(self.half(s, FRAC_PI_2), 2.0 * j))
+        }
+    }
+
+    /// Integrals over a psi-monotone arc from psi0 to psi1 (any order; over |dpsi|).
+    pub fn monotone(&self, s: Param, psi0: f64, psi1: f64) -> Pair {
+        let d = add(
+            self.antiderivative(s, psi1),
+            scale(self.antiderivative(s, psi0), -1.0),
+        );
+        if psi1 >= psi0 { d } else { scale(d, -1.0) }
+    }
+
+    /// Integrals over a bound path in cell 0 from psi_p to psi_t with `turns` >= 1 turning
+    /// points, leaving upward (`up`) or downward. In tau (monotone along the path) the end is
+    /// tau = n pi + (-1)^n tau_T, so I = 2 n Q + (-1)^n H(psi_T) - H(psi_p) (up) and the
+    /// mirror image psi -> -psi (down), with Q = half(s, pi/2).
+    pub fn bound(&self, s: Param, psi_p: f64, psi_t: f64, turns: u32, up: bool) -> Pair {
+        let q = self.half(s, FRAC_PI_2);
+        let ht = self.antiderivative(s, psi_t);
+        let hp = self.antiderivative(s, psi_p);
+        Self::combine_bound(q, ht, hp, turns, up)
+    }
+
+    /// The bound-path integrals from Q, H(psi_t), H(psi_p) (see [`Band::bound`]).
+    #[inline]
+    pub fn combine_bound(q: Pair, ht: Pair, hp: Pair, turns: u32, up: bool) -> Pair {
+        let sg = if up { 1.0 } else { -1.0 };
+        let par = if turns.is_multiple_of(2) { 1.0 } else { -1.0 };
+        add(
+            scale(q, 2.0 * turns as f64),
+            add(scale(ht, sg * par), scale(hp, -sg)),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::quad::integrate;
+
+    /// Brute-force reference: int dpsi / sqrt(a (a - s)) by many-panel quadrature in psi
+    /// away from singularities.
+    fn brute(b: &Band, s: f64, x0: f64, x1: f64) -> Pair {
+        let i1 = integrate(x0, x1, 0.01, |p| 1.0 / (b.a(p) * (b.a(p) - s)).sqrt());
+        let i2 = integrate(x0, x1, 0.01, |p| ((b.a(p) - s) / b.a(p)).sqrt());
+        (i1, i2)
+    }
+
+    fn bands() -> Vec<Band> {
+        vec![
+            Band::new(&Inertia::figure10()),
+            Band::new(&Inertia::new(1.0, 3.0, 2.0, 0.5).unwrap()),
+            Band::new(&Inertia::new(0.3, 0.2, 1.5, 5.0).unwrap()),
+        ]
+    }
+
+    #[test]
+    fn crossing_half_matches_brute_force() {
+        for b in bands() {
+            for &f in &[0.0, 0.3, 0.9, 0.99] {
+                let s = f * b.a_min;
+                for &x in &[0.2, 1.0, 1.3, FRAC_PI_2] {
+                    let h = b.half(Param::from_s(&b, s), x);
+                    let r = brute(&b, s, 0.0, x);
+                    assert!((h.0 - r.0).abs() < 1e-12 * r.0.max(1.0), "{b:?} {s} {x}");
+                    assert!((h.1 - r.1).abs() < 1e-12 * r.1.max(1.0));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn bound_half_matches_brute_force_away_from_turning_point() {
+        for b in bands() {
+            for &f in &[0.05, 0.5, 0.95, 0.999] {
+                let s = b.a_max - f * b.delta;
+                let k = ((b.a_max - s) / b.delta).sqrt();
+                let psi_t = k.asin();
+                let x = 0.7 * psi_t;
+                let h = b.half(Param::from_s(&b, s), x);
+                let r = brute(&b, s, 0.0, x);
+                assert!((h.0 - r.0).abs() < 1e-12 * r.0.max(1.0), "{b:?} {s}");
+                assert!((h.1 - r.1).abs() < 1e-12 * r.1.max(1.0));
+            }
+        }
+    }
+
+    #[test]
+    fn small_oscillation_limit_gives_pi_sqrt_jy_over_delta() {
+        // Linearised psi'' = -delta psi / (jy a_max): half period advances theta by
+        // pi sqrt(jy / delta).
+        for b in bands() {
+            let s = b.a_max;
+            let cp = Param::from_top(&b, 0.0);
+            let q = b.half(cp, FRAC_PI_2);
+            let (dth, len) = b.dtheta_length(cp, (2.0 * q.0, 2.0 * q.1));
+            assert!((dth - PI * (b.jy / b.delta).sqrt()).abs() < 1e-12);
+            assert!((len - dth * s.sqrt()).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn near_separatrix_integrals_are_continuous_and_log_growing() {
+        for b in bands() {
+            let mut prev = 0.0;
+            let mut prev2 = 0.0;
+            for e in 2..30 {
+                let eps = b.delta * 10f64.powi(-e);
+                let q = b.half(Param::from_eps(&b, eps), FRAC_PI_2).0;
+                let q2 = b.half(Param::from_eps(&b, -eps), FRAC_PI_2).0;
+                assert!(q > prev && q2 > prev2 && q.is_finite() && q2.is_finite());
+                // growth per decade tends to ln(10) / (2 sqrt(delta a_min)) on each side
+                if e > 6 {
+                    // the correction to the log law is O(eps) relative
+                    let slope = ln10_growth(&b);
+                    assert!(
+                        ((q - prev) - slope).abs() < 1e-4 * slope,
+                        "{e} {q} {prev} {slope}"
+                    );
+                    assert!(
+                        ((q2 - prev2) - slope).abs() < 1e-4 * slope,
+                        "{e} {q2} {prev2} {slope}"
+                    );
+                }
+                prev2 = q2;
+                prev = q;
+            }
+        }
+    }
+
+    #[test]
+    fn crossing_derivative_matches_central_difference() {
+        for b in bands() {
+            for &f in &[0.1, 0.5, 0.9] {
+                let s = f * b.a_min;
+                for &(p0, p1) in &[(0.2, 1.3), (-1.0, 2.5), (0.5, 7.0)] {
+                    let j = b.crossing_monotone3(Param::from_s(&b, s), p0, p1).2;
+                    let h = 1e-5 * b.a_min;
+                    let up = b.monotone(Param::from_s(&b, s + h), p0, p1).0;
+                    let dn = b.monotone(Param::from_s(&b, s - h), p0, p1).0;
+                    let fd = (up - dn) / (2.0 * h);
+                    assert!((j - fd).abs() < 1e-6 * fd.abs().max(1.0), "{j} {fd}");
+                }
+            }
+        }
+    }
+
+    fn ln10_growth(b: &Band) -> f64 {
+        // int dy / sqrt(a_min (eps + delta y^2)) ~ ln(1/eps) / (2 sqrt(delta a_min))
+        10f64.ln() / (2.0 * (b.delta * b.a_min).sqrt())
+    }
+}

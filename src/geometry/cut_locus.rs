@@ -1,0 +1,352 @@
+//! The cut locus C(p) (model.md sections 7 and 10) and dist(p, C(p)).
+//!
+//! Branches:
+//! * the antipodal meridian theta = theta_p + pi (the reflection theta -> 2 theta_p - theta is
+//!   an isometry fixing p, so minimal geodesics to it come in mirror pairs);
+//! * the antipodal parallel phi = phi_p + pi (a has period pi: the geodesics leaving up and
+//!   down with the same Clairaut constant meet there with equal length);
+//! * the reflected-parallel arc on phi = 2 phi* - phi_p (phi* the a_max parallel of p's band):
+//!   pairs of bound geodesics swapped by the isometry (theta, psi) -> (2 theta_m - theta, -psi)
+//!   have equal length; where they are minimal they form an arc centred on the antipodal
+//!   meridian ending at two conjugate points. Its half width is found by scanning and
+//!   bisecting the predicate "two minimal geodesics";
+//! * any other branch: a grid search flags neighbouring targets whose minimal geodesics leave
+//!   p in directions that jump (a cut point lies between), away from the known branches, and
+//!   bisects to the jump.
+//!
+//! Every returned point is certified: [`minimal_geodesics`] finds >= 2 minimal geodesics of
+//! equal length (within [`TIE_TOLERANCE`](super::minimal::TIE_TOLERANCE)) with distinct initial
+//! directions. Points that fail are dropped (counted in `uncertified`).
+
+use super::log::frame_angle;
+use super::minimal::{distance, minimal_geodesics};
+use super::roots::sampled_min;
+use super::{Result, check_finite};
+use crate::model::Inertia;
+use crate::torus::{Config, shortest_diff, wrap_2pi, wrap_pi};
+use std::f64::consts::{PI, TAU};
+
+/// Which branch of C(p).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BranchKind {
+    AntipodalMeridian,
+    AntipodalParallel,
+    ReflectedParallelArc,
+    Other,
+}
+
+/// A certified cut point with its minimal geodesics' lengths and unit initial velocities.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CutPoint {
+    /// The point, angles wrapped to [0, 2 pi).
+    pub point: Config,
+    /// Lengths of the (>= 2) minimal geodesics.
+    pub lengths: Vec<f64>,
+    /// Their unit initial velocities [theta_dot, phi_dot] at p.
+    pub directions: Vec<[f64; 2]>,
+}
+
+/// One branch as a polyline of certified points.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CutBranch {
+    pub kind: BranchKind,
+    pub points: Vec<CutPoint>,
+}
+
+/// C(p) and dist(p, C(p)).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CutLocus {
+    pub branches: Vec<CutBranch>,
+    /// dist(p, C(p)).
+    pub distance_to_cut_locus: f64,
+    /// A point of C(p) at that distance.
+    pub closest_point: Config,
+    /// Sampled points dropped because they could not be certified.
+    pub uncertified: usize,
+}
+
+/// Certify `x` as a cut point of `p`: Some when >= 2 minimal geodesics with distinct directions.
+pub fn certify(inertia: &Inertia, p: Config, x: Config) -> Result<Option<CutPoint>> {
+    let m = minimal_geodesics(inertia, p, x)?;
+    if !m.on_cut_locus {
+        return Ok(None);
+    }
+    Ok(Some(CutPoint {
+        point: x.wrapped(),
+        lengths: m.geodesics.iter().map(|g| g.length).collect(),
+        directions: m.geodesics.iter().map(|g| g.initial_velocity).collect(),
+    }))
+}
+
+/// phi of the reflected parallel 2 phi* - phi_p, or None (flat, or it coincides with the
+/// antipodal parallel because p is on an a_min parallel).
+pub fn reflected_parallel(inertia: &Inertia, p: Config) -> Option<f64> {
+    if inertia.is_flat() {
+        return None;
+    }
+    let base = inertia.a_max_parallel();
+    let psi = p.phi - base;
+    let j = (psi / PI).round();
+    let psi_p = psi - j * PI;
+    if psi_p.cos().abs() < 1e-12 {
+        return None;
+    }
+    Some(wrap_2pi(base + j * PI - psi_p))
+}
+
+/// Half width x_e (in theta, about the antipodal meridian) of the reflected-parallel arc;
+/// 0 when there is none, pi when it is the whole parallel.
+pub fn reflected_arc_half_width(inertia: &Inertia, p: Config) -> Result<f64> {
+    let Some(phi_r) = reflected_parallel(inertia, p) else {
+        return Ok(0.0);
+    };
+    let is_cut = |x: f64| -> Result<bool> {
+        Ok(minimal_geodesics(inertia, p, Config::new(p.theta + PI + x, phi_r))?.on_cut_locus)
+    };
+    // An arc has finite width (it ends at conjugate points); none when already 1e-6 off the
+    // antipodal meridian there is a single minimal geodesic.
+    if !is_cut(1e-6)? {
+        return Ok(0.0);
+    }
+    const N: usize = 32;
+    let (mut lo, mut hi) = (1e-6, PI);
+    let mut all = true;
+    for j in 1..=N {
+        let x = PI * j as f64 / N as f64;
+        if !is_cut(x)? {
+            hi = x;
+            all = false;
+            break;
+        }
+        lo = x;
+    }
+    if all {
+        return Ok(PI);
+    }
+    for _ in 0..30 {
+        let mid = 0.5 * (lo + hi);
+        if is_cut(mid)? { lo = mid } else { hi = mid }
+    }
+    // Ties within the tolerance next to the antipodal meridian are not an arc.
+    Ok(if lo < 1e-6 { 0.0 } else { lo })
+}
+
+fn ring_points(p: Config, n: usize, meridian: bool) -> Vec<Config> {
+    (0..n)
+        .map(|k| {
+            let u = PI + TAU * k as f64 / n as f64;
+            if meridian {
+                Config::new(p.theta + PI, p.phi + u)
+            } else {
+                Config::new(p.theta + u, p.phi + PI)
+            }
+        })
+        .collect()
+}
+
+/// dist(p, C(p)) and a closest cut point, given the arc half width.
+fn distance_to_branches(inertia: &Inertia, p: Config, x_e: f64) -> Result<(f64, Config)> {
+    let mut err = None;
+    let mut d = |x: Config| match distance(inertia, p, x) {
+        Ok(v) => v,
+        Err(e) => {
+            err = Some(e);
+            f64::INFINITY
+        }
+    };
+    let (fm, dm) = sampled_min(
+        |f| d(Config::new(p.theta + PI, f)),
+        p.phi - PI,
+        p.phi + PI,
+        13,
+        1e-8,
+    );
+    let mut best = (dm, Config::new(p.theta + PI, fm));
+    let (xp, dp) = sampled_min(
+        |x| d(Config::new(p.theta + x, p.phi + PI)),
+        0.0,
+        PI,
+        9,
+        1e-8,
+    );
+    if dp < best.0 {
+        best = (dp, Config::new(p.theta + xp, p.phi + PI));
+    }
+    if x_e > 0.0
+        && let Some(phi_r) = reflected_parallel(inertia, p)
+    {
+        let (xa, da) = sampled_min(
+            |x| d(Config::new(p.theta + PI + x, phi_r)),
+            0.0,
+            x_e,
+            7,
+            1e-8,
+        );
+        if da < best.0 {
+            best = (da, Config::new(p.theta + PI + xa, phi_r));
+        }
+    }
+    if let Some(e) = err {
+        return Err(e);
+    }
+    Ok((best.0, best.1.wrapped()))
+}
+
+/// dist(p, C(p)) and a point where it is attained.
+pub fn distance_to_cut_locus(inertia: &Inertia, p: Config) -> Result<(f64, Config)> {
+    check_finite(&[p.theta, p.phi], "point")?;
+    let x_e = reflected_arc_half_width(inertia, p)?;
+    distance_to_branches(inertia, p, x_e)
+}
+
+/// Grid search for cut points off the known branches (`grid` x `grid` targets).
+pub fn search_extra_branches(
+    inertia: &Inertia,
+    p: Config,
+    grid: usize,
+    x_e: f64,
+) -> Result<Vec<CutPoint>> {
+    let n = grid.max(4) & !1;
+    let h = TAU / n as f64;
+    let node = |i: usize, j: usize| {
+        Config::new(p.theta + h * (i as f64 + 0.5), p.phi + h * (j as f64 + 0.5))
+    };
+    let dir = |x: Config| -> Result<f64> {
+        let m = minimal_geodesics(inertia, p, x)?;
+        Ok(frame_angle(inertia, p.phi, m.geodesics[0].initial_velocity))
+    };
+    let mut ang = vec![0.0; n * n];
+    for i in 0..n {
+        for j in 0..n {
+            ang[i * n + j] = dir(node(i, j))?;
+        }
+    }
+    let phi_r = reflected_parallel(inertia, p);
+    let near_known = |a: Config, b: Config| {
+        let crosses = |x0: f64, x1: f64, c: f64| {
+            let (u, v) = (shortest_diff(x0, c), shortest_diff(x1, c));
+            u * v <= 0.0 && (u - v).abs() < PI
+        };
+        if crosses(a.theta, b.theta, p.theta + PI) || crosses(a.phi, b.phi, p.phi + PI) {
+            return true;
+        }
+        if let Some(fr) = phi_r {
+            let off = wrap_pi(0.5 * (a.theta + b.theta) - p.theta - PI).abs();
+            if crosses(a.phi, b.phi, fr) && off <= x_e + h {
+                return true;
+            }
+        }
+        false
+    };
+    let mut out = Vec::new();
+    for i in 0..n {
+        for j in 0..n {
+            for (i2, j2) in [((i + 1) % n, j), (i, (j + 1) % n)] {
+                let (a, b) = (node(i, j), node(i2, j2));
+                let (a, b) = (
+                    a,
+                    Config::new(
+                        a.theta + shortest_diff(b.theta, a.theta),
+                        a.phi + shortest_diff(b.phi, a.phi),
+                    ),
+                );
+                let jump = wrap_pi(ang[i * n + j] - ang[i2 * n + j2]).abs();
+                if jump < 0.5 || near_known(a, b) {
+                    continue;
+                }
+                let (mut lo, mut hi) = (0.0, 1.0);
+                let (da, _db) = (ang[i * n + j], ang[i2 * n + j2]);
+                let at = |t: f64| {
+                    Config::new(
+                        a.theta + t * (b.theta - a.theta),
+                        a.phi + t * (b.phi - a.phi),
+                    )
+                };
+                for _ in 0..28 {
+                    let mid = 0.5 * (lo + hi);
+                    let dm = dir(at(mid))?;
+                    if wrap_pi(dm - da).abs() < 0.25 {
+                        lo = mid
+                    } else {
+                        hi = mid
+                    }
+                }
+                if let Some(cp) = certify(inertia, p, at(0.5 * (lo + hi)))? {
+                    out.push(cp);
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Grid size of the extra-branch search done by [`cut_locus`].
+pub const SEARCH_GRID: usize = 16;
+
+/// C(p) with `points_per_branch` samples per branch, certified, and dist(p, C(p)).
+pub fn cut_locus(inertia: &Inertia, p: Config, points_per_branch: usize) -> Result<CutLocus> {
+    cut_locus_with_search(inertia, p, points_per_branch, SEARCH_GRID)
+}
+
+/// [`cut_locus`] with an explicit search grid (0 disables the extra-branch search).
+pub fn cut_locus_with_search(
+    inertia: &Inertia,
+    p: Config,
+    points_per_branch: usize,
+    grid: usize,
+) -> Result<CutLocus> {
+    check_finite(&[p.theta, p.phi], "point")?;
+    let n = points_per_branch.max(2);
+    let mut uncertified = 0;
+    let mut branches = Vec::new();
+    let mut push = |kind, pts: Vec<Config>, uncertified: &mut usize| -> Result<()> {
+        let mut points = Vec::with_capacity(pts.len());
+        for x in pts {
+            match certify(inertia, p, x)? {
+                Some(c) => points.push(c),
+                None => *uncertified += 1,
+            }
+        }
+        branches.push(CutBranch { kind, points });
+        Ok(())
+    };
+    push(
+        BranchKind::AntipodalMeridian,
+        ring_points(p, n, true),
+        &mut uncertified,
+    )?;
+    push(
+        BranchKind::AntipodalParallel,
+        ring_points(p, n, false),
+        &mut uncertified,
+    )?;
+    let x_e = reflected_arc_half_width(inertia, p)?;
+    if x_e > 0.0
+        && let Some(fr) = reflected_parallel(inertia, p)
+    {
+        let w = x_e * (1.0 - 1e-6);
+        let pts = (0..n)
+            .map(|k| Config::new(p.theta + PI - w + 2.0 * w * k as f64 / (n - 1) as f64, fr))
+            .collect();
+        push(BranchKind::ReflectedParallelArc, pts, &mut uncertified)?;
+    }
+    if grid > 0 && !inertia.is_flat() {
+        let extra = search_extra_branches(inertia, p, grid, x_e)?;
+        if !extra.is_empty() {
+            branches.push(CutBranch {
+                kind: BranchKind::Other,
+                points: extra,
+            });
+        }
+    }
+    let (d, c) = distance_to_branches(inertia, p, x_e)?;
+    Ok(CutLocus {
+        branches,
+        distance_to_cut_locus: d,
+        closest_point: c,
+        uncertified,
+    })
+}
+
+#[cfg(test)]
+mod tests;

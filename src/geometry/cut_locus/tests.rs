@@ -1,0 +1,129 @@
+use super::*;
+use crate::geometry::minimal::TIE_TOLERANCE;
+use crate::geometry::testutil::{Rng, test_inertias};
+
+fn check_certified(i: &Inertia, p: Config, c: &CutPoint) {
+    assert!(c.lengths.len() >= 2 && c.directions.len() == c.lengths.len());
+    let l0 = c.lengths[0];
+    for l in &c.lengths {
+        assert!((l - l0).abs() <= 1e-9 * l0.max(1.0));
+    }
+    // distinct directions in the orthonormal frame
+    let f = |v: [f64; 2]| [i.a(p.phi).sqrt() * v[0], i.jy().sqrt() * v[1]];
+    let (a, b) = (f(c.directions[0]), f(c.directions[1]));
+    assert!(((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt() > 1e-7);
+}
+
+#[test]
+fn two_rings_present_and_every_point_certified() {
+    let n = if cfg!(debug_assertions) { 6 } else { 24 };
+    for (name, i) in test_inertias() {
+        let mut rng = Rng(41);
+        for _ in 0..if cfg!(debug_assertions) { 2 } else { 6 } {
+            let p = Config::new(rng.uniform(0.0, TAU), rng.uniform(0.0, TAU));
+            let c = cut_locus_with_search(&i, p, n, 0).unwrap();
+            assert_eq!(c.uncertified, 0, "{name} {p:?}");
+            let mer = c
+                .branches
+                .iter()
+                .find(|b| b.kind == BranchKind::AntipodalMeridian)
+                .unwrap();
+            let par = c
+                .branches
+                .iter()
+                .find(|b| b.kind == BranchKind::AntipodalParallel)
+                .unwrap();
+            assert_eq!(mer.points.len(), n);
+            assert_eq!(par.points.len(), n);
+            for b in &c.branches {
+                for pt in &b.points {
+                    check_certified(&i, p, pt);
+                }
+            }
+            assert!(c.distance_to_cut_locus > 0.0 && c.distance_to_cut_locus.is_finite());
+        }
+    }
+}
+
+#[test]
+fn points_slightly_off_the_rings_have_one_minimal_geodesic() {
+    for (name, i) in test_inertias() {
+        let p = Config::new(0.4, 0.9);
+        for k in 0..if cfg!(debug_assertions) { 4 } else { 16 } {
+            let u = 0.37 + TAU * k as f64 / 16.0;
+            for off in [1e-4, -1e-4] {
+                // off the antipodal meridian (not on the reflected parallel or antipodal parallel)
+                let x = Config::new(p.theta + PI + off, p.phi + u);
+                if (shortest_diff(x.phi, p.phi + PI)).abs() > 1e-2
+                    && reflected_parallel(&i, p)
+                        .is_none_or(|f| shortest_diff(x.phi, f).abs() > 1e-2)
+                {
+                    let m = minimal_geodesics(&i, p, x).unwrap();
+                    assert_eq!(m.geodesics.len(), 1, "{name} {x:?} {m:?}");
+                }
+                let y = Config::new(p.theta + u, p.phi + PI + off);
+                if shortest_diff(y.theta, p.theta + PI).abs() > 1e-2 {
+                    let m = minimal_geodesics(&i, p, y).unwrap();
+                    assert_eq!(m.geodesics.len(), 1, "{name} {y:?} {m:?}");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn reflected_parallel_arc_absent_for_figure10_present_for_anisotropic() {
+    // model.md section 10: no arc for the article's inertias (Loki's figure shows two rings),
+    // an arc for strongly anisotropic sets.
+    let f = Inertia::figure10();
+    for &phi in &[0.3, 0.7, 1.2, 2.0] {
+        assert_eq!(
+            reflected_arc_half_width(&f, Config::new(0.0, phi)).unwrap(),
+            0.0,
+            "phi {phi}"
+        );
+    }
+    let a = Inertia::new(0.3, 0.2, 1.5, 5.0).unwrap();
+    let p = Config::new(0.0, 0.7);
+    let w = reflected_arc_half_width(&a, p).unwrap();
+    assert!(w > 0.05, "half width {w}");
+    let c = cut_locus_with_search(&a, p, 9, 0).unwrap();
+    let arc = c
+        .branches
+        .iter()
+        .find(|b| b.kind == BranchKind::ReflectedParallelArc)
+        .unwrap();
+    assert!(arc.points.len() >= 7);
+    for pt in &arc.points {
+        check_certified(&a, p, pt);
+        assert!(shortest_diff(pt.point.phi, -0.7).abs() < 1e-12);
+    }
+    // just beyond the leaf: a single minimal geodesic
+    let beyond = Config::new(PI + w + 1e-3, -0.7);
+    assert_eq!(minimal_geodesics(&a, p, beyond).unwrap().geodesics.len(), 1);
+}
+
+#[test]
+fn flat_cut_locus_is_the_two_rings_and_distance_is_half_the_shorter_circle() {
+    let i = Inertia::new(1.0, 0.5, 3.0, 0.5).unwrap();
+    let p = Config::new(1.0, 2.0);
+    let c = cut_locus(&i, p, 8).unwrap();
+    assert_eq!(c.branches.len(), 2);
+    let want = PI * i.a(0.0).sqrt().min(i.jy().sqrt());
+    assert!(
+        (c.distance_to_cut_locus - want).abs() < 1e-9,
+        "{} {want}",
+        c.distance_to_cut_locus
+    );
+    let _ = TIE_TOLERANCE;
+}
+
+#[test]
+fn grid_search_finds_no_branch_beyond_the_known_ones_for_figure10() {
+    let i = Inertia::figure10();
+    let p = Config::new(0.0, 0.7);
+    let x_e = reflected_arc_half_width(&i, p).unwrap();
+    let extra =
+        search_extra_branches(&i, p, if cfg!(debug_assertions) { 8 } else { 24 }, x_e).unwrap();
+    assert!(extra.is_empty(), "{extra:?}");
+}

@@ -1,0 +1,366 @@
+//! The log map: log_q(r) = L u, the initial velocity of the minimal geodesic from q reaching r
+//! at time 1 (u its unit initial velocity, L = dist(q, r), so |log_q(r)|_g = dist(q, r);
+//! model.md section 6).
+//!
+//! On the cut locus (two or more minimal geodesics) the result is still defined by a
+//! deterministic tie-break: the geodesic whose unit initial direction in the orthonormal frame
+//! (sqrt(a) theta_dot, sqrt(jy) phi_dot) has the smallest counter-clockwise angle in [0, 2 pi)
+//! from e_theta. `on_cut_locus` and `near_cut_locus` (margin < [`NEAR_CUT_TOLERANCE`]
+//! max(1, dist)) report it.
+//!
+//! [`log_warm`] re-solves only the family of the previous answer (secant steps on s = c^2 from
+//! the previous root) while a certified margin lasts: each family's length is 1-Lipschitz in
+//! each end point (first variation), so the previous minimizer stays minimal while
+//! 2 (|dq| + |dr|) < margin, with |.| the flat upper bound sqrt(a_max dtheta^2 + jy dphi^2).
+//! The margin is decreased by that amount at every warm step and a full solve refreshes it.
+
+use super::families::{Cand, Setup, velocities};
+use super::minimal::{Family, MinimalGeodesics, TIE_TOLERANCE, minimal_geodesics};
+use super::{Result, check_finite};
+use crate::model::Inertia;
+use crate::torus::{Config, lift_near, shortest_diff};
+use std::f64::consts::{PI, TAU};
+
+/// Residual (relative to dtheta) below which the warm path finishes with one first-order step.
+const ONE_STEP_RESIDUAL: f64 = 1e-8;
+
+/// Relative margin below which r counts as near the cut locus of q.
+pub const NEAR_CUT_TOLERANCE: f64 = 1e-6;
+
+/// Result of the log map.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LogResult {
+    /// log_q(r) = [theta_dot, phi_dot], metric norm = distance.
+    pub velocity: [f64; 2],
+    /// dist(q, r).
+    pub distance: f64,
+    /// Two or more minimal geodesics (within the tie tolerance).
+    pub on_cut_locus: bool,
+    /// Within [`NEAR_CUT_TOLERANCE`] of a tie (includes `on_cut_locus`).
+    pub near_cut_locus: bool,
+    /// Certified gap to the next competing geodesic (0 on the cut locus).
+    pub margin: f64,
+    /// Whether the warm path was used.
+    pub warm: bool,
+}
+
+/// Frame angle in [0, 2 pi) of a velocity at phi: atan2(sqrt(jy) v1, sqrt(a) v0).
+pub fn frame_angle(inertia: &Inertia, phi: f64, v: [f64; 2]) -> f64 {
+    let x = (inertia.jy().sqrt() * v[1]).atan2(inertia.a(phi).sqrt() * v[0]);
+    if x < 0.0 { x + TAU } else { x }
+}
+
+fn pick(inertia: &Inertia, q: Config, m: &MinimalGeodesics) -> usize {
+    let mut best = 0;
+    let mut best_angle = f64::INFINITY;
+    for (k, g) in m.geodesics.iter().enumerate() {
+        let ang = frame_angle(inertia, q.phi, g.initial_velocity);
+        if ang < best_angle {
+            best_angle = ang;
+            best = k;
+        }
+    }
+    best
+}
+
+fn result(inertia: &Inertia, q: Config, m: &MinimalGeodesics) -> LogResult {
+    let g = &m.geodesics[pick(inertia, q, m)];
+    let v = g.initial_velocity;
+    LogResult {
+        velocity: [v[0] * m.distance, v[1] * m.distance],
+        distance: m.distance,
+        on_cut_locus: m.on_cut_locus,
+        near_cut_locus: m.on_cut_locus || m.margin < NEAR_CUT_TOLERANCE * m.distance.max(1.0),
+        margin: m.margin,
+        warm: false,
+    }
+}
+
+/// log_q(r) (cold: a full global solve).
+pub fn log(inertia: &Inertia, q: Config, r: Config) -> Result<LogResult> {
+    let m = minimal_geodesics(inertia, q, r)?;
+    Ok(result(inertia, q, &m))
+}
+
+#[derive(Debug, Clone, Copy)]
+struct HintState {
+    /// s of the solve before the last one (NaN if none): linear extrapolation seed.
+    s_before: f64,
+    inertia: Inertia,
+    q: Config,
+    r: Config,
+    cell: f64,
+    cand: Cand,
+    slope: f64,
+    margin: f64,
+}
+
+/// Warm-start state for [`log_warm`]; `LogHint::default()` starts cold.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct LogHint {
+    state: Option<HintState>,
+}
+
+impl LogHint {
+    /// Forget the previous solution.
+    pub fn reset(&mut self) {
+        self.state = None;
+    }
+}
+
+fn cell_of(inertia: &Inertia, q: Config) -> f64 {
+    ((q.phi - inertia.a_max_parallel()) / PI).round()
+}
+
+fn flat_norm(inertia: &Inertia, a: Config, b: Config) -> f64 {
+    let (dt, dp) = (shortest_diff(a.theta, b.theta), shortest_diff(a.phi, b.phi));
+    (inertia.a_max() * dt * dt + inertia.jy() * dp * dp).sqrt()
+}
+
+fn family_eval(st: &Setup, c: &Cand, s: f64) -> (f64, f64) {
+    let b = &st.band;
+    let s = super::clairaut::Param::from_s(b, s);
+    let psi_t = st.psi_p + c.dpsi;
+    let i = match c.family {
+        Family::Bound { turns, up } => b.bound(s, st.psi_p, psi_t, turns, up),
+        _ => b.monotone(s, st.psi_p, psi_t),
+    };
+    b.dtheta_length(s, i)
+}
+
+fn family_range(st: &Setup, c: &Cand) -> (f64, f64) {
+    let b = &st.band;
+    let psi_t = st.psi_p + c.dpsi;
+    match c.family {
+        Family::Bound { .. } => (b.a_min, b.a(st.psi_p).min(b.a(psi_t))),
+        _ => (0.0, super::families::monotone_smax(b, st.psi_p, psi_t).0),
+    }
+}
+
+/// Try the warm path; None means "do a full solve".
+fn warm_step(
+    inertia: &Inertia,
+    q: Config,
+    r: Config,
+    h: &HintState,
+) -> Option<(LogResult, HintState)> {
+    if h.inertia != *inertia || cell_of(inertia, q) != h.cell {
+        return None;
+    }
+    if !matches!(h.cand.family, Family::Monotone | Family::Bound { .. }) {
+        return None;
+    }
+    let moved = flat_norm(inertia, q, h.q) + flat_norm(inertia, r, h.r);
+    let margin = h.margin - 2.0 * moved;
+    if margin <= NEAR_CUT_TOLERANCE.max(TIE_TOLERANCE) * 10.0 {
+        return None;
+    }
+    let st = Setup::new(inertia, q, r);
+    let mut c = h.cand;
+    c.dtheta = lift_near(st.dtheta0, h.cand.dtheta);
+    c.dpsi = lift_near(st.dpsi0, h.cand.dpsi);
+    if c.dtheta.signum() != h.cand.dtheta.signum() || c.dpsi.signum() != h.cand.dpsi.signum() {
+        return None;
+    }
+    let adt = c.dtheta.abs();
+    let (lo, hi) = family_range(&st, &c);
+    let tol = 1e-13 * adt.max(1.0);
+    // Seed: linear extrapolation of the last two roots (a control loop's target moves
+    // smoothly), kept inside the family's range; the secant steps below correct it.
+    let mut s = h.cand.s;
+    let ext = 2.0 * h.cand.s - h.s_before;
+    if ext.is_finite() && ext > lo && ext < hi {
+        s = ext;
+    }
+    let mut slope = h.slope;
+    let (dth0, len0) = family_eval(&st, &c, s);
+    let mut f = dth0 - adt;
+    let mut len = len0;
+    // One-evaluation finish: with the ends' phi fixed, the first variation gives
+    // dL = c d(dtheta) along the family, so a small residual f is removed to second order by
+    // s -> s - f / slope and L -> L - c f (error O(f^2), below 1e-14 for |f| <= 1e-8 |dtheta|).
+    if f.abs() <= ONE_STEP_RESIDUAL * adt.max(1.0) && slope.is_finite() && slope != 0.0 {
+        let s_new = s - f / slope;
+        if s_new > lo && s_new < hi {
+            len -= s.sqrt() * f;
+            s = s_new;
+            f = 0.0;
+        }
+    }
+    for _ in 0..8 {
+        if f.abs() <= tol {
+            break;
+        }
+        if !(slope.is_finite() && slope != 0.0) {
+            return None;
+        }
+        let s_new = s - f / slope;
+        if !(s_new >= lo && s_new <= hi)
+            || (s_new == hi && !matches!(c.family, Family::Bound { .. }))
+        {
+            return None;
+        }
+        let (dth, l) = family_eval(&st, &c, s_new);
+        let f_new = dth - adt;
+        if s_new != s && f_new != f {
+            slope = (f_new - f) / (s_new - s);
+        }
+        s = s_new;
+        f = f_new;
+        len = l;
+        if f.abs() <= tol {
+            break;
+        }
+    }
+    if f.abs() > tol || !len.is_finite() {
+        return None;
+    }
+    c.s = s;
+    c.par = super::clairaut::Param::from_s(&st.band, s);
+    c.length = len;
+    let (v0, _) = velocities(&st, &c);
+    let res = LogResult {
+        velocity: [v0[0] * len, v0[1] * len],
+        distance: len,
+        on_cut_locus: false,
+        near_cut_locus: margin < NEAR_CUT_TOLERANCE * len.max(1.0),
+        margin,
+        warm: true,
+    };
+    Some((
+        res,
+        HintState {
+            s_before: h.cand.s,
+            inertia: *inertia,
+            q,
+            r,
+            cell: h.cell,
+            cand: c,
+            slope,
+            margin,
+        },
+    ))
+}
+
+/// Warm-started log map for control loops (see the module docs); falls back to [`log`].
+pub fn log_warm(inertia: &Inertia, q: Config, r: Config, hint: &mut LogHint) -> Result<LogResult> {
+    check_finite(&[q.theta, q.phi, r.theta, r.phi], "point")?;
+    if let Some(h) = &hint.state
+        && let Some((res, next)) = warm_step(inertia, q, r, h)
+    {
+        hint.state = Some(next);
+        return Ok(res);
+    }
+    let m = minimal_geodesics(inertia, q, r)?;
+    let res = result(inertia, q, &m);
+    hint.state = None;
+    if !inertia.is_flat() && !m.on_cut_locus {
+        // Rebuild the candidate of the chosen geodesic for the next warm step.
+        let g = &m.geodesics[0];
+        let st = Setup::new(inertia, q, r);
+        let (turns, up) = match g.family {
+            Family::Bound { turns, up } => (turns, up),
+            _ => (0, g.displacement[1] > 0.0),
+        };
+        let c = Cand {
+            s: g.clairaut * g.clairaut,
+            par: super::clairaut::Param::from_s(&st.band, g.clairaut * g.clairaut),
+            length: g.length,
+            dtheta: g.displacement[0],
+            dpsi: g.displacement[1],
+            up,
+            turns,
+            family: g.family,
+            winding: g.winding,
+        };
+        let ds = 1e-7 * c.s.max(1e-3);
+        let (lo, hi) = family_range(&st, &c);
+        let s2 = if c.s + ds <= hi { c.s + ds } else { c.s - ds };
+        let slope = if s2 > lo {
+            (family_eval(&st, &c, s2).0 - family_eval(&st, &c, c.s).0) / (s2 - c.s)
+        } else {
+            f64::NAN
+        };
+        hint.state = Some(HintState {
+            s_before: f64::NAN,
+            inertia: *inertia,
+            q,
+            r,
+            cell: cell_of(inertia, q),
+            cand: c,
+            slope,
+            margin: m.margin,
+        });
+    }
+    Ok(res)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::exp::exp;
+    use crate::geometry::testutil::{Rng, test_inertias};
+
+    #[test]
+    fn exp_of_log_returns_to_r_and_norm_is_distance() {
+        for (name, i) in test_inertias() {
+            let mut rng = Rng(99);
+            for _ in 0..if cfg!(debug_assertions) { 15 } else { 200 } {
+                let q = Config::new(rng.uniform(0.0, TAU), rng.uniform(0.0, TAU));
+                let r = Config::new(rng.uniform(0.0, TAU), rng.uniform(0.0, TAU));
+                let l = log(&i, q, r).unwrap();
+                let v = l.velocity;
+                let n = (i.a(q.phi) * v[0] * v[0] + i.jy() * v[1] * v[1]).sqrt();
+                assert!((n - l.distance).abs() < 1e-12 * l.distance.max(1.0));
+                let e = exp(&i, q, v, 1.0).unwrap().end;
+                let miss =
+                    (shortest_diff(e.theta, r.theta).abs()).max(shortest_diff(e.phi, r.phi).abs());
+                assert!(miss < 1e-9, "{name} {q:?} {r:?} miss {miss}");
+            }
+        }
+    }
+
+    #[test]
+    fn warm_log_tracks_cold_log_along_a_moving_target() {
+        for (name, i) in test_inertias() {
+            let q = Config::new(0.3, 0.4);
+            let mut hint = LogHint::default();
+            let mut warm_count = 0;
+            for k in 0..400 {
+                let t = k as f64 * 0.01;
+                let r = Config::new(2.0 + 0.5 * t, 1.0 + 0.3 * (3.0 * t).sin());
+                let qq = Config::new(q.theta + 0.01 * t, q.phi);
+                let w = log_warm(&i, qq, r, &mut hint).unwrap();
+                let c = log(&i, qq, r).unwrap();
+                warm_count += w.warm as usize;
+                assert!(
+                    (w.distance - c.distance).abs() < 1e-11,
+                    "{name} k={k} {w:?} {c:?}"
+                );
+                if !c.near_cut_locus {
+                    assert!(
+                        (w.velocity[0] - c.velocity[0]).abs() < 1e-8
+                            && (w.velocity[1] - c.velocity[1]).abs() < 1e-8,
+                        "{name} k={k} {w:?} {c:?}"
+                    );
+                }
+            }
+            assert!(
+                warm_count > 200,
+                "{name}: warm path used {warm_count} times"
+            );
+        }
+    }
+
+    #[test]
+    fn cut_locus_points_are_reported_and_tie_break_is_deterministic() {
+        let i = Inertia::figure10();
+        let q = Config::new(0.2, 0.9);
+        let r = Config::new(0.2 + PI, 2.0); // antipodal meridian: always a cut point
+        let a = log(&i, q, r).unwrap();
+        let b = log(&i, q, r).unwrap();
+        assert!(a.on_cut_locus && a.near_cut_locus);
+        assert_eq!(a.velocity, b.velocity);
+        assert!(a.velocity.iter().all(|x| x.is_finite()));
+    }
+}

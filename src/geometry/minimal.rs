@@ -1,0 +1,200 @@
+//! Minimal geodesics between two points of the DGT (model.md sections 6 and 10).
+//!
+//! dist(p, r) is the least length over all lifts (theta_r + 2 pi k, phi_r + 2 pi l) of the end
+//! point and all geodesic families (monotone arcs, bound paths with turning points, meridians,
+//! parallels); each family reduces to one unknown, the Clairaut constant, solved in
+//! [`super::families`] from the quadratures of [`super::clairaut`]. Lifts are pruned with the
+//! flat bounds sqrt(a_min dtheta^2 + jy dphi^2) <= L <= sqrt(a_max dtheta^2 + jy dphi^2).
+//! Ties: every geodesic with length <= dist + [`TIE_TOLERANCE`] max(1, dist) and a distinct
+//! initial direction (> [`DIRECTION_TOLERANCE`] apart in the orthonormal frame) is returned.
+//! Flat inertias use the closed form of model.md section 6. Accuracy: lengths agree with
+//! independent shooting to ~2e-12 on the test sets (tests: 1,020 random pairs).
+
+use super::families::{Setup, candidates, velocities};
+use super::flat::flat_minimal_lifts;
+use super::{Result, check_finite};
+use crate::model::Inertia;
+use crate::torus::{Config, shortest_diff};
+
+/// Relative tolerance within which two geodesic lengths count as equal (ties).
+pub const TIE_TOLERANCE: f64 = 1e-9;
+/// Two unit initial directions (in the orthonormal frame) closer than this are the same.
+pub const DIRECTION_TOLERANCE: f64 = 1e-7;
+
+/// Targets within this phi-distance of p's critical parallel are joined by the parallel.
+pub const PARALLEL_SNAP: f64 = 1e-12;
+
+/// Which family a geodesic belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Family {
+    /// p = r: the constant curve.
+    Zero,
+    /// A straight line of a flat inertia.
+    Flat,
+    /// theta constant (c = 0).
+    Meridian,
+    /// phi constant on a critical parallel.
+    Parallel,
+    /// phi strictly monotone (crossing, or a bound arc without turning point).
+    Monotone,
+    /// A bound path with `turns` >= 1 turning points, leaving upward (`up`, phi increasing).
+    Bound { turns: u32, up: bool },
+}
+
+/// One geodesic from p to a lift of r, parametrized by arc length.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Geodesic {
+    /// Unit-speed initial velocity [theta_dot, phi_dot] (metric norm 1; zero for [`Family::Zero`]).
+    pub initial_velocity: [f64; 2],
+    /// Unit-speed velocity on arrival at r.
+    pub final_velocity: [f64; 2],
+    /// Length (= arrival time).
+    pub length: f64,
+    /// Winding numbers [k_theta, k_phi]: the end lift is p + (wrap_pi(dtheta) + 2 pi k_theta,
+    /// wrap_pi(dphi) + 2 pi k_phi).
+    pub winding: [i64; 2],
+    /// Unwrapped displacement [dtheta, dphi] from p to the end lift.
+    pub displacement: [f64; 2],
+    /// Clairaut constant c = a(phi) theta_dot of the unit-speed geodesic.
+    pub clairaut: f64,
+    /// Geodesic family.
+    pub family: Family,
+}
+
+/// All minimal geodesics from p to r.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MinimalGeodesics {
+    /// dist(p, r).
+    pub distance: f64,
+    /// Every minimal geodesic (within [`TIE_TOLERANCE`]), with distinct initial directions,
+    /// sorted by length.
+    pub geodesics: Vec<Geodesic>,
+    /// True when two or more minimal geodesics with distinct directions were found.
+    pub on_cut_locus: bool,
+    /// Length of the best competing geodesic (or pruning bound) minus the distance; 0 on the
+    /// cut locus.
+    pub margin: f64,
+}
+
+/// Unit direction in the orthonormal frame (sqrt(a) theta_dot, sqrt(jy) phi_dot).
+fn frame_dir(inertia: &Inertia, phi: f64, v: [f64; 2]) -> [f64; 2] {
+    [inertia.a(phi).sqrt() * v[0], inertia.jy().sqrt() * v[1]]
+}
+
+fn distinct(inertia: &Inertia, phi: f64, u: [f64; 2], v: [f64; 2]) -> bool {
+    let (a, b) = (frame_dir(inertia, phi, u), frame_dir(inertia, phi, v));
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt() > DIRECTION_TOLERANCE
+}
+
+/// Every minimal geodesic from `p` to `r` (see the module docs).
+pub fn minimal_geodesics(inertia: &Inertia, p: Config, r: Config) -> Result<MinimalGeodesics> {
+    check_finite(&[p.theta, p.phi, r.theta, r.phi], "point")?;
+    let (dt0, dp0) = (shortest_diff(r.theta, p.theta), shortest_diff(r.phi, p.phi));
+    if dt0 == 0.0 && dp0 == 0.0 {
+        let g = Geodesic {
+            initial_velocity: [0.0; 2],
+            final_velocity: [0.0; 2],
+            length: 0.0,
+            winding: [0, 0],
+            displacement: [0.0; 2],
+            clairaut: 0.0,
+            family: Family::Zero,
+        };
+        return Ok(MinimalGeodesics {
+            distance: 0.0,
+            geodesics: vec![g],
+            on_cut_locus: false,
+            margin: f64::INFINITY,
+        });
+    }
+    let mut all: Vec<Geodesic> = Vec::new();
+    let pruned;
+    if inertia.is_flat() {
+        let a = inertia.a(0.0);
+        for (dt, dp, kt, kp) in flat_minimal_lifts(inertia, p, r, f64::INFINITY) {
+            let l = (a * dt * dt + inertia.jy() * dp * dp).sqrt();
+            let v = [dt / l, dp / l];
+            all.push(Geodesic {
+                initial_velocity: v,
+                final_velocity: v,
+                length: l,
+                winding: [kt, kp],
+                displacement: [dt, dp],
+                clairaut: a * v[0],
+                family: Family::Flat,
+            });
+        }
+        pruned = f64::INFINITY;
+    } else {
+        let st = Setup::new(inertia, p, r);
+        let (cands, pr) = candidates(&st);
+        pruned = pr;
+        for c in &cands {
+            let (v0, v1) = velocities(&st, c);
+            let sg = if c.dtheta < 0.0 { -1.0 } else { 1.0 };
+            all.push(Geodesic {
+                initial_velocity: v0,
+                final_velocity: v1,
+                length: c.length,
+                winding: c.winding,
+                displacement: [c.dtheta, c.dpsi],
+                clairaut: sg * c.s.sqrt(),
+                family: c.family,
+            });
+        }
+    }
+    if all.is_empty() {
+        return Err(super::GeometryError::NotConverged {
+            what: "minimal geodesic search",
+            iterations: 0,
+            residual: 0.0,
+        });
+    }
+    all.sort_by(|x, y| x.length.total_cmp(&y.length));
+    let dist = all[0].length;
+    let tol = TIE_TOLERANCE * dist.max(1.0);
+    let mut mins: Vec<Geodesic> = Vec::new();
+    let mut competitor = pruned;
+    for g in all {
+        let new = mins
+            .iter()
+            .all(|m| distinct(inertia, p.phi, m.initial_velocity, g.initial_velocity));
+        if !new {
+            continue;
+        }
+        if g.length <= dist + tol {
+            mins.push(g);
+        } else if g.length < competitor {
+            competitor = g.length;
+        }
+    }
+    let on_cut = mins.len() >= 2;
+    let margin = if on_cut { 0.0 } else { competitor - dist };
+    Ok(MinimalGeodesics {
+        distance: dist,
+        geodesics: mins,
+        on_cut_locus: on_cut,
+        margin,
+    })
+}
+
+/// The geodesic `g` from `from` sampled at `n` >= 2 points equally spaced in arc length
+/// (unwrapped angles; integrated with [`super::exp::exp_path`] from its unit initial velocity).
+pub fn sample_path(inertia: &Inertia, from: Config, g: &Geodesic, n: usize) -> Result<Vec<Config>> {
+    if g.length == 0.0 {
+        return Ok(vec![from; n.max(2)]);
+    }
+    super::exp::exp_path(inertia, from, g.initial_velocity, g.length, n)
+}
+
+/// dist(p, r) (model.md (9)).
+pub fn distance(inertia: &Inertia, p: Config, r: Config) -> Result<f64> {
+    if inertia.is_flat() {
+        check_finite(&[p.theta, p.phi, r.theta, r.phi], "point")?;
+        return Ok(super::flat::flat_distance(inertia, p, r));
+    }
+    Ok(minimal_geodesics(inertia, p, r)?.distance)
+}
+
+#[cfg(test)]
+mod tests;
