@@ -3,7 +3,9 @@
 //! With v = log_q(r) (the exact log map, warm-started between calls) and P the parallel
 //! transport from r to q along the minimal geodesic:
 //!
-//!     u = M(q) [ beta v - alpha (qdot - P rdot) + P (rddot + Gamma(r)(rdot, rdot)) ]
+//! ```text
+//! u = M(q) [ beta v - alpha (qdot - P rdot) + P (rddot + Gamma(r)(rdot, rdot)) ]
+//! ```
 //!
 //! The last term is the feedforward: the covariant acceleration of the reference, transported to
 //! q. It is the covariant derivative of P rdot along q up to terms of order dist(q, r) |rdot|^2 K
