@@ -452,3 +452,82 @@ fn sampled_control_without_rate_for_a_sensor_is_refused() {
     );
     let _ = Plant::default();
 }
+
+#[test]
+fn geometric_pd_waypoints_follow_the_minimal_geodesics() {
+    // Figure 17: setpoint-to-setpoint maneuvers with the non-flat geometric PD, critically
+    // damped (alpha = 2 sqrt(beta)). Started at rest, q moves along the minimal geodesic to each
+    // setpoint (the closed loop leaves that geodesic invariant), up to integration error.
+    use gimbald::geometry::minimal::{minimal_geodesics, sample_path};
+    use gimbald::spec::WaypointSpec;
+    use gimbald::torus::Config;
+    let i = Inertia::figure10();
+    let pts = [(1.5, 1.0), (3.5, -0.5)];
+    let hold = 8.0;
+    let r = ReferenceSpec::Waypoints {
+        points: pts
+            .iter()
+            .map(|&(theta, phi)| WaypointSpec { theta, phi, hold })
+            .collect(),
+    };
+    let g = ControllerSpec::GeometricPd {
+        beta: 4.0,
+        alpha: 4.0,
+    };
+    let m = Method::Dopri5 {
+        dt: 0.01,
+        rtol: 1e-10,
+        atol: 1e-12,
+    };
+    let s0 = State::new(0.2, 0.3, 0.0, 0.0);
+    let mut sim = closed(i, m, g, Some(r), PlantSpec::default(), None, 0, s0);
+    let samples = run(&mut sim, 1600);
+    let mut start = Config::new(s0.theta, s0.phi);
+    let mut worst = 0.0_f64;
+    for (leg, &(tt, pp)) in pts.iter().enumerate() {
+        let target = Config::new(tt, pp);
+        let mg = minimal_geodesics(&i, start, target).unwrap();
+        let path = sample_path(&i, start, &mg.geodesics[0], 4001).unwrap();
+        let leg_samples: Vec<_> = samples
+            .iter()
+            .filter(|s| s.t > leg as f64 * hold && s.t <= (leg + 1) as f64 * hold)
+            .collect();
+        for s in &leg_samples {
+            let q = (s.state.theta, s.state.phi);
+            // Distance to the polyline in the metric at q (scaled coordinates), with lifts.
+            let (sa, sj) = (i.a(q.1).sqrt(), i.jy().sqrt());
+            let mut best = f64::INFINITY;
+            for w in path.windows(2) {
+                let lift = |c: Config| {
+                    (
+                        q.0 + gimbald::torus::shortest_diff(c.theta, q.0),
+                        q.1 + gimbald::torus::shortest_diff(c.phi, q.1),
+                    )
+                };
+                let (a, b) = (lift(w[0]), lift(w[1]));
+                let (ax, ay, bx, by, px, py) =
+                    (a.0 * sa, a.1 * sj, b.0 * sa, b.1 * sj, q.0 * sa, q.1 * sj);
+                let (dx, dy) = (bx - ax, by - ay);
+                let len2 = dx * dx + dy * dy;
+                let u = if len2 > 0.0 {
+                    (((px - ax) * dx + (py - ay) * dy) / len2).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                let (cx, cy) = (ax + u * dx - px, ay + u * dy - py);
+                best = best.min((cx * cx + cy * cy).sqrt());
+            }
+            worst = worst.max(best);
+        }
+        let last = leg_samples.last().unwrap().state;
+        assert!(
+            gimbald::torus::shortest_diff(last.theta, tt).abs() < 1e-4,
+            "leg {leg} ended at {last:?}"
+        );
+        start = Config::new(last.theta, last.phi);
+    }
+    // Reported figure: the deviation from the geodesic (metric units); chords of the 4000-point
+    // polyline alone account for ~1e-7.
+    println!("geometric PD waypoint maneuver: max distance from the minimal geodesic = {worst:e}");
+    assert!(worst < 1e-4, "q left the minimal geodesic by {worst}");
+}
