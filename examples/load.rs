@@ -961,6 +961,9 @@ async fn run(args: Args) -> Result<(), String> {
         body: json!({
             "inertia": {"iz": 2, "jx": 1, "jy": 4, "jz": 2},
             "integrator": {"method": "rk4", "dt": 0.001},
+            // 2 s of history at 1 kHz: the ring buffers fill during the warm-up, so the server's
+            // memory is flat while measuring (the default, 10,000 samples, would take 10 s).
+            "history_capacity": 2000,
             "controller": {"type": "pid", "kp": [4, 4], "kd": [4, 4]},
             "reference": {
                 "type": "sinusoid",

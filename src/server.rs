@@ -49,9 +49,26 @@ impl Application {
         self,
         shutdown: impl Future<Output = ()> + Send + 'static,
     ) -> std::io::Result<()> {
+        use axum::serve::ListenerExt;
+        let registry = self.registry.clone();
         let app = http::app(self.registry);
-        axum::serve(self.listener, app)
-            .with_graceful_shutdown(shutdown)
+        // No Nagle delay for small frames (with the client's delayed ACKs it would hold a frame
+        // for up to 40 ms), and a bounded kernel send buffer so a stalled client's backlog stays
+        // small (its frames are then skipped and counted as dropped).
+        let listener = self.listener.tap_io(|tcp| {
+            if let Err(e) = tcp.set_nodelay(true) {
+                tracing::debug!("cannot set TCP_NODELAY: {e}");
+            }
+            if let Err(e) = socket2::SockRef::from(&*tcp).set_send_buffer_size(SEND_BUFFER_BYTES) {
+                tracing::debug!("cannot set SO_SNDBUF: {e}");
+            }
+        });
+        axum::serve(listener, app)
+            .with_graceful_shutdown(async move {
+                shutdown.await;
+                // Runs stop and streams close with a close frame before the server drains.
+                registry.shutdown();
+            })
             .await
     }
 }

@@ -418,3 +418,45 @@ async fn a_max_rate_run_keeps_the_server_responsive() {
         assert!(s == StatusCode::UNPROCESSABLE_ENTITY, "{body}: {s} {v}");
     }
 }
+
+#[tokio::test]
+async fn server_shutdown_closes_streams_with_1001() {
+    let settings = Settings {
+        listen: SocketAddr::from(([127, 0, 0, 1], 0)),
+        max_sessions: 4,
+    };
+    let server = Application::build(&settings).await.unwrap();
+    let addr = server.local_addr().unwrap();
+    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+    let handle = tokio::spawn(server.run_until_stopped(async move {
+        let _ = stop_rx.await;
+    }));
+    let app = App {
+        addr,
+        http: reqwest::Client::new(),
+    };
+    let id = app.session().await;
+    app.post(&format!("/v1/sessions/{id}/run"), json!({"rate": 1.0}))
+        .await;
+    let mut ws = app.ws(&id, "hz=20").await;
+    next_state(&mut ws).await;
+    stop_tx.send(()).unwrap();
+    let close = loop {
+        match tokio::time::timeout(Duration::from_secs(5), ws.next())
+            .await
+            .unwrap()
+        {
+            Some(Ok(Message::Close(c))) => break c.expect("a close code"),
+            Some(Ok(_)) => continue,
+            other => panic!("expected a close frame, got {other:?}"),
+        }
+    };
+    assert_eq!(close.code, CloseCode::Away);
+    assert_eq!(close.reason.as_str(), "server shutting down");
+    // The server finishes draining and returns.
+    tokio::time::timeout(Duration::from_secs(5), handle)
+        .await
+        .expect("server stops")
+        .unwrap()
+        .unwrap();
+}
