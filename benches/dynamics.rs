@@ -1,5 +1,5 @@
-//! Dynamics benchmarks (issue 2): one RK4 step through the library's `Simulation::step`, free and
-//! with constant torque, against a minimal hand-inlined RK4 of the same equations; and one
+//! Dynamics benchmarks (issue 2): one RK4 step through the library's `Simulation` (`advance`: the
+//! integrator step alone; `step`: the step plus the recorded sample), free and with constant torque, against a minimal hand-inlined RK4 of the same equations; and one
 //! simulated second of DOPRI5 at rtol 1e-9.
 //!
 //! Run: `cargo bench --bench dynamics`.
@@ -63,13 +63,24 @@ fn rk4(c: &mut Criterion) {
     ] {
         let mut group = c.benchmark_group(format!("rk4_step/{name}"));
         let mut sim = Simulation::new(inertia, Method::Rk4 { dt: DT }, input, 0.0, s0).unwrap();
-        group.bench_function("library", |b| b.iter(|| black_box(sim.step().unwrap())));
+        // The integrator step alone (what the baseline does), and the step that also records
+        // a sample (what a session does).
+        group.bench_function("library", |b| {
+            b.iter(|| {
+                sim.advance().unwrap();
+                black_box(sim.state().theta)
+            })
+        });
+        let mut rec = sim.clone();
+        group.bench_function("library_with_sample", |b| {
+            b.iter(|| black_box(rec.step().unwrap()))
+        });
         let (big_a, d, jy) = (inertia.cap_a(), inertia.cap_d(), inertia.jy());
         let mut x = s0.to_array();
         group.bench_function("baseline", |b| {
             b.iter(|| {
                 x = baseline_rk4(black_box(x), black_box(u), big_a, d, jy, DT);
-                black_box(x)
+                black_box(x[0])
             })
         });
         group.finish();

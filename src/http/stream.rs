@@ -483,7 +483,7 @@ pub async fn serve(
                 pending_dropped += skip as u64;
                 let mut failed = false;
                 for s in picked.into_iter().skip(skip) {
-                    let c = s.control.as_deref();
+                    let c = s.control.as_ref();
                     let reference = c.and_then(|c| c.reference);
                     let seen = c.and_then(|c| c.measured).unwrap_or(s.state);
                     let error = reference.map(|r| {

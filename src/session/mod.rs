@@ -532,7 +532,7 @@ impl Registry {
             torque: sim.current_torque(),
             control: sim
                 .control_report()
-                .map(|r| Box::new(crate::sim::SampleControl::of(&r, &config.initial))),
+                .map(|r| crate::sim::SampleControl::of(&r, &config.initial)),
         });
         let specs = config.control.clone();
         let session = Arc::new(Session {

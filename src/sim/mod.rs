@@ -137,7 +137,7 @@ impl Input {
 }
 
 /// One recorded instant.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sample {
     /// Simulated time, s.
     pub t: f64,
@@ -145,9 +145,9 @@ pub struct Sample {
     pub state: State,
     /// Actuator torque at this instant (after saturation, without disturbance), N m.
     pub torque: [f64; 2],
-    /// Closed-loop details (reference, measured state), absent in open loop. Boxed so that
-    /// open-loop samples (and the step that returns them) stay small.
-    pub control: Option<Box<SampleControl>>,
+    /// Closed-loop details (reference, measured state), absent in open loop. Kept compact (80
+    /// bytes) so histories stay small and recording a sample allocates nothing.
+    pub control: Option<SampleControl>,
 }
 
 /// What a closed-loop sample records beyond the true state and torque.
@@ -334,6 +334,27 @@ impl Simulation {
         if self.closed.is_some() {
             return self.step_closed();
         }
+        self.advance_open()?;
+        let s = self.state;
+        Ok(Sample {
+            t: self.time(),
+            state: s,
+            torque: self.input.torque(self.time(), &s),
+            control: None,
+        })
+    }
+
+    /// Advance by one output interval without recording a sample (the integrator step alone).
+    /// On error the simulation is unchanged.
+    pub fn advance(&mut self) -> Result<(), SimError> {
+        if self.closed.is_some() {
+            return self.step_closed().map(|_| ());
+        }
+        self.advance_open()
+    }
+
+    #[inline]
+    fn advance_open(&mut self) -> Result<(), SimError> {
         let dt = self.method.dt();
         let t = self.time();
         let t1 = self.t0 + (self.n + 1) as f64 * dt;
@@ -377,12 +398,7 @@ impl Simulation {
         }
         self.state = s;
         self.n += 1;
-        Ok(Sample {
-            t: t1,
-            state: s,
-            torque: self.input.torque(t1, &s),
-            control: None,
-        })
+        Ok(())
     }
 
     fn step_closed(&mut self) -> Result<Sample, SimError> {
@@ -409,7 +425,7 @@ impl Simulation {
             t: t1,
             state,
             torque: report.torque,
-            control: Some(Box::new(SampleControl::of(&report, &state))),
+            control: Some(SampleControl::of(&report, &state)),
         })
     }
 }
