@@ -5,6 +5,7 @@ pub mod control;
 pub mod geometry;
 pub mod http;
 pub mod model;
+pub mod ode;
 pub mod plant;
 pub mod reference;
 pub mod server;

@@ -14,13 +14,13 @@
 
 use std::sync::Arc;
 
-use super::integrators::{Dopri5, StepStats, implicit_midpoint_step, rk4_step};
 use super::{MAX_INTERNAL_STEPS_PER_INTERVAL, Method, SimError};
 use crate::control::{
     ControlContext, ControlError, Controller, RefSample, Scratch, TrackingError,
     pointing_error_angle, tracking_error,
 };
 use crate::model::{Inertia, State};
+use crate::ode::{Dopri5, StepStats, implicit_midpoint_step, rk4_step};
 use crate::plant::{Plant, StickSlip};
 use crate::reference::{Preimage, Reference};
 

@@ -12,17 +12,16 @@
 //!   Clairaut momentum p_theta exactly and keeps the energy error bounded.
 
 mod closed;
-pub mod integrators;
 
 use std::sync::Arc;
 
 use crate::control::{ControlError, Controller};
 use crate::model::{Inertia, State, state_derivative};
+pub use crate::ode::{Dopri5, OdeError, StepStats, implicit_midpoint_step, rk4_step};
 use crate::plant::Plant;
 use crate::reference::Reference;
 use closed::Closed;
 pub use closed::{ControlLoop, ControlReport};
-pub use integrators::{Dopri5, StepStats, implicit_midpoint_step, rk4_step};
 
 /// Why a simulation step failed. The simulation is left unchanged by a failed step.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -50,6 +49,23 @@ pub enum SimError {
     /// Invalid controller / reference / plant combination.
     #[error("{0}")]
     InvalidControl(String),
+}
+
+impl From<OdeError> for SimError {
+    fn from(e: OdeError) -> Self {
+        match e {
+            OdeError::NotConverged {
+                iterations,
+                residual,
+            } => SimError::NotConverged {
+                iterations,
+                residual,
+            },
+            OdeError::StepSizeUnderflow { t, h } => SimError::StepSizeUnderflow { t, h },
+            OdeError::WorkLimit { steps } => SimError::WorkLimit { steps },
+            OdeError::NonFinite { t } => SimError::NonFinite { t },
+        }
+    }
 }
 
 /// Integration method and its settings.
@@ -381,7 +397,7 @@ impl Simulation {
                     Ok(x) => x,
                     Err(e) => {
                         *d = backup;
-                        return Err(e);
+                        return Err(e.into());
                     }
                 }
             }

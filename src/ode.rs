@@ -1,4 +1,5 @@
-//! ODE integrators on fixed-size states `[f64; N]` (pure, allocation-free).
+//! ODE integrators on fixed-size states `[f64; N]` (pure, allocation-free), shared by the
+//! simulation (`sim`) and the geometry (`geometry`: exp map, geodesic shooting).
 //!
 //! * [`rk4_step`]: the classic fourth-order Runge-Kutta step.
 //! * [`Dopri5`]: adaptive Dormand-Prince 5(4) with error control on the 4th-order embedded
@@ -11,7 +12,24 @@
 // Index loops over several same-length arrays read like the formulas they implement.
 #![allow(clippy::needless_range_loop)]
 
-use super::SimError;
+/// Why an integration failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum OdeError {
+    /// An implicit solve did not converge.
+    #[error(
+        "implicit solve did not converge after {iterations} iterations (residual {residual:e})"
+    )]
+    NotConverged { iterations: u32, residual: f64 },
+    /// The adaptive step size fell below the resolvable minimum.
+    #[error("adaptive step size underflow at t = {t} (h = {h:e})")]
+    StepSizeUnderflow { t: f64, h: f64 },
+    /// The step budget of one call was exhausted.
+    #[error("work limit of {steps} internal steps reached")]
+    WorkLimit { steps: u64 },
+    /// The state became NaN or infinite.
+    #[error("state became non-finite at t = {t}")]
+    NonFinite { t: f64 },
+}
 
 /// One classic RK4 step of size `h` from (t, x).
 #[inline(always)]
@@ -51,7 +69,7 @@ pub fn implicit_midpoint_step<const N: usize>(
     h: f64,
     tol: f64,
     max_iterations: u32,
-) -> Result<([f64; N], u32), SimError> {
+) -> Result<([f64; N], u32), OdeError> {
     let k0 = f(t, y0);
     let mut y1 = axpy(y0, h, &k0);
     let mut residual = f64::INFINITY;
@@ -77,7 +95,7 @@ pub fn implicit_midpoint_step<const N: usize>(
         }
         previous = residual;
     }
-    Err(SimError::NotConverged {
+    Err(OdeError::NotConverged {
         iterations: max_iterations,
         residual,
     })
@@ -86,6 +104,29 @@ pub fn implicit_midpoint_step<const N: usize>(
 /// Residual below which a non-decreasing fixed-point iteration is taken as converged: it is then
 /// limited by rounding, about 100 ulp.
 const STAGNATION_LEVEL: f64 = 2e-14;
+
+/// Integrate y' = f(t, y) from `t0` to `t1` (either direction; backward by the substitution
+/// s = -t) with adaptive Dormand-Prince at (rtol, atol), landing exactly on `t1`.
+pub fn integrate<const N: usize>(
+    f: impl Fn(f64, &[f64; N]) -> [f64; N],
+    t0: f64,
+    t1: f64,
+    y0: [f64; N],
+    rtol: f64,
+    atol: f64,
+    max_steps: u64,
+) -> Result<[f64; N], OdeError> {
+    if t1 == t0 {
+        return Ok(y0);
+    }
+    if t1 > t0 {
+        let mut g = |t: f64, y: &[f64; N]| f(t, y);
+        Dopri5::new(t0, y0, rtol, atol).advance_exactly_to(&mut g, t1, max_steps)
+    } else {
+        let mut g = |s: f64, y: &[f64; N]| f(-s, y).map(|v| -v);
+        Dopri5::new(-t0, y0, rtol, atol).advance_exactly_to(&mut g, -t1, max_steps)
+    }
+}
 
 /// Step counts an integrator reports.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -251,7 +292,28 @@ impl<const N: usize> Dopri5<N> {
         f: &mut impl FnMut(f64, &[f64; N]) -> [f64; N],
         t_out: f64,
         max_steps: u64,
-    ) -> Result<[f64; N], SimError> {
+    ) -> Result<[f64; N], OdeError> {
+        self.advance(f, t_out, max_steps, false)
+    }
+
+    /// Advance to exactly `t_out` (the last step is shortened to land on it) and return the
+    /// step's solution there, not an interpolation: for a single end point at full accuracy.
+    pub fn advance_exactly_to(
+        &mut self,
+        f: &mut impl FnMut(f64, &[f64; N]) -> [f64; N],
+        t_out: f64,
+        max_steps: u64,
+    ) -> Result<[f64; N], OdeError> {
+        self.advance(f, t_out, max_steps, true)
+    }
+
+    fn advance(
+        &mut self,
+        f: &mut impl FnMut(f64, &[f64; N]) -> [f64; N],
+        t_out: f64,
+        max_steps: u64,
+        exact: bool,
+    ) -> Result<[f64; N], OdeError> {
         if self.have_dense && t_out >= self.t_old && t_out <= self.t {
             return Ok(self.dense(t_out));
         }
@@ -269,12 +331,13 @@ impl<const N: usize> Dopri5<N> {
         let mut work = 0u64;
         while self.t < t_out {
             if work >= max_steps {
-                return Err(SimError::WorkLimit { steps: work });
+                return Err(OdeError::WorkLimit { steps: work });
             }
             work += 1;
-            let h = self.h;
+            let landing = exact && self.t + self.h >= t_out;
+            let h = if landing { t_out - self.t } else { self.h };
             if h.abs() <= Self::MIN_STEP_FACTOR * self.t.abs().max(1.0) || !h.is_finite() {
-                return Err(SimError::StepSizeUnderflow { t: self.t, h });
+                return Err(OdeError::StepSizeUnderflow { t: self.t, h });
             }
             let (t, x, k1) = (self.t, self.x, self.k1);
             let k2 = f(t + C2 * h, &lin(&x, h, &[(A21, &k1)]));
@@ -342,7 +405,16 @@ impl<const N: usize> Dopri5<N> {
                 self.x = x1;
                 self.k1 = k7;
                 self.stats.steps += 1;
-                self.h = h * fac;
+                self.h = if landing {
+                    self.h.max(h * fac)
+                } else {
+                    h * fac
+                };
+                if landing {
+                    // Land exactly (t + (t_out - t) may differ from t_out by rounding).
+                    self.t = t_out;
+                    return Ok(self.x);
+                }
             } else {
                 self.stats.rejected += 1;
                 self.h = h * fac.min(1.0);
