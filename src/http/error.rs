@@ -131,6 +131,9 @@ impl From<SessionError> for ApiError {
                 detail,
             ),
             SessionError::Invalid(_) => Self::invalid(detail),
+            SessionError::Internal(_) => {
+                Self::new(StatusCode::INTERNAL_SERVER_ERROR, "internal", detail)
+            }
             SessionError::Running => Self::new(StatusCode::CONFLICT, "session-running", detail),
         }
     }

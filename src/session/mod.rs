@@ -180,6 +180,9 @@ pub enum SessionError {
     /// Invalid request parameters.
     #[error("{0}")]
     Invalid(String),
+    /// A worker task failed (a bug, never the client's fault).
+    #[error("internal error: {0}")]
+    Internal(String),
     /// The session is running; pause it first.
     #[error("session is running; pause it before stepping it by hand")]
     Running,
@@ -311,17 +314,11 @@ impl Session {
         let capacity = self.config.history_capacity;
         let (sim, samples, _) = tokio::task::spawn_blocking(move || run_batch(sim, n, capacity))
             .await
-            .map_err(|e| SessionError::Invalid(format!("step task failed: {e}")))??;
+            .map_err(|e| SessionError::Internal(format!("step task failed: {e}")))??;
         let mut d = self.lock();
         d.sim = sim;
         d.history.extend_from(samples, n);
         Ok(())
-    }
-
-    /// The recorded history (copied out).
-    pub fn history(&self) -> (Vec<Sample>, u64) {
-        let d = self.lock();
-        (d.history.to_vec(), d.history.evicted())
     }
 
     /// The current control configuration and the live changes so far.
@@ -398,7 +395,7 @@ impl Session {
         let run = tokio::task::spawn_blocking(move || run_batch(sim, n, capacity));
         let (sim, samples, work) = match run.await {
             Ok(r) => r?,
-            Err(e) => return Err(SessionError::Invalid(format!("step task failed: {e}"))),
+            Err(e) => return Err(SessionError::Internal(format!("step task failed: {e}"))),
         };
         let mut d = self.lock();
         d.sim = sim;
