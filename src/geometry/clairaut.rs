@@ -29,7 +29,25 @@
 use crate::model::Inertia;
 use std::f64::consts::{FRAC_PI_2, PI};
 
-use super::quad::{integrate2, integrate3};
+use super::quad::{integrate3_sinh, panel_sin2_from0, sin2_table};
+use std::cell::Cell;
+use std::sync::LazyLock;
+
+/// sin^2 at the quadrature nodes of the fixed core intervals [0, pi/3] (psi) and [0, pi/2] (tau).
+struct Tables {
+    psi: [f64; 16],
+    tau: [f64; 16],
+}
+
+static TABLES: LazyLock<Tables> = LazyLock::new(|| Tables {
+    psi: sin2_table(PSI_C),
+    tau: sin2_table(FRAC_PI_2),
+});
+
+#[inline]
+fn tables() -> &'static Tables {
+    &TABLES
+}
 
 /// A pair of integrals (I1, I2) as defined in the module docs.
 pub type Pair = (f64, f64);
@@ -181,11 +199,19 @@ impl Band {
         if x == 0.0 {
             return (0.0, 0.0);
         }
-        let (a_max, delta) = (self.a_max, self.delta);
         if cp.eps > 0.0 {
-            let r = self.crossing_half3(cp, x);
+            let r = self.crossing_half_impl::<false>(cp, x, None);
             (r.0, r.1)
         } else {
+            self.half_bound(cp, x, &Cell::new(None))
+        }
+    }
+
+    /// The bound-regime part of [`Band::half`] for x in (0, pi/2]; `core_c` caches the tau core
+    /// up to tau_c (the same for every x past the separatrix split at fixed s).
+    fn half_bound(&self, cp: Param, x: f64, core_c: &Cell<Option<Pair>>) -> Pair {
+        let (a_max, delta) = (self.a_max, self.delta);
+        {
             // bound regime: k^2 = top / delta <= 1
             let k2 = cp.k2.max(0.0);
             let k = k2.sqrt();
@@ -197,19 +223,35 @@ impl Band {
             };
             let sd = self.sqrt_delta;
             let core = |tau_hi: f64| {
-                integrate2(0.0, tau_hi, HMAX_TAU, |tau| {
-                    let (st, ct) = tau.sin_cos();
-                    let sp2 = k2 * st * st;
-                    let m = 1.0 / (sd * (1.0 - sp2).sqrt());
-                    let ra = 1.0 / (a_max - delta * sp2).sqrt();
-                    (m * ra, m * delta * k2 * ct * ct * ra)
-                })
+                // one panel (tau_hi <= pi/2 < HMAX_TAU); integrand
+                // (1, delta k^2 cos^2 tau) / (sqrt(delta) sqrt((1 - k^2 sin^2 tau) a(psi)))
+                debug_assert!(tau_hi <= HMAX_TAU);
+                let tab = (tau_hi == FRAC_PI_2).then(|| &tables().tau);
+                let dk2 = delta * k2;
+                let r = panel_sin2_from0(tau_hi, tab, |st2| {
+                    let sp2 = k2 * st2;
+                    let m = 1.0 / (sd * ((1.0 - sp2) * (a_max - delta * sp2)).sqrt());
+                    (m, m * dk2 * (1.0 - st2), 0.0)
+                });
+                (r.0, r.1)
             };
             if k <= SIN_PSI_C {
                 return core(tau_x);
             }
-            let tau_c = (SIN_PSI_C / k).asin();
-            let mut r = core(tau_x.min(tau_c));
+            let mut r = if sx > SIN_PSI_C {
+                // tau_x > tau_c: the shared core up to tau_c
+                match core_c.get() {
+                    Some(c) => c,
+                    None => {
+                        let c = core((SIN_PSI_C / k).asin());
+                        core_c.set(Some(c));
+                        c
+                    }
+                }
+            } else {
+                // tau_x <= tau_c
+                core(tau_x.min((SIN_PSI_C / k).asin()))
+            };
             if sx > SIN_PSI_C {
                 let kp = cp.kp2.max(1e-40).sqrt();
                 // k^2 - sin^2 x = cos^2 x - k'^2, both terms accurate near the separatrix
@@ -217,13 +259,15 @@ impl Band {
                 let rem = (cx * cx - cp.kp2).max(0.0);
                 let w_x = (rem.sqrt() / sx / kp).asinh();
                 let w_c = ((k2 - 0.75).max(0.0).sqrt() / SIN_PSI_C / kp).asinh();
-                let e = integrate2(w_x, w_c, HMAX_W, |w| {
-                    let t = kp * w.sinh();
-                    let cs = 1.0 / (1.0 + t * t).sqrt();
-                    let ss = t * cs;
-                    let ra = 1.0 / (a_max - delta * k2 * cs * cs).sqrt();
-                    (cs * ra, cs * delta * k2 * ss * ss * ra)
+                // cos sigma = 1 / sqrt(1 + t^2), t = k' sinh w; (1 + t^2) a = a_max (1 + t^2) - delta k^2
+                let dk2 = delta * k2;
+                let e = integrate3_sinh(w_x, w_c, HMAX_W, |sh| {
+                    let t = kp * sh;
+                    let t2 = t * t;
+                    let g = 1.0 / (a_max * (1.0 + t2) - dk2).sqrt();
+                    (g, dk2 * t2 * g / (1.0 + t2), 0.0)
                 });
+                let e = (e.0, e.1);
                 r = add(r, scale(e, 1.0 / sd));
             }
             r
@@ -234,20 +278,46 @@ impl Band {
     /// J = d I1 / ds = int dpsi / (2 sqrt(a) (a - s)^(3/2)) (smooth there: no turning point),
     /// for Newton's method on the Clairaut constant.
     pub fn crossing_half3(&self, cp: Param, x: f64) -> Triple {
+        self.crossing_half_impl::<true>(cp, x, None)
+    }
+
+    /// [`Band::crossing_half3`], with J computed only when `WITH_J` (else 0).
+    #[inline]
+    /// `core_c` caches the core integral over [0, pi/3] (the same for every x >= pi/3 at fixed s).
+    fn crossing_half_impl<const WITH_J: bool>(
+        &self,
+        cp: Param,
+        x: f64,
+        core_c: Option<&Cell<Option<Triple>>>,
+    ) -> Triple {
         let x = x.clamp(0.0, FRAC_PI_2);
         if x == 0.0 {
             return (0.0, 0.0, 0.0);
         }
         let (a_max, delta, top) = (self.a_max, self.delta, cp.top);
         let xc = x.min(PSI_C);
-        let mut r = integrate3(0.0, xc, HMAX_PSI, |psi| {
-            let sn = psi.sin();
-            let d = delta * sn * sn;
-            let ra = 1.0 / (a_max - d).sqrt();
-            let rs = (top - d).sqrt();
-            let i1 = ra / rs;
-            (i1, rs * ra, 0.5 * i1 / (rs * rs))
-        });
+        // one panel (xc <= pi/3 < HMAX_PSI)
+        debug_assert!(xc <= HMAX_PSI);
+        let core = || {
+            let tab = (xc == PSI_C).then(|| &tables().psi);
+            panel_sin2_from0(xc, tab, |sn2| {
+                let d = delta * sn2;
+                let as_ = top - d;
+                let i1 = 1.0 / ((a_max - d) * as_).sqrt();
+                (i1, as_ * i1, if WITH_J { 0.5 * i1 / as_ } else { 0.0 })
+            })
+        };
+        let mut r = match core_c {
+            Some(cell) if xc == PSI_C => match cell.get() {
+                Some(c) => c,
+                None => {
+                    let c = core();
+                    cell.set(Some(c));
+                    c
+                }
+            },
+            _ => core(),
+        };
         if x > PSI_C {
             let eps = cp.eps.max(delta * 1e-40);
             let rr = (eps / (eps + delta)).sqrt();
@@ -259,14 +329,14 @@ impl Band {
                 (cx / sx / rr).asinh()
             };
             let w_hi = (COT_PSI_C / rr).asinh();
+            // cos y = 1 / sqrt(1 + t^2), t = r sinh w: cos y / sqrt(a) = 1 / sqrt(a_min + a_max t^2)
             let a_min = self.a_min;
-            let e = integrate3(w_lo, w_hi, HMAX_W, |w| {
-                let t = rr * w.sinh();
-                let cy = 1.0 / (1.0 + t * t).sqrt();
-                let sy2 = (t * cy) * (t * cy);
-                let ra = 1.0 / (a_min + delta * sy2).sqrt();
-                let as_ = eps + delta * sy2;
-                (cy * ra, cy * as_ * ra, 0.5 * cy * ra / as_)
+            let e = integrate3_sinh(w_lo, w_hi, HMAX_W, |sh| {
+                let t = rr * sh;
+                let t2 = t * t;
+                let g = 1.0 / (a_min + a_max * t2).sqrt();
+                let as_ = (eps * (1.0 + t2) + delta * t2) / (1.0 + t2);
+                (g, g * as_, if WITH_J { 0.5 * g / as_ } else { 0.0 })
             });
             let k = 1.0 / (eps + delta).sqrt();
             r = (r.0 + k * e.0, r.1 + k * e.1, r.2 + k * e.2);
@@ -277,14 +347,24 @@ impl Band {
     /// (I1, I2, J) over a psi-monotone arc psi0 -> psi1, crossing regime only (see
     /// [`Band::crossing_half3`] and [`Band::monotone`]).
     pub fn crossing_monotone3(&self, cp: Param, psi0: f64, psi1: f64) -> Triple {
+        // the core over [0, pi/3] and the quarter cell are shared by both ends
+        let core_c = Cell::new(None);
+        let q_c = Cell::new(None);
         let h = |psi: f64| {
             let j = (psi / PI).round();
             let y = psi - j * PI;
-            let a = self.crossing_half3(cp, y.abs());
+            let a = self.crossing_half_impl::<true>(cp, y.abs(), Some(&core_c));
             let sg = y.signum();
             let mut r = (sg * a.0, sg * a.1, sg * a.2);
             if j != 0.0 {
-                let q = self.crossing_half3(cp, FRAC_PI_2);
+                let q = match q_c.get() {
+                    Some(q) => q,
+                    None => {
+                        let q = self.crossing_half_impl::<true>(cp, FRAC_PI_2, Some(&core_c));
+                        q_c.set(Some(q));
+                        q
+                    }
+                };
                 r = (
                     r.0 + 2.0 * j * q.0,
                     r.1 + 2.0 * j * q.1,
@@ -314,10 +394,40 @@ impl Band {
 
     /// Integrals over a psi-monotone arc from psi0 to psi1 (any order; over |dpsi|).
     pub fn monotone(&self, s: Param, psi0: f64, psi1: f64) -> Pair {
-        let d = add(
-            self.antiderivative(s, psi1),
-            scale(self.antiderivative(s, psi0), -1.0),
-        );
+        // [`Band::antiderivative`] at both ends, sharing the core integrals and the quarter cell
+        let core3 = Cell::new(None);
+        let core2 = Cell::new(None);
+        let q_c = Cell::new(None);
+        let half = |x: f64| -> Pair {
+            let x = x.clamp(0.0, FRAC_PI_2);
+            if x == 0.0 {
+                (0.0, 0.0)
+            } else if s.eps > 0.0 {
+                let r = self.crossing_half_impl::<false>(s, x, Some(&core3));
+                (r.0, r.1)
+            } else {
+                self.half_bound(s, x, &core2)
+            }
+        };
+        let anti = |psi: f64| {
+            let j = (psi / PI).round();
+            let y = psi - j * PI;
+            let h = scale(half(y.abs()), y.signum());
+            if j == 0.0 {
+                h
+            } else {
+                let q = match q_c.get() {
+                    Some(q) => q,
+                    None => {
+                        let q = half(FRAC_PI_2);
+                        q_c.set(Some(q));
+                        q
+                    }
+                };
+                add(h, scale(q, 2.0 * j))
+            }
+        };
+        let d = add(anti(psi1), scale(anti(psi0), -1.0));
         if psi1 >= psi0 { d } else { scale(d, -1.0) }
     }
 
@@ -326,10 +436,31 @@ impl Band {
     /// tau = n pi + (-1)^n tau_T, so I = 2 n Q + (-1)^n H(psi_T) - H(psi_p) (up) and the
     /// mirror image psi -> -psi (down), with Q = half(s, pi/2).
     pub fn bound(&self, s: Param, psi_p: f64, psi_t: f64, turns: u32, up: bool) -> Pair {
-        let q = self.half(s, FRAC_PI_2);
-        let ht = self.antiderivative(s, psi_t);
-        let hp = self.antiderivative(s, psi_p);
+        let (q, ht, hp) = self.bound_parts(s, psi_p, psi_t);
         Self::combine_bound(q, ht, hp, turns, up)
+    }
+
+    /// (Q, H(psi_t), H(psi_p)) for [`Band::combine_bound`]: in cell 0 and the bound regime the
+    /// three share the tau core up to the separatrix split.
+    pub(crate) fn bound_parts(&self, s: Param, psi_p: f64, psi_t: f64) -> (Pair, Pair, Pair) {
+        if s.eps <= 0.0 && psi_p.abs() <= FRAC_PI_2 && psi_t.abs() <= FRAC_PI_2 {
+            // H(psi) = sign(psi) half(|psi|)
+            let core_c = Cell::new(None);
+            let h = |psi: f64| {
+                let x = psi.abs().min(FRAC_PI_2);
+                if x == 0.0 {
+                    (0.0, 0.0)
+                } else {
+                    scale(self.half_bound(s, x, &core_c), psi.signum())
+                }
+            };
+            return (h(FRAC_PI_2), h(psi_t), h(psi_p));
+        }
+        (
+            self.half(s, FRAC_PI_2),
+            self.antiderivative(s, psi_t),
+            self.antiderivative(s, psi_p),
+        )
     }
 
     /// The bound-path integrals from Q, H(psi_t), H(psi_p) (see [`Band::bound`]).

@@ -12,14 +12,23 @@
 //!   bisecting the predicate "two minimal geodesics";
 //! * any other branch: a grid search flags neighbouring targets whose minimal geodesics leave
 //!   p in directions that jump (a cut point lies between), away from the known branches, and
-//!   bisects to the jump.
+//!   bisects to the jump. Edges within Klingenberg's bound min(pi / sqrt(K_max), l / 2) of p
+//!   hold no cut point and are skipped, and a bisection stops once the bracketed direction
+//!   change has shrunk below 1e-4 rad (a fast but continuous change).
 //!
-//! Every returned point is certified: [`minimal_geodesics`] finds >= 2 minimal geodesics of
+//! Points along a branch (and the samples of the distance minimization and of the grid search)
+//! are a continuation: each solve is warm-started from the previous one's roots.
+//!
+//! Every returned point is certified: [`minimal_geodesics`](super::minimal::minimal_geodesics) finds >= 2 minimal geodesics of
 //! equal length (within [`TIE_TOLERANCE`](super::minimal::TIE_TOLERANCE)) with distinct initial
 //! directions. Points that fail are dropped (counted in `uncertified`).
 
+use super::families::Hints;
+use super::injectivity::shortest_closed_geodesic_length;
 use super::log::frame_angle;
-use super::minimal::{distance, minimal_geodesics};
+#[cfg(test)]
+use super::minimal::minimal_geodesics;
+use super::minimal::{distance, minimal_geodesics_hinted};
 use super::roots::sampled_min;
 use super::{Result, check_finite};
 use crate::model::Inertia;
@@ -67,7 +76,17 @@ pub struct CutLocus {
 
 /// Certify `x` as a cut point of `p`: Some when >= 2 minimal geodesics with distinct directions.
 pub fn certify(inertia: &Inertia, p: Config, x: Config) -> Result<Option<CutPoint>> {
-    let m = minimal_geodesics(inertia, p, x)?;
+    certify_hinted(inertia, p, x, None)
+}
+
+/// [`certify`] with warm-started family solves (see [`minimal_geodesics_hinted`]).
+fn certify_hinted(
+    inertia: &Inertia,
+    p: Config,
+    x: Config,
+    hints: Option<&mut Hints>,
+) -> Result<Option<CutPoint>> {
+    let m = minimal_geodesics_hinted(inertia, p, x, hints)?;
     if !m.on_cut_locus {
         return Ok(None);
     }
@@ -100,8 +119,11 @@ pub fn reflected_arc_half_width(inertia: &Inertia, p: Config) -> Result<f64> {
     let Some(phi_r) = reflected_parallel(inertia, p) else {
         return Ok(0.0);
     };
+    // (cold solves: near the arc's ends the tie test resolves the twin directions to ~1e-7,
+    // so the width should not depend on the path of the root finder)
     let is_cut = |x: f64| -> Result<bool> {
-        Ok(minimal_geodesics(inertia, p, Config::new(p.theta + PI + x, phi_r))?.on_cut_locus)
+        let r = Config::new(p.theta + PI + x, phi_r);
+        Ok(minimal_geodesics_hinted(inertia, p, r, None)?.on_cut_locus)
     };
     // An arc has finite width (it ends at conjugate points); none when already 1e-6 off the
     // antipodal meridian there is a single minimal geodesic.
@@ -147,7 +169,13 @@ fn ring_points(p: Config, n: usize, meridian: bool) -> Vec<Config> {
 /// dist(p, C(p)) and a closest cut point, given the arc half width.
 fn distance_to_branches(inertia: &Inertia, p: Config, x_e: f64) -> Result<(f64, Config)> {
     let mut err = None;
-    let mut d = |x: Config| match distance(inertia, p, x) {
+    // the samples of each branch are close: warm-start each solve from the previous one
+    let mut hints = Hints::default();
+    let mut d = |x: Config| match if inertia.is_flat() {
+        distance(inertia, p, x)
+    } else {
+        minimal_geodesics_hinted(inertia, p, x, Some(&mut hints)).map(|m| m.distance)
+    } {
         Ok(v) => v,
         Err(e) => {
             err = Some(e);
@@ -211,16 +239,33 @@ pub fn search_extra_branches(
     let node = |i: usize, j: usize| {
         Config::new(p.theta + h * (i as f64 + 0.5), p.phi + h * (j as f64 + 0.5))
     };
-    let dir = |x: Config| -> Result<f64> {
-        let m = minimal_geodesics(inertia, p, x)?;
-        Ok(frame_angle(inertia, p.phi, m.geodesics[0].initial_velocity))
+    let mut hints = Hints::default();
+    let mut dir_dist = |x: Config| -> Result<(f64, f64)> {
+        let m = minimal_geodesics_hinted(inertia, p, x, Some(&mut hints))?;
+        Ok((
+            frame_angle(inertia, p.phi, m.geodesics[0].initial_velocity),
+            m.distance,
+        ))
     };
     let mut ang = vec![0.0; n * n];
+    let mut dist = vec![0.0; n * n];
     for i in 0..n {
         for j in 0..n {
-            ang[i * n + j] = dir(node(i, j))?;
+            (ang[i * n + j], dist[i * n + j]) = dir_dist(node(i, j))?;
         }
     }
+    let mut dir = |x: Config| dir_dist(x).map(|r| r.0);
+    // Klingenberg: every cut point of p is at least min(pi / sqrt(K_max), l / 2) from p (l the
+    // shortest closed geodesic), so an edge whose points are all closer (distance of one end plus
+    // the flat upper bound of the edge) holds none: its direction change is continuous.
+    let k_max = inertia.k_max();
+    let conj = if k_max > 0.0 {
+        PI / k_max.sqrt()
+    } else {
+        f64::INFINITY
+    };
+    let cut_lb = conj.min(0.5 * shortest_closed_geodesic_length(inertia)) * (1.0 - 1e-9);
+    let edge_upper = (inertia.a_max() * h * h).max(inertia.jy() * h * h).sqrt();
     let phi_r = reflected_parallel(inertia, p);
     let near_known = |a: Config, b: Config| {
         let crosses = |x0: f64, x1: f64, c: f64| {
@@ -251,11 +296,13 @@ pub fn search_extra_branches(
                     ),
                 );
                 let jump = wrap_pi(ang[i * n + j] - ang[i2 * n + j2]).abs();
-                if jump < 0.5 || near_known(a, b) {
+                if jump < 0.5 || near_known(a, b) || dist[i * n + j] + edge_upper < cut_lb {
                     continue;
                 }
                 let (mut lo, mut hi) = (0.0, 1.0);
-                let (da, _db) = (ang[i * n + j], ang[i2 * n + j2]);
+                let (da, db) = (ang[i * n + j], ang[i2 * n + j2]);
+                let (mut alo, mut ahi) = (da, db);
+                let mut continuous = false;
                 let at = |t: f64| {
                     Config::new(
                         a.theta + t * (b.theta - a.theta),
@@ -266,10 +313,17 @@ pub fn search_extra_branches(
                     let mid = 0.5 * (lo + hi);
                     let dm = dir(at(mid))?;
                     if wrap_pi(dm - da).abs() < 0.25 {
-                        lo = mid
+                        (lo, alo) = (mid, dm)
                     } else {
-                        hi = mid
+                        (hi, ahi) = (mid, dm)
                     }
+                    if wrap_pi(ahi - alo).abs() < CONTINUOUS_JUMP {
+                        continuous = true;
+                        break;
+                    }
+                }
+                if continuous {
+                    continue;
                 }
                 if let Some(cp) = certify(inertia, p, at(0.5 * (lo + hi)))? {
                     out.push(cp);
@@ -279,6 +333,12 @@ pub fn search_extra_branches(
     }
     Ok(out)
 }
+
+/// A bracketed direction jump that has shrunk below this (radians) while bisecting is a fast but
+/// continuous change (e.g. targets near p), not a cut point: the bisection stops there. Cut
+/// points whose minimal geodesics leave p less than this apart are not searched for (they lie
+/// within about the same distance of a conjugate point).
+const CONTINUOUS_JUMP: f64 = 1e-4;
 
 /// Grid size of the extra-branch search done by [`cut_locus`].
 pub const SEARCH_GRID: usize = 16;
@@ -301,8 +361,10 @@ pub fn cut_locus_with_search(
     let mut branches = Vec::new();
     let mut push = |kind, pts: Vec<Config>, uncertified: &mut usize| -> Result<()> {
         let mut points = Vec::with_capacity(pts.len());
+        // consecutive points of a branch are a continuation: warm-start each from the last
+        let mut hints = Hints::default();
         for x in pts {
-            match certify(inertia, p, x)? {
+            match certify_hinted(inertia, p, x, Some(&mut hints))? {
                 Some(c) => points.push(c),
                 None => *uncertified += 1,
             }

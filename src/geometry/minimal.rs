@@ -10,7 +10,7 @@
 //! Flat inertias use the closed form of model.md section 6. Accuracy: lengths agree with
 //! independent shooting to ~2e-12 on the test sets (tests: 1,020 random pairs).
 
-use super::families::{Setup, candidates, velocities};
+use super::families::{Hints, Setup, candidates_hinted, velocities};
 use super::flat::flat_minimal_lifts;
 use super::{Result, check_finite};
 use crate::model::Inertia;
@@ -88,6 +88,17 @@ fn distinct(inertia: &Inertia, phi: f64, u: [f64; 2], v: [f64; 2]) -> bool {
 
 /// Every minimal geodesic from `p` to `r` (see the module docs).
 pub fn minimal_geodesics(inertia: &Inertia, p: Config, r: Config) -> Result<MinimalGeodesics> {
+    minimal_geodesics_hinted(inertia, p, r, None)
+}
+
+/// [`minimal_geodesics`] with the family solves warm-started from `hints` (the roots of the
+/// previous call: for a sequence of nearby targets) and recorded there for the next call.
+pub(crate) fn minimal_geodesics_hinted(
+    inertia: &Inertia,
+    p: Config,
+    r: Config,
+    hints: Option<&mut Hints>,
+) -> Result<MinimalGeodesics> {
     check_finite(&[p.theta, p.phi, r.theta, r.phi], "point")?;
     let (dt0, dp0) = (shortest_diff(r.theta, p.theta), shortest_diff(r.phi, p.phi));
     if dt0 == 0.0 && dp0 == 0.0 {
@@ -127,7 +138,7 @@ pub fn minimal_geodesics(inertia: &Inertia, p: Config, r: Config) -> Result<Mini
         pruned = f64::INFINITY;
     } else {
         let st = Setup::new(inertia, p, r);
-        let (cands, pr) = candidates(&st);
+        let (cands, pr) = candidates_hinted(&st, hints);
         pruned = pr;
         for c in &cands {
             let (v0, v1) = velocities(&st, c);
