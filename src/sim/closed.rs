@@ -95,14 +95,13 @@ fn needs_reference(c: &dyn Controller) -> bool {
 
 impl Closed {
     pub(super) fn new(
-        inertia: &Inertia,
+        _inertia: &Inertia,
         method: &Method,
         control: ControlLoop,
         plant: Plant,
         t0: f64,
         state: &State,
     ) -> Result<Self, SimError> {
-        let _ = inertia;
         if control.reference.is_none() && needs_reference(control.controller.as_ref()) {
             return Err(SimError::InvalidControl(format!(
                 "controller {} needs a reference",
@@ -246,7 +245,8 @@ impl Closed {
         Ok(())
     }
 
-    /// After a change: a sampled loop takes a fresh control update now (re-phasing its clock).
+    /// After a change: a sampled loop takes a fresh control update now (its sampling clock keeps
+    /// its phase: the next regular update stays where it was).
     fn resync(&mut self, inertia: &Inertia, t: f64, state: &mut State) -> Result<(), SimError> {
         if self.period_steps.is_some() {
             let mut ls = self.ls.clone();
