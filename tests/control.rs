@@ -5,7 +5,6 @@ use std::f64::consts::PI;
 use std::sync::Arc;
 
 use gimbald::model::{Inertia, State, line_of_sight};
-use gimbald::plant::Plant;
 use gimbald::sim::{ControlLoop, Dopri5, Method, Sample, Simulation};
 use gimbald::spec::{Axes, ControllerSpec, FrictionSpec, PlantSpec, ReferenceSpec, SensorSpec};
 
@@ -299,8 +298,10 @@ fn stiction_holds_below_breakaway_and_releases_above() {
     for s in run(&mut sim, 2000) {
         assert_eq!(s.state, s0, "moved under a torque below breakaway");
     }
-    // Above breakaway on theta only: theta accelerates at (u - coulomb) / a(phi) (phi stays stuck,
-    // so a is constant and thetadot(t) = (1.2 - 0.5) t / a(0.3)).
+    // Above breakaway on theta only: theta accelerates at (u - coulomb) / a(phi). phi stays stuck
+    // (its drive torque a'/2 thetadot^2 stays far below breakaway), so a is constant, the Coriolis
+    // term a' thetadot phidot vanishes, and thetadot(t) = (1.2 - 0.5) t / a(0.3): constant
+    // acceleration, which RK4 integrates exactly (rounding only).
     let above = ControllerSpec::ConstantTorque {
         theta: 1.2,
         phi: 0.0,
@@ -310,7 +311,7 @@ fn stiction_holds_below_breakaway_and_releases_above() {
     assert_eq!(end.state.phi, 0.3);
     let expected = 0.7 / i.a(0.3);
     assert!(
-        (end.state.theta_dot - expected).abs() < 1e-3 * expected,
+        (end.state.theta_dot - expected).abs() < 1e-12 * expected,
         "{} vs {expected}",
         end.state.theta_dot
     );
@@ -450,7 +451,6 @@ fn sampled_control_without_rate_for_a_sensor_is_refused() {
         )
         .is_err()
     );
-    let _ = Plant::default();
 }
 
 #[test]
