@@ -423,6 +423,34 @@ async fn committed_openapi_equals_served_and_generated() {
             "{p} missing from the OpenAPI document"
         );
     }
+    // Every $ref resolves (a broken one makes clients and fuzzers skip parts of the API).
+    fn refs(v: &Value, out: &mut Vec<String>) {
+        match v {
+            Value::Object(m) => {
+                for (k, x) in m {
+                    if k == "$ref" {
+                        out.push(x.as_str().unwrap().to_string());
+                    } else {
+                        refs(x, out);
+                    }
+                }
+            }
+            Value::Array(a) => a.iter().for_each(|x| refs(x, out)),
+            _ => {}
+        }
+    }
+    let mut all = Vec::new();
+    refs(&served, &mut all);
+    assert!(!all.is_empty());
+    for r in all {
+        let name = r
+            .strip_prefix("#/components/schemas/")
+            .expect("local schema ref");
+        assert!(
+            served["components"]["schemas"][name].is_object(),
+            "unresolved $ref {r}"
+        );
+    }
     let (s, ct, html) = raw(&app, reqwest::Method::GET, "/docs/", None, "").await;
     assert_eq!(s, StatusCode::OK);
     assert!(

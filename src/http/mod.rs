@@ -45,6 +45,7 @@ pub struct AppState {
                        Every error is an RFC 9457 problem (application/problem+json).",
         license(name = "MIT OR Apache-2.0")
     ),
+    components(schemas(types::TrajectoryFormat, stream::StreamFormat)),
     tags((name = "sessions", description = "Simulation sessions"), (name = "streams", description = "Websocket state streams"), (name = "geometry", description = "Exact geometry of the double-gimbal torus"), (name = "analysis", description = "Equilibria of control potentials"), (name = "meta", description = "Service"))
 )]
 struct ApiDoc;

@@ -24,12 +24,16 @@ use crate::torus::wrap_2pi;
 #[schema(example = json!({"iz": 2.0, "jx": 1.0, "jy": 4.0, "jz": 2.0}))]
 pub struct InertiaSpec {
     /// Outer gimbal about the outer axis.
+    #[schema(exclusive_minimum = 0.0)]
     pub iz: f64,
     /// Inner gimbal about the line-of-sight axis.
+    #[schema(exclusive_minimum = 0.0)]
     pub jx: f64,
     /// Inner gimbal about its rotation axis.
+    #[schema(exclusive_minimum = 0.0)]
     pub jy: f64,
     /// Inner gimbal about the remaining principal axis.
+    #[schema(exclusive_minimum = 0.0)]
     pub jz: f64,
 }
 
