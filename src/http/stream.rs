@@ -425,6 +425,10 @@ pub async fn serve(
         }
         seq = 1;
     }
+    // Made once, not per loop turn: registering a fresh waiter each turn costs a notify per frame.
+    let stopping = signalled(&mut shutdown);
+    let deleted = signalled(&mut closed);
+    tokio::pin!(stopping, deleted);
     macro_rules! send {
         ($msg:expr) => {
             match tokio::time::timeout(SEND_TIMEOUT, tx.send($msg)).await {
@@ -436,11 +440,11 @@ pub async fn serve(
     loop {
         tokio::select! {
             biased;
-            _ = signalled(&mut shutdown) => {
+            _ = &mut stopping => {
                 let _ = tokio::time::timeout(Duration::from_secs(1), tx.send(close(1001, "server shutting down"))).await;
                 break;
             }
-            _ = signalled(&mut closed) => {
+            _ = &mut deleted => {
                 let _ = tokio::time::timeout(Duration::from_secs(1), tx.send(close(4000, "session deleted"))).await;
                 break;
             }

@@ -165,11 +165,14 @@ impl Session {
         let mut tick = tokio::time::interval(RUN_TICK);
         tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
         let mut closed = self.closed.subscribe();
+        let deleted = signalled(&mut closed);
+        let stopping = signalled(&mut shutdown);
+        tokio::pin!(deleted, stopping);
         loop {
             tokio::select! {
                 _ = tick.tick() => {}
-                _ = signalled(&mut closed) => return,
-                _ = signalled(&mut shutdown) => return,
+                _ = &mut deleted => return,
+                _ = &mut stopping => return,
             }
             let (rate, until, wall0, sim0) = {
                 let rc = self.run_control();
