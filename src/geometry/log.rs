@@ -8,9 +8,12 @@
 //! from e_theta. `on_cut_locus` and `near_cut_locus` (margin < [`NEAR_CUT_TOLERANCE`]
 //! max(1, dist)) report it.
 //!
-//! [`log_warm`] re-solves only the family of the previous answer (secant steps on s = c^2 from
-//! the previous root) while a certified margin lasts: each family's length is 1-Lipschitz in
-//! each end point (first variation), so the previous minimizer stays minimal while
+//! [`log_warm`] re-solves only the family of the previous answer (Newton steps on s = c^2 with
+//! the analytic slope for crossing-regime monotone arcs, secant steps otherwise, seeded by a
+//! quadratic extrapolation of the last three roots in the step index, so that in a control
+//! loop where both ends move one evaluation usually suffices) while a certified margin lasts:
+//! each family's length is 1-Lipschitz in each end point (first variation), so the previous
+//! minimizer stays minimal while
 //! 2 (|dq| + |dr|) < margin, with |.| the flat upper bound sqrt(a_max dtheta^2 + jy dphi^2).
 //! The margin is decreased by that amount at every warm step and a full solve refreshes it.
 
@@ -23,6 +26,18 @@ use std::f64::consts::{PI, TAU};
 
 /// Residual (relative to dtheta) below which the warm path finishes with one first-order step.
 const ONE_STEP_RESIDUAL: f64 = 1e-8;
+
+/// The warm path uses the analytic slope d dtheta / ds of a crossing-regime monotone arc only
+/// while eps = a_min - s exceeds this fraction of a_min (dtheta ~ log(1/eps) near the
+/// separatrix).
+const ANALYTIC_SLOPE_EPS: f64 = 1e-6;
+
+/// Warm steps after which a secant slope carried over from earlier steps is refreshed.
+const SLOPE_MAX_AGE: u32 = 16;
+
+/// Residual (relative to dtheta) below which the one-step finish may use a slope older than
+/// [`SLOPE_MAX_AGE`] steps.
+const STALE_SLOPE_RESIDUAL: f64 = 1e-12;
 
 /// Relative margin below which r counts as near the cut locus of q.
 pub const NEAR_CUT_TOLERANCE: f64 = 1e-6;
@@ -84,14 +99,18 @@ pub fn log(inertia: &Inertia, q: Config, r: Config) -> Result<LogResult> {
 
 #[derive(Debug, Clone, Copy)]
 struct HintState {
-    /// s of the solve before the last one (NaN if none): linear extrapolation seed.
+    /// s of the solve before the last one (NaN if none): extrapolation seed.
     s_before: f64,
+    /// s of the solve before `s_before` (NaN if none): quadratic extrapolation seed.
+    s_before2: f64,
     inertia: Inertia,
     q: Config,
     r: Config,
     cell: f64,
     cand: Cand,
     slope: f64,
+    /// Warm steps since `slope` was last computed (analytic or secant within a step).
+    slope_age: u32,
     margin: f64,
 }
 
@@ -126,6 +145,23 @@ fn family_eval(st: &Setup, c: &Cand, s: f64) -> (f64, f64) {
         _ => b.monotone(s, st.psi_p, psi_t),
     };
     b.dtheta_length(s, i)
+}
+
+/// [`family_eval`] plus d dtheta / ds, analytic for a monotone arc in the crossing regime away
+/// from the separatrix (dtheta = sqrt(jy) c I1, d dtheta / ds = sqrt(jy) (I1 / (2 c) + c J),
+/// J = dI1/ds; same nodes, so the same dtheta and length), else NaN (secant slopes then).
+fn family_eval_slope(st: &Setup, c: &Cand, s: f64) -> (f64, f64, f64) {
+    let b = &st.band;
+    if matches!(c.family, Family::Monotone) && s > 0.0 && b.a_min - s > ANALYTIC_SLOPE_EPS * b.a_min
+    {
+        let p = super::clairaut::Param::from_s(b, s);
+        let i = b.crossing_monotone3(p, st.psi_p, st.psi_p + c.dpsi);
+        let (dth, len) = b.dtheta_length(p, (i.0, i.1));
+        let cc = s.sqrt();
+        return (dth, len, b.sqrt_jy() * (0.5 * i.0 / cc + cc * i.2));
+    }
+    let (dth, len) = family_eval(st, c, s);
+    (dth, len, f64::NAN)
 }
 
 fn family_range(st: &Setup, c: &Cand) -> (f64, f64) {
@@ -165,29 +201,28 @@ fn warm_step(
     let adt = c.dtheta.abs();
     let (lo, hi) = family_range(&st, &c);
     let tol = 1e-13 * adt.max(1.0);
-    // Seed: linear extrapolation of the last two roots (a control loop's target moves
-    // smoothly), kept inside the family's range; the secant steps below correct it.
+    // Seed: extrapolation of the last roots in the step index (a control loop's ends move
+    // smoothly: quadratic from three roots, linear from two), kept inside the family's range;
+    // the Newton / secant steps below correct it.
     let mut s = h.cand.s;
-    let ext = 2.0 * h.cand.s - h.s_before;
+    let ext = if h.s_before2.is_finite() {
+        3.0 * (h.cand.s - h.s_before) + h.s_before2
+    } else {
+        2.0 * h.cand.s - h.s_before
+    };
     if ext.is_finite() && ext > lo && ext < hi {
         s = ext;
     }
     let mut slope = h.slope;
-    let (dth0, len0) = family_eval(&st, &c, s);
+    let mut slope_age = h.slope_age + 1;
+    let (dth0, len0, d0) = family_eval_slope(&st, &c, s);
+    if d0.is_finite() && d0 > 0.0 {
+        slope = d0;
+        slope_age = 0;
+    }
     let mut f = dth0 - adt;
     let mut len = len0;
-    // One-evaluation finish: with the ends' phi fixed, the first variation gives
-    // dL = c d(dtheta) along the family, so a small residual f is removed to second order by
-    // s -> s - f / slope and L -> L - c f (error O(f^2), below 1e-14 for |f| <= 1e-8 |dtheta|).
-    if f.abs() <= ONE_STEP_RESIDUAL * adt.max(1.0) && slope.is_finite() && slope != 0.0 {
-        let s_new = s - f / slope;
-        if s_new > lo && s_new < hi {
-            len -= s.sqrt() * f;
-            s = s_new;
-            f = 0.0;
-        }
-    }
-    for _ in 0..8 {
+    for k in 0..=8 {
         if f.abs() <= tol {
             break;
         }
@@ -195,22 +230,43 @@ fn warm_step(
             return None;
         }
         let s_new = s - f / slope;
-        if !(s_new >= lo && s_new <= hi)
+        // One-evaluation finish: with the ends' phi fixed, the first variation gives
+        // dL = c d(dtheta) along the family, so a small residual f is removed to second order
+        // by s -> s - f / slope and L -> L - c f (error O(f^2), below 1e-14 for
+        // |f| <= 1e-8 |dtheta|).
+        // The step leaves an error f (1 - slope_true / slope) in dtheta: a secant slope carried
+        // over from earlier steps drifts with the ends, so after SLOPE_MAX_AGE steps it is
+        // refreshed (a second evaluation) unless f is already tiny, to keep the velocity
+        // accurate.
+        let f_max = if slope_age < SLOPE_MAX_AGE {
+            ONE_STEP_RESIDUAL
+        } else {
+            STALE_SLOPE_RESIDUAL
+        };
+        if f.abs() <= f_max * adt.max(1.0) && s_new > lo && s_new < hi {
+            len -= s.sqrt() * f;
+            s = s_new;
+            f = 0.0;
+            break;
+        }
+        if k == 8
+            || !(s_new >= lo && s_new <= hi)
             || (s_new == hi && !matches!(c.family, Family::Bound { .. }))
         {
             return None;
         }
-        let (dth, l) = family_eval(&st, &c, s_new);
+        let (dth, l, d) = family_eval_slope(&st, &c, s_new);
         let f_new = dth - adt;
-        if s_new != s && f_new != f {
+        if d.is_finite() && d > 0.0 {
+            slope = d;
+            slope_age = 0;
+        } else if s_new != s && f_new != f {
             slope = (f_new - f) / (s_new - s);
+            slope_age = 0;
         }
         s = s_new;
         f = f_new;
         len = l;
-        if f.abs() <= tol {
-            break;
-        }
     }
     if f.abs() > tol || !len.is_finite() {
         return None;
@@ -231,12 +287,14 @@ fn warm_step(
         res,
         HintState {
             s_before: h.cand.s,
+            s_before2: h.s_before,
             inertia: *inertia,
             q,
             r,
             cell: h.cell,
             cand: c,
             slope,
+            slope_age,
             margin,
         },
     ))
@@ -283,12 +341,14 @@ pub fn log_warm(inertia: &Inertia, q: Config, r: Config, hint: &mut LogHint) -> 
         };
         hint.state = Some(HintState {
             s_before: f64::NAN,
+            s_before2: f64::NAN,
             inertia: *inertia,
             q,
             r,
             cell: cell_of(inertia, q),
             cand: c,
             slope,
+            slope_age: 0,
             margin: m.margin,
         });
     }
@@ -347,6 +407,44 @@ mod tests {
             }
             assert!(
                 warm_count > 200,
+                "{name}: warm path used {warm_count} times"
+            );
+        }
+    }
+
+    #[test]
+    fn warm_log_tracks_cold_log_when_both_ends_move() {
+        // the control-loop benchmark: q and r both move every step
+        let (q0, r0) = (Config::new(0.3, 0.2), Config::new(2.0, 1.1));
+        let (n, h) = if cfg!(debug_assertions) {
+            (400, 5e-3)
+        } else {
+            (4000, 5e-4)
+        };
+        for (name, i) in test_inertias() {
+            let mut hint = LogHint::default();
+            let mut warm_count = 0;
+            for k in 1..=n {
+                let s = k as f64 * h;
+                let q = Config::new(q0.theta + s, q0.phi + 0.5 * s);
+                let r = Config::new(r0.theta - 0.3 * s, r0.phi);
+                let w = log_warm(&i, q, r, &mut hint).unwrap();
+                let c = log(&i, q, r).unwrap();
+                warm_count += w.warm as usize;
+                assert!(
+                    (w.distance - c.distance).abs() < 1e-11,
+                    "{name} k={k} {w:?} {c:?}"
+                );
+                if !c.near_cut_locus {
+                    assert!(
+                        (w.velocity[0] - c.velocity[0]).abs() < 1e-8
+                            && (w.velocity[1] - c.velocity[1]).abs() < 1e-8,
+                        "{name} k={k} {w:?} {c:?}"
+                    );
+                }
+            }
+            assert!(
+                warm_count > n * 3 / 4,
                 "{name}: warm path used {warm_count} times"
             );
         }
