@@ -380,31 +380,46 @@ mod tests {
         }
     }
 
+    /// Run `log_warm` along `path(k)`, k = 0..n, checking it against the cold `log` at every
+    /// step (distance to 1e-11, velocity to 1e-8 off the cut locus); returns how often the warm
+    /// path was taken.
+    fn warm_tracks_cold(
+        name: &str,
+        i: &Inertia,
+        n: usize,
+        path: impl Fn(usize) -> (Config, Config),
+    ) -> usize {
+        let mut hint = LogHint::default();
+        let mut warm_count = 0;
+        for k in 0..n {
+            let (q, r) = path(k);
+            let w = log_warm(i, q, r, &mut hint).unwrap();
+            let c = log(i, q, r).unwrap();
+            warm_count += w.warm as usize;
+            assert!(
+                (w.distance - c.distance).abs() < 1e-11,
+                "{name} k={k} {w:?} {c:?}"
+            );
+            if !c.near_cut_locus {
+                assert!(
+                    (w.velocity[0] - c.velocity[0]).abs() < 1e-8
+                        && (w.velocity[1] - c.velocity[1]).abs() < 1e-8,
+                    "{name} k={k} {w:?} {c:?}"
+                );
+            }
+        }
+        warm_count
+    }
+
     #[test]
     fn warm_log_tracks_cold_log_along_a_moving_target() {
         for (name, i) in test_inertias() {
             let q = Config::new(0.3, 0.4);
-            let mut hint = LogHint::default();
-            let mut warm_count = 0;
-            for k in 0..400 {
+            let warm_count = warm_tracks_cold(name, &i, 400, |k| {
                 let t = k as f64 * 0.01;
                 let r = Config::new(2.0 + 0.5 * t, 1.0 + 0.3 * (3.0 * t).sin());
-                let qq = Config::new(q.theta + 0.01 * t, q.phi);
-                let w = log_warm(&i, qq, r, &mut hint).unwrap();
-                let c = log(&i, qq, r).unwrap();
-                warm_count += w.warm as usize;
-                assert!(
-                    (w.distance - c.distance).abs() < 1e-11,
-                    "{name} k={k} {w:?} {c:?}"
-                );
-                if !c.near_cut_locus {
-                    assert!(
-                        (w.velocity[0] - c.velocity[0]).abs() < 1e-8
-                            && (w.velocity[1] - c.velocity[1]).abs() < 1e-8,
-                        "{name} k={k} {w:?} {c:?}"
-                    );
-                }
-            }
+                (Config::new(q.theta + 0.01 * t, q.phi), r)
+            });
             assert!(
                 warm_count > 200,
                 "{name}: warm path used {warm_count} times"
@@ -422,27 +437,13 @@ mod tests {
             (4000, 5e-4)
         };
         for (name, i) in test_inertias() {
-            let mut hint = LogHint::default();
-            let mut warm_count = 0;
-            for k in 1..=n {
-                let s = k as f64 * h;
-                let q = Config::new(q0.theta + s, q0.phi + 0.5 * s);
-                let r = Config::new(r0.theta - 0.3 * s, r0.phi);
-                let w = log_warm(&i, q, r, &mut hint).unwrap();
-                let c = log(&i, q, r).unwrap();
-                warm_count += w.warm as usize;
-                assert!(
-                    (w.distance - c.distance).abs() < 1e-11,
-                    "{name} k={k} {w:?} {c:?}"
-                );
-                if !c.near_cut_locus {
-                    assert!(
-                        (w.velocity[0] - c.velocity[0]).abs() < 1e-8
-                            && (w.velocity[1] - c.velocity[1]).abs() < 1e-8,
-                        "{name} k={k} {w:?} {c:?}"
-                    );
-                }
-            }
+            let warm_count = warm_tracks_cold(name, &i, n, |k| {
+                let s = (k + 1) as f64 * h;
+                (
+                    Config::new(q0.theta + s, q0.phi + 0.5 * s),
+                    Config::new(r0.theta - 0.3 * s, r0.phi),
+                )
+            });
             assert!(
                 warm_count > n * 3 / 4,
                 "{name}: warm path used {warm_count} times"
