@@ -1,53 +1,15 @@
 //! Exact geometry over HTTP, checked against closed forms and independent integrations.
 
 use std::f64::consts::{PI, TAU};
-use std::net::SocketAddr;
 
-use gimbald::server::{Application, Settings};
 use reqwest::StatusCode;
-use serde_json::{Value, json};
+use serde_json::json;
 
-async fn spawn() -> String {
-    let settings = Settings {
-        listen: SocketAddr::from(([127, 0, 0, 1], 0)),
-        max_sessions: 8,
-    };
-    let app = Application::build(&settings).await.unwrap();
-    let addr = app.local_addr().unwrap();
-    tokio::spawn(app.run_until_stopped(std::future::pending()));
-    format!("http://{addr}")
-}
-
-async fn post(url: &str, path: &str, body: Value) -> (StatusCode, Value) {
-    let r = reqwest::Client::new()
-        .post(format!("{url}{path}"))
-        .json(&body)
-        .send()
-        .await
-        .unwrap();
-    let s = r.status();
-    let ct = r
-        .headers()
-        .get("content-type")
-        .map(|v| v.to_str().unwrap().to_string());
-    let v: Value = r.json().await.unwrap();
-    if s.is_client_error() {
-        assert_eq!(ct.as_deref(), Some("application/problem+json"));
-    }
-    (s, v)
-}
-
-fn fig10() -> Value {
-    json!({"iz": 2, "jx": 1, "jy": 4, "jz": 2})
-}
-
-fn f(v: &Value) -> f64 {
-    v.as_f64().unwrap()
-}
+use crate::helpers::{TestApp, assert_problem, f, fig10_inertia as fig10};
 
 #[tokio::test]
 async fn distance_closed_forms_and_figure_9() {
-    let url = spawn().await;
+    let app = TestApp::spawn().await;
     // Flat (jz = jx): dist^2 = a wrap(dtheta)^2 + jy wrap(dphi)^2, across the seam too.
     let flat = json!({"iz": 1.5, "jx": 0.5, "jy": 3.0, "jz": 0.5});
     for (from, to) in [
@@ -55,7 +17,7 @@ async fn distance_closed_forms_and_figure_9() {
         ((6.2, 0.1), (0.05, 6.0)),
         ((-3.0, 2.0), (3.0, -2.5)),
     ] {
-        let (s, v) = post(&url, "/v1/geometry/distance", json!({"inertia": flat, "from": {"theta": from.0, "phi": from.1}, "to": {"theta": to.0, "phi": to.1}})).await;
+        let (s, v) = app.distance(&json!({"inertia": flat, "from": {"theta": from.0, "phi": from.1}, "to": {"theta": to.0, "phi": to.1}})).await.parts();
         assert_eq!(s, StatusCode::OK, "{v}");
         let w = |x: f64| gimbald::torus::wrap_pi(x);
         let exact = (2.0 * w(to.0 - from.0).powi(2) + 3.0 * w(to.1 - from.1).powi(2)).sqrt();
@@ -63,7 +25,7 @@ async fn distance_closed_forms_and_figure_9() {
     }
     // Figure 9: dist((0,0),(0,pi)) = pi sqrt(jy), reached by two meridians (up and down): (0, pi)
     // lies on the antipodal parallel, so it is a cut point.
-    let (_, v) = post(&url, "/v1/geometry/distance", json!({"inertia": fig10(), "from": {"theta": 0, "phi": 0}, "to": {"theta": 0, "phi": PI}, "path_points": 50})).await;
+    let (_, v) = app.distance(&json!({"inertia": fig10(), "from": {"theta": 0, "phi": 0}, "to": {"theta": 0, "phi": PI}, "path_points": 50})).await.parts();
     assert!((f(&v["distance"]) - PI * 2.0).abs() < 1e-12, "{v}");
     assert_eq!(v["on_cut_locus"], true);
     let gs = v["geodesics"].as_array().unwrap();
@@ -80,18 +42,16 @@ async fn distance_closed_forms_and_figure_9() {
 
 #[tokio::test]
 async fn log_exp_round_trip_and_curvature() {
-    let url = spawn().await;
+    let app = TestApp::spawn().await;
     let inertia = json!({"iz": 0.3, "jx": 0.2, "jy": 1.5, "jz": 5.0});
     let (from, to) = (
         json!({"theta": 0.3, "phi": 0.2}),
         json!({"theta": 2.5, "phi": -1.1}),
     );
-    let (s, l) = post(
-        &url,
-        "/v1/geometry/log",
-        json!({"inertia": inertia, "from": from, "to": to}),
-    )
-    .await;
+    let (s, l) = app
+        .log(&json!({"inertia": inertia, "from": from, "to": to}))
+        .await
+        .parts();
     assert_eq!(s, StatusCode::OK, "{l}");
     let (td, pd) = (f(&l["velocity"]["theta_dot"]), f(&l["velocity"]["phi_dot"]));
     let a = 0.5 + 4.8 * 0.2_f64.cos().powi(2);
@@ -99,7 +59,7 @@ async fn log_exp_round_trip_and_curvature() {
         ((a * td * td + 1.5 * pd * pd).sqrt() - f(&l["distance"])).abs() < 1e-10,
         "|log|_g = dist"
     );
-    let (s, e) = post(&url, "/v1/geometry/geodesic", json!({"inertia": inertia, "from": from, "velocity": l["velocity"], "duration": 1.0, "path_points": 10})).await;
+    let (s, e) = app.geodesic(&json!({"inertia": inertia, "from": from, "velocity": l["velocity"], "duration": 1.0, "path_points": 10})).await.parts();
     assert_eq!(s, StatusCode::OK, "{e}");
     let d = |x: f64, y: f64| gimbald::torus::shortest_diff(x, y).abs();
     assert!(
@@ -109,12 +69,10 @@ async fn log_exp_round_trip_and_curvature() {
     // Energy of the geodesic = dist^2 / 2 (duration 1).
     assert!((f(&e["energy"]) - 0.5 * f(&l["distance"]).powi(2)).abs() < 1e-9);
     // Curvature: K = (1 - a_min a_max / a^2) / jy.
-    let (s, k) = post(
-        &url,
-        "/v1/geometry/curvature",
-        json!({"inertia": fig10(), "phi": 0.4}),
-    )
-    .await;
+    let (s, k) = app
+        .curvature(&json!({"inertia": fig10(), "phi": 0.4}))
+        .await
+        .parts();
     assert_eq!(s, StatusCode::OK);
     let a = 3.0 + 0.4_f64.cos().powi(2);
     assert!((f(&k["gaussian_curvature"]) - (1.0 - 12.0 / (a * a)) / 4.0).abs() < 1e-14);
@@ -124,18 +82,16 @@ async fn log_exp_round_trip_and_curvature() {
 
 #[tokio::test]
 async fn transport_around_a_parallel_matches_direct_integration() {
-    let url = spawn().await;
+    let app = TestApp::spawn().await;
     let phi0: f64 = 0.7;
-    let (s, v) = post(
-        &url,
-        "/v1/geometry/parallel-transport",
-        json!({
+    let (s, v) = app
+        .transport(&json!({
             "inertia": fig10(),
             "path": [{"theta": 0, "phi": phi0}, {"theta": TAU, "phi": phi0}],
             "vector": {"theta_dot": 0, "phi_dot": 1}
-        }),
-    )
-    .await;
+        }))
+        .await
+        .parts();
     assert_eq!(s, StatusCode::OK, "{v}");
     // Independent: RK4 on (20) along sigma(tau) = (tau, phi0): dv^th = -G1 v^ph, dv^ph = -G2 v^th,
     // G1 = a'/(2a), G2 = -a'/(2 jy).
@@ -172,15 +128,13 @@ async fn transport_around_a_parallel_matches_direct_integration() {
     let g = a * x[0] * x[0] + 4.0 * x[1] * x[1];
     assert!((g - 4.0).abs() < 1e-10);
     // Along the minimal geodesic between two points.
-    let (s, v) = post(
-        &url,
-        "/v1/geometry/parallel-transport",
-        json!({
+    let (s, v) = app
+        .transport(&json!({
             "inertia": fig10(), "path": [{"theta": 0, "phi": 0}, {"theta": 1, "phi": 0.5}],
             "vector": {"theta_dot": 0.3, "phi_dot": -0.2}, "along": "geodesic"
-        }),
-    )
-    .await;
+        }))
+        .await
+        .parts();
     assert_eq!(s, StatusCode::OK, "{v}");
     let (td, pd) = (f(&v["vector"]["theta_dot"]), f(&v["vector"]["phi_dot"]));
     let a1 = 3.0 + 0.5_f64.cos().powi(2);
@@ -190,13 +144,10 @@ async fn transport_around_a_parallel_matches_direct_integration() {
 
 #[tokio::test]
 async fn cut_locus_and_injectivity_radius() {
-    let url = spawn().await;
-    let (s, c) = post(
-        &url,
-        "/v1/geometry/cut-locus",
-        json!({"inertia": fig10(), "point": {"theta": 0.4, "phi": 0.3}, "points_per_branch": 32}),
+    let app = TestApp::spawn().await;
+    let (s, c) = app.cut_locus(&json!({"inertia": fig10(), "point": {"theta": 0.4, "phi": 0.3}, "points_per_branch": 32}),
     )
-    .await;
+    .await.parts();
     assert_eq!(s, StatusCode::OK, "{c}");
     let kinds: Vec<&str> = c["branches"]
         .as_array()
@@ -227,12 +178,10 @@ async fn cut_locus_and_injectivity_radius() {
     // Injectivity radius of the article's inertia: the a_min parallel (a = 3) is the shortest
     // closed geodesic (2 pi sqrt 3 < 2 pi sqrt jy = 4 pi), and i = l / 2 = pi sqrt 3; the
     // article's estimate pi sqrt(jy) = 2 pi is too large here.
-    let (s, r) = post(
-        &url,
-        "/v1/geometry/injectivity-radius",
-        json!({"inertia": fig10()}),
-    )
-    .await;
+    let (s, r) = app
+        .injectivity_radius(&json!({"inertia": fig10()}))
+        .await
+        .parts();
     assert_eq!(s, StatusCode::OK, "{r}");
     assert!(
         (f(&r["injectivity_radius"]) - PI * 3f64.sqrt()).abs() < 1e-9,
@@ -241,12 +190,10 @@ async fn cut_locus_and_injectivity_radius() {
     assert!((f(&r["shortest_closed_geodesic_length"]) - TAU * 3f64.sqrt()).abs() < 1e-12);
     assert!((f(&r["article_estimate"]) - TAU).abs() < 1e-12);
     // Flat: pi min(sqrt(a), sqrt(jy)).
-    let (_, r) = post(
-        &url,
-        "/v1/geometry/injectivity-radius",
-        json!({"inertia": {"iz": 1, "jx": 1, "jy": 9, "jz": 1}}),
-    )
-    .await;
+    let (_, r) = app
+        .injectivity_radius(&json!({"inertia": {"iz": 1, "jx": 1, "jy": 9, "jz": 1}}))
+        .await
+        .parts();
     assert!(
         (f(&r["injectivity_radius"]) - PI * 2f64.sqrt()).abs() < 1e-9,
         "{r}"
@@ -255,44 +202,66 @@ async fn cut_locus_and_injectivity_radius() {
 
 #[tokio::test]
 async fn geometry_requests_are_validated() {
-    let url = spawn().await;
+    let app = TestApp::spawn().await;
     let p = json!({"theta": 0, "phi": 0});
-    for (path, body) in [
+    let (params, body) = ("invalid-parameters", "invalid-body");
+    for (endpoint, req, slug) in [
         (
-            "/v1/geometry/cut-locus",
+            "cut-locus",
             json!({"inertia": fig10(), "point": p, "points_per_branch": 100000}),
+            params,
         ),
         (
-            "/v1/geometry/distance",
+            "distance",
             json!({"inertia": fig10(), "from": p, "to": p, "path_points": 1}),
+            params,
         ),
         (
-            "/v1/geometry/distance",
+            "distance",
             json!({"inertia": fig10(), "from": p, "to": {"theta": 1e300, "phi": 0}}),
+            params,
         ),
         (
-            "/v1/geometry/distance",
+            "distance",
             json!({"inertia": {"iz": -2, "jx": 1, "jy": 4, "jz": 2}, "from": p, "to": p}),
+            params,
         ),
         (
-            "/v1/geometry/parallel-transport",
+            "parallel-transport",
             json!({"inertia": fig10(), "path": [p], "vector": {"theta_dot": 1, "phi_dot": 0}}),
+            params,
         ),
         (
-            "/v1/geometry/parallel-transport",
+            "parallel-transport",
             json!({"inertia": fig10(), "path": [p, p, p], "vector": {"theta_dot": 1, "phi_dot": 0}, "along": "geodesic"}),
+            params,
         ),
         (
-            "/v1/geometry/geodesic",
+            "geodesic",
             json!({"inertia": fig10(), "from": p, "velocity": {"theta_dot": 1, "phi_dot": 0}, "duration": 1e9}),
+            params,
         ),
         (
-            "/v1/geometry/geodesic",
+            "geodesic",
             json!({"inertia": fig10(), "from": p, "velocity": {"theta_dot": 1, "phi_dot": 0}, "duration": -1}),
+            params,
         ),
-        ("/v1/geometry/log", json!({"inertia": fig10(), "from": p})),
+        ("log", json!({"inertia": fig10(), "from": p}), body),
     ] {
-        let (s, v) = post(&url, path, body.clone()).await;
-        assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{path} {body}: {v}");
+        let r = match endpoint {
+            "cut-locus" => app.cut_locus(&req).await,
+            "distance" => app.distance(&req).await,
+            "parallel-transport" => app.transport(&req).await,
+            "geodesic" => app.geodesic(&req).await,
+            "log" => app.log(&req).await,
+            _ => unreachable!(),
+        };
+        assert_eq!(
+            r.status,
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "{endpoint} {req}: {}",
+            r.text
+        );
+        assert_problem(&r, StatusCode::UNPROCESSABLE_ENTITY, slug);
     }
 }

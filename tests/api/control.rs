@@ -1,0 +1,347 @@
+//! Controllers, references, plant options, live changes and the equilibria analysis over HTTP.
+
+use reqwest::StatusCode;
+use serde_json::{Value, json};
+
+use crate::helpers::{Reply, TestApp, assert_problem, f, fig10_inertia};
+
+fn base(controller: Value, reference: Value) -> Value {
+    json!({
+        "inertia": fig10_inertia(),
+        "initial": {"theta": 0.2, "phi": -0.1},
+        "integrator": {"method": "rk4", "dt": 0.001},
+        "controller": controller,
+        "reference": reference,
+    })
+}
+
+/// A 422 for a value the server parsed but rejected.
+#[track_caller]
+fn assert_invalid(r: &Reply) -> Value {
+    assert_problem(r, StatusCode::UNPROCESSABLE_ENTITY, "invalid-parameters")
+}
+
+#[tokio::test]
+async fn every_controller_and_reference_is_creatable_and_steppable() {
+    let app = TestApp::spawn().await;
+    let controllers = [
+        json!({"type": "none"}),
+        json!({"type": "constant_torque", "theta": 0.1, "phi": 0.0}),
+        json!({"type": "pid", "kp": [4, 4], "ki": [0.5, 0.5], "kd": [4, 4], "integral_limit": [1, 1]}),
+        json!({"type": "pid", "kp": [4, 4], "kd": [4, 4], "unwrapped": true, "derivative": "measurement"}),
+        json!({"type": "computed_torque", "kp": [4, 4], "kd": [4, 4]}),
+        json!({"type": "pointing", "kp": 4, "kd": [3, 3]}),
+        json!({"type": "augmented_pd", "k": 4, "kd": [3, 3]}),
+    ];
+    let references = [
+        json!({"type": "setpoint", "theta": 1.0, "phi": 0.5}),
+        json!({"type": "sinusoid", "center": {"theta": 0, "phi": 0}, "amplitude": {"theta": 0.5, "phi": 0.2},
+               "frequency_hz": {"theta": 0.2, "phi": 0.1}, "phase": {"theta": 0, "phi": 1}}),
+        json!({"type": "waypoints", "points": [{"theta": 1, "phi": 0, "hold": 0.5}, {"theta": 0, "phi": 1, "hold": 1}]}),
+        json!({"type": "samples", "t": [0, 1, 2], "theta": [0, 0.5, 1], "phi": [0, 0.2, 0]}),
+        json!({"type": "direction", "azimuth": 0.5, "elevation": 0.3}),
+    ];
+    for ctl in &controllers {
+        for r in &references {
+            let id = app.create(&base(ctl.clone(), r.clone())).await;
+            let rep = app.step(&id, &json!({"duration": 1.0})).await;
+            assert_eq!(rep.status, StatusCode::OK, "{ctl} {r}: {}", rep.text);
+            let st = &rep.body["state"];
+            assert!((f(&st["t"]) - 1.0).abs() < 1e-12);
+            assert_eq!(st["controller"], ctl["type"]);
+            assert!(st["reference"]["theta"].is_number(), "{st}");
+            assert!(f(&st["tracking_error"]["norm"]) >= 0.0);
+            if r["type"] == "direction" {
+                assert!(st["pointing_error"].is_number());
+                assert!(st["reference"]["preimage"].is_string());
+            }
+        }
+    }
+    // The flat geometric PD on a flat inertia.
+    let mut body = base(
+        json!({"type": "geometric_pd", "beta": 4, "alpha": 4}),
+        json!({"type": "setpoint", "theta": 1, "phi": 1}),
+    );
+    body["inertia"] = json!({"iz": 2, "jx": 1, "jy": 4, "jz": 1});
+    app.create(&body).await;
+    // And on a curved inertia (exact log map): steppable, reports the cut-locus flag.
+    let body = base(
+        json!({"type": "geometric_pd", "beta": 4, "alpha": 4}),
+        json!({"type": "setpoint", "theta": 1, "phi": 1}),
+    );
+    let id = app.create(&body).await;
+    let r = app.step(&id, &json!({"duration": 0.2})).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text);
+    assert_eq!(r.body["state"]["on_cut_locus"], false);
+}
+
+#[tokio::test]
+async fn trajectory_carries_torque_reference_and_measured_columns() {
+    let app = TestApp::spawn().await;
+    let mut body = base(
+        json!({"type": "pid", "kp": [4, 4], "kd": [4, 4]}),
+        json!({"type": "setpoint", "theta": 1.0, "phi": 0.5}),
+    );
+    body["plant"] = json!({"torque_limit": [0.5, 0.5], "sensor": {"angle_noise_std": 1e-4, "counts_per_rev": 65536}});
+    body["control_rate_hz"] = json!(100);
+    body["seed"] = json!(3);
+    let r = app.create_session(&body).await;
+    assert_eq!(r.status, StatusCode::CREATED, "{}", r.text);
+    assert_eq!(r.body["seed"], 3);
+    let id = r.body["id"].as_str().unwrap().to_string();
+    let r = app.step(&id, &json!({"duration": 2.0})).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text);
+    let traj = app.trajectory(&id, "").await.body;
+    for smp in traj["samples"].as_array().unwrap() {
+        assert!(f(&smp["torque_theta"]).abs() <= 0.5);
+        assert_eq!(smp["theta_ref"], 1.0);
+        assert!(smp["measured_theta"].is_number());
+    }
+    let csv = app.trajectory(&id, "format=csv").await.text;
+    let header = csv.lines().next().unwrap();
+    for col in ["torque_theta", "torque_phi", "theta_ref", "measured_theta"] {
+        assert!(header.split(',').any(|h| h == col), "{header}");
+    }
+}
+
+#[tokio::test]
+async fn live_controller_and_reference_changes_are_stamped() {
+    let app = TestApp::spawn().await;
+    let id = app
+        .create(&json!({
+            "inertia": fig10_inertia(),
+            "integrator": {"method": "rk4", "dt": 0.001}
+        }))
+        .await;
+    let r = app.step(&id, &json!({"steps": 500})).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text);
+    // An open-loop session takes a controller once it has a reference.
+    let pid = json!({"type": "pid", "kp": [4, 4], "kd": [4, 4]});
+    let r = app.put_controller(&id, &pid).await;
+    let v = assert_invalid(&r);
+    assert!(v["detail"].as_str().unwrap().contains("reference"));
+    let r = app
+        .put_reference(&id, &json!({"type": "setpoint", "theta": 1, "phi": 0.5}))
+        .await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text);
+    let r = app.put_controller(&id, &pid).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text);
+    assert_eq!(r.body["controller"]["type"], "pid");
+    let r = app.step(&id, &json!({"duration": 15})).await;
+    let st = &r.body["state"];
+    assert!((f(&st["theta_unwrapped"]) - 1.0).abs() < 1e-3, "{st}");
+    let traj = app.trajectory(&id, "").await.body;
+    let events = traj["events"].as_array().unwrap();
+    assert_eq!(events.len(), 2);
+    assert_eq!(events[0]["kind"], "reference");
+    assert_eq!(events[1]["kind"], "controller");
+    assert!((f(&events[1]["t"]) - 0.5).abs() < 1e-12);
+    // Bad gains on a live session: 422 and nothing changes.
+    let r = app
+        .put_controller(&id, &json!({"type": "pid", "kp": [-1, 4], "kd": [4, 4]}))
+        .await;
+    assert_invalid(&r);
+    let v = app.get_session(&id).await.body;
+    assert_eq!(v["controller"]["kp"], json!([4.0, 4.0]));
+}
+
+#[tokio::test]
+async fn bad_controller_reference_and_plant_settings_are_4xx() {
+    let app = TestApp::spawn().await;
+    let sp = json!({"type": "setpoint", "theta": 1, "phi": 0});
+    let pid = json!({"type": "pid", "kp": [4, 4], "kd": [4, 4]});
+    // Values that do not parse (wrong shapes, types, fields, tags): invalid-body; values that
+    // parse but are out of range: invalid-parameters.
+    let (body, params) = ("invalid-body", "invalid-parameters");
+    let cases = [
+        (
+            base(
+                json!({"type": "pid", "kp": [-4, 4], "kd": [4, 4]}),
+                sp.clone(),
+            ),
+            params,
+        ),
+        (
+            base(json!({"type": "pid", "kp": [4], "kd": [4, 4]}), sp.clone()),
+            body,
+        ),
+        (
+            base(
+                json!({"type": "pid", "kp": [4, 4, 4], "kd": [4, 4]}),
+                sp.clone(),
+            ),
+            body,
+        ),
+        (
+            base(
+                json!({"type": "pid", "kp": ["a", 4], "kd": [4, 4]}),
+                sp.clone(),
+            ),
+            body,
+        ),
+        (
+            base(
+                json!({"type": "pid", "kp": [4, 4], "kd": [4, 4], "gain": 2}),
+                sp.clone(),
+            ),
+            body,
+        ),
+        (
+            base(
+                json!({"type": "pointing", "kp": -1, "kd": [1, 1]}),
+                sp.clone(),
+            ),
+            params,
+        ),
+        (
+            base(
+                json!({"type": "augmented_pd", "k": 1, "kd": [1, -1]}),
+                sp.clone(),
+            ),
+            params,
+        ),
+        (
+            base(
+                json!({"type": "computed_torque", "kp": [1, 1], "kd": [-1, 1]}),
+                sp.clone(),
+            ),
+            params,
+        ),
+        (base(json!({"type": "teleport"}), sp.clone()), body),
+        (
+            base(
+                json!({"type": "geometric_pd", "beta": -1, "alpha": 1}),
+                sp.clone(),
+            ),
+            params,
+        ),
+        (
+            base(
+                pid.clone(),
+                json!({"type": "samples", "t": [1, 0], "theta": [0, 0], "phi": [0, 0]}),
+            ),
+            params,
+        ),
+        (
+            base(pid.clone(), json!({"type": "waypoints", "points": []})),
+            params,
+        ),
+        (
+            base(
+                pid.clone(),
+                json!({"type": "direction", "azimuth": 0, "elevation": 3}),
+            ),
+            params,
+        ),
+        (base(pid.clone(), Value::Null), params),
+    ];
+    let mut wrong = Vec::new();
+    for (body, slug) in &cases {
+        let r = app.create_session(body).await;
+        if r.body["type"] != format!("/problems/{slug}") {
+            wrong.push(format!("{body}: {} {}", r.status, r.text));
+            continue;
+        }
+        assert_problem(&r, StatusCode::UNPROCESSABLE_ENTITY, slug);
+    }
+    assert!(
+        wrong.is_empty(),
+        "unexpected answers:\n{}",
+        wrong.join("\n")
+    );
+    let mut sensor_without_rate = base(pid.clone(), sp.clone());
+    sensor_without_rate["plant"] = json!({"sensor": {"angle_noise_std": 1e-3}});
+    let mut rate_not_multiple = base(pid.clone(), sp.clone());
+    rate_not_multiple["control_rate_hz"] = json!(300);
+    let mut bad_limit = base(pid.clone(), sp.clone());
+    bad_limit["plant"] = json!({"torque_limit": [0, 1]});
+    for body in [sensor_without_rate, rate_not_multiple, bad_limit] {
+        let r = app.create_session(&body).await;
+        assert_invalid(&r);
+    }
+}
+
+#[tokio::test]
+async fn equilibria_of_pointing_and_augmented_pd() {
+    let app = TestApp::spawn().await;
+    let inertia = fig10_inertia();
+    let r = app
+        .equilibria(&json!({
+            "inertia": inertia,
+            "controller": {"type": "pointing", "kp": 4, "kd": [3, 3]},
+            "reference": {"type": "direction", "azimuth": 0.5, "elevation": 0.3}
+        }))
+        .await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text);
+    let v = r.body;
+    assert_eq!(v["counts"], json!([2, 4, 2]));
+    assert_eq!(v["betti_numbers"], json!([1, 2, 1]));
+    assert_eq!(v["morse_inequalities_hold"], true);
+    let eq = v["equilibria"].as_array().unwrap();
+    assert_eq!(
+        eq.iter()
+            .filter(|e| e["kind"] == "saddle" && e["gimbal_lock"] == true)
+            .count(),
+        4
+    );
+    // The minima are (alpha, psi) and (alpha + pi, pi - psi), (41).
+    let minima: Vec<(f64, f64)> = eq
+        .iter()
+        .filter(|e| e["morse_index"] == 0)
+        .map(|e| (f(&e["theta"]), f(&e["phi"])))
+        .collect();
+    let near = |a: f64, b: f64| gimbald::torus::shortest_diff(a, b).abs() < 1e-8;
+    assert!(
+        minima.iter().any(|&(t, p)| near(t, 0.5) && near(p, 0.3)),
+        "{minima:?}"
+    );
+    assert!(
+        minima
+            .iter()
+            .any(|&(t, p)| near(t, 0.5 + std::f64::consts::PI)
+                && near(p, std::f64::consts::PI - 0.3))
+    );
+
+    let r = app
+        .equilibria(&json!({
+            "inertia": inertia,
+            "controller": {"type": "augmented_pd", "k": 2, "kd": [1, 1]},
+            "reference": {"type": "setpoint", "theta": 1, "phi": 2}
+        }))
+        .await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text);
+    let mut idx: Vec<u64> = r.body["equilibria"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["morse_index"].as_u64().unwrap())
+        .collect();
+    idx.sort();
+    assert_eq!(idx, vec![0, 1, 1, 2]);
+
+    // Zenith target: the critical sets are circles, reported as non-isolated.
+    let r = app
+        .equilibria(&json!({
+            "inertia": inertia,
+            "controller": {"type": "pointing", "kp": 4, "kd": [3, 3]},
+            "reference": {"type": "direction", "azimuth": 0.0, "elevation": std::f64::consts::FRAC_PI_2}
+        }))
+        .await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text);
+    assert!(
+        !r.body["non_isolated"].as_array().unwrap().is_empty(),
+        "{}",
+        r.text
+    );
+    assert!(r.body.get("morse_inequalities_hold").is_none());
+
+    // PID has no potential.
+    let r = app
+        .equilibria(&json!({
+            "inertia": inertia,
+            "controller": {"type": "pid", "kp": [1, 1], "kd": [1, 1]},
+            "reference": {"type": "setpoint", "theta": 1, "phi": 2}
+        }))
+        .await;
+    assert_invalid(&r);
+}

@@ -1,0 +1,8 @@
+//! HTTP API tests: one binary, one real server per test (see `helpers`), only the wire API.
+
+mod control;
+mod geometry;
+mod helpers;
+mod openapi;
+mod sessions;
+mod stream;
