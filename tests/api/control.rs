@@ -50,7 +50,17 @@ async fn every_controller_and_reference_is_creatable_and_steppable() {
             assert!((f(&st["t"]) - 1.0).abs() < 1e-12);
             assert_eq!(st["controller"], ctl["type"]);
             assert!(st["reference"]["theta"].is_number(), "{st}");
-            assert!(f(&st["tracking_error"]["norm"]) >= 0.0);
+            // The reported tracking error is the shortest signed difference to the reported
+            // reference, and its norm the metric norm at q: sqrt(a(phi) e_th^2 + jy e_ph^2) with
+            // a(phi) = 3 + cos^2 phi and jy = 4 for this inertia (no sensor: measured = true q).
+            let te = &st["tracking_error"];
+            let e_th = gimbald::torus::shortest_diff(f(&st["theta"]), f(&st["reference"]["theta"]));
+            let e_ph = gimbald::torus::shortest_diff(f(&st["phi"]), f(&st["reference"]["phi"]));
+            assert!((f(&te["theta"]) - e_th).abs() < 1e-12, "{ctl} {r}: {st}");
+            assert!((f(&te["phi"]) - e_ph).abs() < 1e-12, "{ctl} {r}: {st}");
+            let a = 3.0 + f(&st["phi"]).cos().powi(2);
+            let norm = (a * e_th * e_th + 4.0 * e_ph * e_ph).sqrt();
+            assert!((f(&te["norm"]) - norm).abs() < 1e-12, "{ctl} {r}: {st}");
             if r["type"] == "direction" {
                 assert!(st["pointing_error"].is_number());
                 assert!(st["reference"]["preimage"].is_string());

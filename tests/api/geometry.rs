@@ -159,10 +159,12 @@ async fn cut_locus_and_injectivity_radius() {
         kinds.contains(&"antipodal_meridian") && kinds.contains(&"antipodal_parallel"),
         "{kinds:?}"
     );
+    let mut shortest_to_a_sample = f64::INFINITY;
     for b in c["branches"].as_array().unwrap() {
         for p in b["points"].as_array().unwrap() {
             let l: Vec<f64> = p["lengths"].as_array().unwrap().iter().map(f).collect();
             assert!(l.len() >= 2);
+            shortest_to_a_sample = shortest_to_a_sample.min(l[0]);
             assert!(l.iter().all(|x| (x - l[0]).abs() <= 1e-9 * l[0]), "{l:?}");
             let d = p["directions"].as_array().unwrap();
             assert!(d.len() >= 2);
@@ -174,7 +176,6 @@ async fn cut_locus_and_injectivity_radius() {
             }
         }
     }
-    assert!(f(&c["distance_to_cut_locus"]) > 0.0);
     // Injectivity radius of the article's inertia: the a_min parallel (a = 3) is the shortest
     // closed geodesic (2 pi sqrt 3 < 2 pi sqrt jy = 4 pi), and i = l / 2 = pi sqrt 3; the
     // article's estimate pi sqrt(jy) = 2 pi is too large here.
@@ -189,6 +190,23 @@ async fn cut_locus_and_injectivity_radius() {
     );
     assert!((f(&r["shortest_closed_geodesic_length"]) - TAU * 3f64.sqrt()).abs() < 1e-12);
     assert!((f(&r["article_estimate"]) - TAU).abs() < 1e-12);
+    // dist(p, C(p)) lies between the injectivity radius (its infimum over p) and the distance to
+    // any sampled cut point, and the distance endpoint agrees at the reported closest point.
+    let d = f(&c["distance_to_cut_locus"]);
+    assert!(
+        d >= PI * 3f64.sqrt() - 1e-9,
+        "{d} below the injectivity radius"
+    );
+    assert!(
+        d <= shortest_to_a_sample * (1.0 + 1e-9),
+        "{d} beyond a sampled cut point at {shortest_to_a_sample}"
+    );
+    let (s, v) = app
+        .distance(&json!({"inertia": fig10(), "from": {"theta": 0.4, "phi": 0.3}, "to": c["closest_point"]}))
+        .await
+        .parts();
+    assert_eq!(s, StatusCode::OK, "{v}");
+    assert!((f(&v["distance"]) - d).abs() < 1e-9 * d, "{v} vs {d}");
     // Flat: pi min(sqrt(a), sqrt(jy)).
     let (_, r) = app
         .injectivity_radius(&json!({"inertia": {"iz": 1, "jx": 1, "jy": 9, "jz": 1}}))
