@@ -1,6 +1,7 @@
 //! HTTP API tests: one binary, one real server per test (see `helpers`), only the wire API.
 
 mod control;
+mod docs;
 mod geometry;
 mod helpers;
 mod openapi;
