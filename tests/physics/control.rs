@@ -1,38 +1,42 @@
 //! Closed-loop physics through the library's `Simulation` (the code path sessions use), each
-//! checked against a closed form or an independent integration written here.
+//! checked against a closed form or an independent integration written here. Controllers,
+//! references and plants are built with the core constructors.
 
 use std::f64::consts::PI;
 use std::sync::Arc;
 
+use gimbald::control::{
+    ComputedTorque, ConstantTorque, Controller, GeometricPd, GeometricPdFlat, NoControl, Pid,
+    Pointing,
+};
 use gimbald::model::{Inertia, State, line_of_sight};
+use gimbald::plant::{BandLimitedNoise, Disturbance, Friction, Plant, Sensor, TorqueLimit};
+use gimbald::reference::{Direction, Reference, Setpoint, Sinusoid, Waypoint, Waypoints};
 use gimbald::sim::{ControlLoop, Dopri5, Method, Sample, Simulation};
-use gimbald::spec::{Axes, ControllerSpec, FrictionSpec, PlantSpec, ReferenceSpec, SensorSpec};
 
-#[allow(clippy::too_many_arguments)]
 fn closed(
     inertia: Inertia,
     method: Method,
-    controller: ControllerSpec,
-    reference: Option<ReferenceSpec>,
-    plant: PlantSpec,
+    controller: Arc<dyn Controller>,
+    reference: Option<Reference>,
+    plant: Plant,
     rate: Option<f64>,
-    seed: u64,
     s0: State,
 ) -> Simulation {
     let control = ControlLoop {
-        controller: controller.build(&inertia).unwrap(),
-        reference: reference.map(|r| Arc::new(r.build().unwrap())),
+        controller,
+        reference: reference.map(Arc::new),
         control_rate_hz: rate,
     };
-    Simulation::with_control(
-        inertia,
-        method,
-        control,
-        plant.build(seed).unwrap(),
-        0.0,
-        s0,
-    )
-    .unwrap()
+    Simulation::with_control(inertia, method, control, plant, 0.0, s0).unwrap()
+}
+
+fn pid(kp: [f64; 2], ki: [f64; 2], kd: [f64; 2]) -> Pid {
+    Pid::new(kp, ki, kd).unwrap()
+}
+
+fn setpoint(theta: f64, phi: f64) -> Option<Reference> {
+    Some(Reference::Setpoint(Setpoint::new(theta, phi).unwrap()))
 }
 
 fn run(sim: &mut Simulation, n: usize) -> Vec<Sample> {
@@ -49,26 +53,14 @@ fn pd_to_setpoint_matches_an_independent_integration() {
     // inertia, RK4 dt = 1e-3 for 10 s, against the PD law written out here and integrated with
     // Dormand-Prince at 1e-12.
     let i = Inertia::figure10();
-    let pid = ControllerSpec::Pid {
-        kp: [4.0, 4.0],
-        ki: [0.0, 0.0],
-        kd: [4.0, 4.0],
-        unwrapped: false,
-        derivative: Default::default(),
-        integral_limit: None,
-    };
-    let r = ReferenceSpec::Setpoint {
-        theta: 1.0,
-        phi: 0.5,
-    };
+    let pid = pid([4.0, 4.0], [0.0, 0.0], [4.0, 4.0]);
     let mut sim = closed(
         i,
         Method::Rk4 { dt: 1e-3 },
-        pid,
-        Some(r),
-        PlantSpec::default(),
+        Arc::new(pid),
+        setpoint(1.0, 0.5),
+        Plant::default(),
         None,
-        0,
         State::default(),
     );
     let end = run(&mut sim, 10_000).pop().unwrap().state;
@@ -104,31 +96,15 @@ fn computed_torque_error_obeys_the_linear_error_system() {
     // e'' + kd e' + kp e = 0 per axis; kp = 4, kd = 4 is critically damped (double root -2):
     // e(t) = (e0 + (e0' + 2 e0) t) exp(-2 t).
     let i = Inertia::new(0.3, 0.2, 1.5, 5.0).unwrap();
-    let amp = Axes {
-        theta: 0.5,
-        phi: 0.3,
-    };
-    let freq = Axes {
-        theta: 0.2,
-        phi: 0.1,
-    };
-    let r = ReferenceSpec::Sinusoid {
-        center: Axes::default(),
-        amplitude: amp,
-        frequency_hz: freq,
-        phase: Axes::default(),
-    };
-    let ct = ControllerSpec::ComputedTorque {
-        kp: [4.0, 4.0],
-        kd: [4.0, 4.0],
-    };
+    let r = Reference::Sinusoid(Sinusoid::new([0.0; 2], [0.5, 0.3], [0.2, 0.1], [0.0; 2]).unwrap());
+    let ct = Arc::new(ComputedTorque::new([4.0, 4.0], [4.0, 4.0]).unwrap());
     let m = Method::Dopri5 {
         dt: 0.01,
         rtol: 1e-12,
         atol: 1e-14,
     };
     let s0 = State::new(0.3, -0.2, 0.0, 0.0);
-    let mut sim = closed(i, m, ct, Some(r), PlantSpec::default(), None, 0, s0);
+    let mut sim = closed(i, m, ct, Some(r), Plant::default(), None, s0);
     let e0 = [0.3, -0.2];
     let ed0 = [-2.0 * PI * 0.2 * 0.5, -2.0 * PI * 0.1 * 0.3];
     let mut worst = 0.0_f64;
@@ -154,14 +130,10 @@ fn computed_torque_error_obeys_the_linear_error_system() {
 fn flat_geometric_pd_error_obeys_its_error_system() {
     // e'' + alpha e' + beta e = 0 with beta = 4, alpha = 5: roots -1 and -4.
     let i = Inertia::new(1.0, 0.5, 2.0, 0.5).unwrap();
-    let g = ControllerSpec::GeometricPd {
-        beta: 4.0,
-        alpha: 5.0,
-    };
-    let r = ReferenceSpec::Setpoint {
-        theta: 3.0,
-        phi: -2.5,
-    };
+    // A flat inertia: the closed-form geometric PD.
+    assert!(i.is_flat());
+    let g = Arc::new(GeometricPdFlat::new(4.0, 5.0).unwrap());
+    let r = setpoint(3.0, -2.5);
     let m = Method::Dopri5 {
         dt: 0.01,
         rtol: 1e-12,
@@ -169,7 +141,7 @@ fn flat_geometric_pd_error_obeys_its_error_system() {
     };
     // Start across the seam from the setpoint in theta: the minimal displacement wraps.
     let s0 = State::new(-3.0, 2.9, 0.1, 0.0);
-    let mut sim = closed(i, m, g, Some(r), PlantSpec::default(), None, 0, s0);
+    let mut sim = closed(i, m, g, r, Plant::default(), None, s0);
     let e0 = [wrap(-3.0 - 3.0), wrap(2.9 + 2.5)];
     let ed0 = [0.1, 0.0];
     let mut worst = 0.0_f64;
@@ -195,14 +167,8 @@ fn pointing_brings_the_los_to_the_target_from_random_rest_states() {
     for _ in 0..20 {
         let th = rng.next_f64() * 2.0 * PI;
         let ph = rng.next_f64() * 2.0 * PI;
-        let p = ControllerSpec::Pointing {
-            kp: 4.0,
-            kd: [3.0, 3.0],
-        };
-        let r = ReferenceSpec::Direction {
-            azimuth: alpha,
-            elevation: psi,
-        };
+        let p = Arc::new(Pointing::new(4.0, [3.0, 3.0]).unwrap());
+        let r = Reference::Direction(Direction::new(alpha, psi).unwrap());
         let m = Method::Dopri5 {
             dt: 1.0,
             rtol: 1e-10,
@@ -213,9 +179,8 @@ fn pointing_brings_the_los_to_the_target_from_random_rest_states() {
             m,
             p,
             Some(r),
-            PlantSpec::default(),
+            Plant::default(),
             None,
-            0,
             State::new(th, ph, 0.0, 0.0),
         );
         let end = run(&mut sim, 80).pop().unwrap();
@@ -235,30 +200,18 @@ fn pointing_brings_the_los_to_the_target_from_random_rest_states() {
 #[test]
 fn saturation_is_never_exceeded() {
     let i = Inertia::figure10();
-    let pid = ControllerSpec::Pid {
-        kp: [20.0, 20.0],
-        ki: [0.0; 2],
-        kd: [5.0, 5.0],
-        unwrapped: false,
-        derivative: Default::default(),
-        integral_limit: None,
-    };
-    let plant = PlantSpec {
-        torque_limit: Some([0.5, 0.3]),
+    let pid = pid([20.0, 20.0], [0.0; 2], [5.0, 5.0]);
+    let plant = Plant {
+        torque_limit: Some(TorqueLimit::new([0.5, 0.3]).unwrap()),
         ..Default::default()
-    };
-    let r = ReferenceSpec::Setpoint {
-        theta: 2.0,
-        phi: -1.0,
     };
     let mut sim = closed(
         i,
         Method::Rk4 { dt: 1e-3 },
-        pid,
-        Some(r),
+        Arc::new(pid),
+        setpoint(2.0, -1.0),
         plant,
         None,
-        0,
         State::default(),
     );
     let samples = run(&mut sim, 20_000);
@@ -280,21 +233,22 @@ fn saturation_is_never_exceeded() {
 #[test]
 fn stiction_holds_below_breakaway_and_releases_above() {
     let i = Inertia::figure10();
-    let friction = FrictionSpec {
-        viscous: [0.0; 2],
-        coulomb: [0.5, 0.5],
-        breakaway: Some([1.0, 1.0]),
-    };
-    let plant = PlantSpec {
+    let friction = Friction::new([0.0; 2], [0.5, 0.5], [1.0, 1.0]).unwrap();
+    let plant = Plant {
         friction: Some(friction),
         ..Default::default()
     };
     let s0 = State::new(0.2, 0.3, 0.0, 0.0);
-    let below = ControllerSpec::ConstantTorque {
-        theta: 0.9,
-        phi: -0.9,
-    };
-    let mut sim = closed(i, Method::Rk4 { dt: 1e-3 }, below, None, plant, None, 0, s0);
+    let below = Arc::new(ConstantTorque::new([0.9, -0.9]).unwrap());
+    let mut sim = closed(
+        i,
+        Method::Rk4 { dt: 1e-3 },
+        below,
+        None,
+        plant.clone(),
+        None,
+        s0,
+    );
     for s in run(&mut sim, 2000) {
         assert_eq!(s.state, s0, "moved under a torque below breakaway");
     }
@@ -302,11 +256,8 @@ fn stiction_holds_below_breakaway_and_releases_above() {
     // (its drive torque a'/2 thetadot^2 stays far below breakaway), so a is constant, the Coriolis
     // term a' thetadot phidot vanishes, and thetadot(t) = (1.2 - 0.5) t / a(0.3): constant
     // acceleration, which RK4 integrates exactly (rounding only).
-    let above = ControllerSpec::ConstantTorque {
-        theta: 1.2,
-        phi: 0.0,
-    };
-    let mut sim = closed(i, Method::Rk4 { dt: 1e-3 }, above, None, plant, None, 0, s0);
+    let above = Arc::new(ConstantTorque::new([1.2, 0.0]).unwrap());
+    let mut sim = closed(i, Method::Rk4 { dt: 1e-3 }, above, None, plant, None, s0);
     let end = run(&mut sim, 1000).pop().unwrap();
     assert_eq!(end.state.phi, 0.3);
     let expected = 0.7 / i.a(0.3);
@@ -320,42 +271,26 @@ fn stiction_holds_below_breakaway_and_releases_above() {
 #[test]
 fn same_seed_replays_bit_for_bit_and_another_seed_differs() {
     let i = Inertia::figure10();
-    let pid = ControllerSpec::Pid {
-        kp: [4.0, 4.0],
-        ki: [0.5, 0.5],
-        kd: [3.0, 3.0],
-        unwrapped: false,
-        derivative: Default::default(),
-        integral_limit: Some([0.1, 0.1]),
-    };
-    let plant = PlantSpec {
-        sensor: Some(SensorSpec {
-            angle_noise_std: 1e-3,
-            rate_noise_std: 1e-2,
-            counts_per_rev: Some(4096),
-        }),
-        disturbance: Some(gimbald::spec::DisturbanceSpec::Noise {
-            std: Axes {
-                theta: 0.05,
-                phi: 0.05,
-            },
-            bandwidth_hz: 5.0,
-        }),
+    let pid = pid([4.0, 4.0], [0.5, 0.5], [3.0, 3.0])
+        .with_integral_limit([0.1, 0.1])
+        .unwrap();
+    // The sensor and the noise draw from independent streams derived from one seed, as a
+    // session derives them (so these are the trajectories a session with that seed runs).
+    let plant = |seed: u64| Plant {
+        sensor: Some(Sensor::new(1e-3, 1e-2, Some(4096), seed ^ 0x5e05_0000_0000_0001).unwrap()),
+        disturbance: Disturbance::BandLimitedNoise(
+            BandLimitedNoise::new([0.05, 0.05], 5.0, seed ^ 0xd157_0000_0000_0002).unwrap(),
+        ),
         ..Default::default()
-    };
-    let r = ReferenceSpec::Setpoint {
-        theta: 1.0,
-        phi: 0.5,
     };
     let go = |seed| {
         let mut sim = closed(
             i,
             Method::Rk4 { dt: 1e-3 },
-            pid.clone(),
-            Some(r.clone()),
-            plant,
+            Arc::new(pid.clone()),
+            setpoint(1.0, 0.5),
+            plant(seed),
             Some(100.0),
-            seed,
             State::default(),
         );
         run(&mut sim, 10_000)
@@ -378,27 +313,15 @@ fn same_seed_replays_bit_for_bit_and_another_seed_differs() {
 fn unwrapped_pid_goes_the_long_way_and_wrapped_crosses_the_seam() {
     let i = Inertia::figure10();
     let s0 = State::new(PI - 0.1, 0.0, 0.0, 0.0);
-    let r = ReferenceSpec::Setpoint {
-        theta: -PI + 0.1,
-        phi: 0.0,
-    };
     let go = |unwrapped| {
-        let pid = ControllerSpec::Pid {
-            kp: [4.0, 4.0],
-            ki: [0.0; 2],
-            kd: [4.0, 4.0],
-            unwrapped,
-            derivative: Default::default(),
-            integral_limit: None,
-        };
+        let pid = pid([4.0, 4.0], [0.0; 2], [4.0, 4.0]).with_unwrapped(unwrapped);
         let mut sim = closed(
             i,
             Method::Rk4 { dt: 1e-3 },
-            pid,
-            Some(r.clone()),
-            PlantSpec::default(),
+            Arc::new(pid),
+            setpoint(-PI + 0.1, 0.0),
+            Plant::default(),
             None,
-            0,
             s0,
         );
         run(&mut sim, 30_000)
@@ -430,16 +353,14 @@ fn unwrapped_pid_goes_the_long_way_and_wrapped_crosses_the_seam() {
 fn sampled_control_without_rate_for_a_sensor_is_refused() {
     let i = Inertia::figure10();
     let control = ControlLoop {
-        controller: ControllerSpec::None.build(&i).unwrap(),
+        controller: Arc::new(NoControl),
         reference: None,
         control_rate_hz: None,
     };
-    let plant = PlantSpec {
-        sensor: Some(SensorSpec::default()),
+    let plant = Plant {
+        sensor: Some(Sensor::new(0.0, 0.0, None, 1).unwrap()),
         ..Default::default()
-    }
-    .build(1)
-    .unwrap();
+    };
     assert!(
         Simulation::with_control(
             i,
@@ -459,28 +380,31 @@ fn geometric_pd_waypoints_follow_the_minimal_geodesics() {
     // damped (alpha = 2 sqrt(beta)). Started at rest, q moves along the minimal geodesic to each
     // setpoint (the closed loop leaves that geodesic invariant), up to integration error.
     use gimbald::geometry::minimal::{minimal_geodesics, sample_path};
-    use gimbald::spec::WaypointSpec;
     use gimbald::torus::Config;
     let i = Inertia::figure10();
     let pts = [(1.5, 1.0), (3.5, -0.5)];
     let hold = 8.0;
-    let r = ReferenceSpec::Waypoints {
-        points: pts
-            .iter()
-            .map(|&(theta, phi)| WaypointSpec { theta, phi, hold })
-            .collect(),
-    };
-    let g = ControllerSpec::GeometricPd {
-        beta: 4.0,
-        alpha: 4.0,
-    };
+    let r = Reference::Waypoints(
+        Waypoints::new(
+            pts.iter()
+                .map(|&(theta, phi)| Waypoint {
+                    q: [theta, phi],
+                    hold,
+                })
+                .collect(),
+        )
+        .unwrap(),
+    );
+    // A curved inertia: the geometric PD on the exact log map.
+    assert!(!i.is_flat());
+    let g = Arc::new(GeometricPd::new(4.0, 4.0).unwrap());
     let m = Method::Dopri5 {
         dt: 0.01,
         rtol: 1e-10,
         atol: 1e-12,
     };
     let s0 = State::new(0.2, 0.3, 0.0, 0.0);
-    let mut sim = closed(i, m, g, Some(r), PlantSpec::default(), None, 0, s0);
+    let mut sim = closed(i, m, g, Some(r), Plant::default(), None, s0);
     let samples = run(&mut sim, 1600);
     let mut start = Config::new(s0.theta, s0.phi);
     let mut worst = 0.0_f64;

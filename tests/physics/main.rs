@@ -1,0 +1,5 @@
+//! Physics through the core library (model, sim, control, reference, plant, geometry, torus),
+//! each result checked against a closed form or an independent integration.
+
+mod control;
+mod figure10;
