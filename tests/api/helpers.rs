@@ -85,7 +85,7 @@ async fn start(
 }
 
 impl TestApp {
-    async fn with(addr: SocketAddr, timing: TimingGuard) -> Self {
+    fn with(addr: SocketAddr, timing: TimingGuard) -> Self {
         Self {
             addr,
             base: format!("http://{addr}"),
@@ -107,14 +107,14 @@ impl TestApp {
     pub async fn spawn_with(max_sessions: usize) -> Self {
         let guard = Self::shared().await;
         let (addr, _) = start(max_sessions, std::future::pending()).await;
-        Self::with(addr, guard).await
+        Self::with(addr, guard)
     }
 
     /// A server for a test that measures wall-clock rates: no other API test runs meanwhile.
     pub async fn spawn_for_timing() -> Self {
         let guard = TimingGuard::Exclusive(TIMING.clone().write_owned().await);
         let (addr, _) = start(DEFAULT_MAX_SESSIONS, std::future::pending()).await;
-        Self::with(addr, guard).await
+        Self::with(addr, guard)
     }
 
     /// A server that stops (draining connections) when `Stop::stop` is sent.
@@ -125,7 +125,7 @@ impl TestApp {
             let _ = rx.await;
         })
         .await;
-        (Self::with(addr, guard).await, Stop { stop, handle })
+        (Self::with(addr, guard), Stop { stop, handle })
     }
 
     /// The absolute URL of `path`.
