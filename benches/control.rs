@@ -8,10 +8,10 @@ use std::sync::Arc;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use gimbald::control::{ControlContext, RefSample};
+use gimbald::http::wire::{ControllerSpec, Pair as Axes, ReferenceSpec};
 use gimbald::model::{Inertia, State};
 use gimbald::plant::Plant;
 use gimbald::sim::{ControlLoop, Method, Simulation};
-use gimbald::spec::{Axes, ControllerSpec, ReferenceSpec};
 
 fn cases() -> Vec<(&'static str, ControllerSpec, ReferenceSpec, Inertia)> {
     let fig10 = Inertia::figure10();

@@ -11,5 +11,4 @@ pub mod reference;
 pub mod server;
 pub mod session;
 pub mod sim;
-pub mod spec;
 pub mod torus;

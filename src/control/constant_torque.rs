@@ -34,6 +34,9 @@ impl Controller for ConstantTorque {
     fn name(&self) -> &'static str {
         "constant_torque"
     }
+    fn open_loop_torque(&self) -> Option<[f64; 2]> {
+        Some(self.torque)
+    }
 }
 
 #[cfg(test)]

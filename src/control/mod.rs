@@ -85,6 +85,15 @@ pub trait Controller: Send + Sync + std::fmt::Debug {
         false
     }
     fn name(&self) -> &'static str;
+    /// True when the law tracks a reference (every controller but the open-loop inputs).
+    fn needs_reference(&self) -> bool {
+        self.open_loop_torque().is_none()
+    }
+    /// For an open-loop input (a torque that ignores state and reference): that torque, so a
+    /// simulation on the ideal plant can take its fast path. Default `None` (feedback).
+    fn open_loop_torque(&self) -> Option<[f64; 2]> {
+        None
+    }
     /// The torque with per-loop scratch state (warm starts) that the simulator owns and carries
     /// from one evaluation to the next. Default: [`Controller::torque`].
     fn torque_with(
@@ -136,7 +145,7 @@ pub enum ControlError {
     /// The controller needs a flat inertia (jz = jx) and got a curved one.
     #[error(
         "{controller} needs a flat inertia (|jz - jx| <= 1e-12 relative), got jx = {jx}, jz = {jz}; \
-         the non-flat geometric PD needs the exact log map (geometry issue)"
+         the non-flat geometric PD (GeometricPd) uses the exact log map instead"
     )]
     NonFlatInertia {
         controller: &'static str,

@@ -13,4 +13,7 @@ impl Controller for NoControl {
     fn name(&self) -> &'static str {
         "none"
     }
+    fn open_loop_torque(&self) -> Option<[f64; 2]> {
+        Some([0.0; 2])
+    }
 }

@@ -3,7 +3,7 @@
 use axum::extract::FromRequest;
 use axum::response::{IntoResponse, Response};
 
-use super::error::ApiError;
+use super::wire::ApiError;
 
 /// `axum::Json` with problem-format rejections (400 syntax, 422 wrong types / unknown fields,
 /// 415 missing content type, 413 body too large).

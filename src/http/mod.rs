@@ -5,12 +5,11 @@
 //! ([`openapi`]); `api/openapi.json` is that document, checked by a test.
 
 pub mod analysis;
-pub mod error;
 pub mod extract;
 pub mod geometry;
 pub mod sessions;
 pub mod stream;
-pub mod types;
+pub mod wire;
 
 use std::sync::Arc;
 
@@ -24,7 +23,7 @@ use utoipa_axum::routes;
 use utoipa_swagger_ui::SwaggerUi;
 
 use crate::session::Registry;
-pub use error::{ApiError, Problem};
+pub use wire::{ApiError, Problem, ProblemType};
 
 /// Largest accepted request body, bytes.
 pub const MAX_BODY_BYTES: usize = 256 * 1024;
@@ -41,11 +40,12 @@ pub struct AppState {
     info(
         title = "gimbald",
         description = "Simulation, control and exact geometry of the double-gimbal mechanism \
-                       (Osborne, Hicks, Fuentes, IEEE Control Systems Magazine 2008). Angles in radians, SI units. \
+                       (Osborne, Hicks, Fuentes, IEEE Control Systems Magazine 2008). Angles in radians, SI units; \
+                       the theory is in docs/theory.md of the repository. \
                        Every error is an RFC 9457 problem (application/problem+json).",
         license(name = "MIT OR Apache-2.0")
     ),
-    components(schemas(types::TrajectoryFormat, stream::StreamFormat)),
+    components(schemas(wire::session::TrajectoryFormat, stream::StreamFormat)),
     tags((name = "sessions", description = "Simulation sessions"), (name = "streams", description = "Websocket state streams"), (name = "geometry", description = "Exact geometry of the double-gimbal torus"), (name = "analysis", description = "Equilibria of control potentials"), (name = "meta", description = "Service"))
 )]
 struct ApiDoc;
@@ -58,7 +58,7 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(sessions::step_session))
         .routes(routes!(sessions::run_session))
         .routes(routes!(sessions::pause_session))
-        .routes(routes!(sessions::stream_session))
+        .routes(routes!(stream::stream_session))
         .routes(routes!(sessions::put_controller))
         .routes(routes!(sessions::put_reference))
         .routes(routes!(analysis::equilibria))
@@ -77,6 +77,9 @@ fn api_router() -> OpenApiRouter<AppState> {
 pub fn openapi() -> utoipa::openapi::OpenApi {
     let (_, mut api) = api_router().split_for_parts();
     api.info.version = env!("CARGO_PKG_VERSION").to_string();
+    if let Some(d) = api.info.description.as_mut() {
+        d.push_str(&sessions::problem_table());
+    }
     api
 }
 
@@ -95,8 +98,7 @@ async fn not_found() -> ApiError {
 
 async fn method_not_allowed() -> ApiError {
     ApiError::new(
-        axum::http::StatusCode::METHOD_NOT_ALLOWED,
-        "method-not-allowed",
+        ProblemType::MethodNotAllowed,
         "method not allowed on this route",
     )
 }
@@ -106,10 +108,30 @@ pub fn app(registry: Arc<Registry>) -> Router {
     let (router, _) = api_router().split_for_parts();
     router
         .with_state(AppState { registry })
-        .merge(SwaggerUi::new("/docs").url("/openapi.json", openapi()))
+        .merge(swagger_ui())
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
         .layer(CorsLayer::permissive())
         .layer(TraceLayer::new_for_http())
+}
+
+/// Swagger UI at `/docs/`, loading the spec by a relative URL (`../openapi.json`) so it also
+/// works behind a reverse proxy that adds a path prefix; the spec itself at `/openapi.json`.
+fn swagger_ui() -> Router {
+    let spec = openapi_json();
+    Router::new()
+        .merge(SwaggerUi::new("/docs").config(utoipa_swagger_ui::Config::from("../openapi.json")))
+        .route(
+            "/openapi.json",
+            axum::routing::get(move || {
+                let spec = spec.clone();
+                async move {
+                    (
+                        [(axum::http::header::CONTENT_TYPE, "application/json")],
+                        spec,
+                    )
+                }
+            }),
+        )
 }

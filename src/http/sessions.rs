@@ -8,23 +8,29 @@ use axum::response::{IntoResponse, Response};
 use uuid::Uuid;
 
 use super::AppState;
-use super::error::{ApiError, Problem};
 use super::extract::{ApiJson, ApiPath, ApiQuery};
-use super::types::*;
-use crate::session::{Change, Session, StepAmount};
+use super::wire::session::*;
+use super::wire::state::{CsvParts, SampleView, StateView};
+use super::wire::{ApiError, ControllerSpec, Problem, ProblemType, ReferenceSpec};
+use crate::session::{Change, Session};
 
 fn parse_id(id: &str) -> Result<Uuid, ApiError> {
     Uuid::parse_str(id).map_err(|_| ApiError::not_found(format!("no session with id {id:?}")))
 }
 
-fn lookup(state: &AppState, id: &str) -> Result<Arc<Session>, ApiError> {
+pub(super) fn lookup(state: &AppState, id: &str) -> Result<Arc<Session>, ApiError> {
     Ok(state.registry.get(parse_id(id)?)?)
 }
 
 /// Create a session.
+///
+/// A session is a simulation of one gimbal: inertia, initial state, integrator, and the
+/// controller, reference and plant options that drive it. Its first history sample is the
+/// initial state at t = 0. The answer carries the session and a `Location` header.
 #[utoipa::path(post, path = "/v1/sessions", tag = "sessions", request_body = CreateSession,
     responses(
-        (status = 201, description = "Created", body = SessionView),
+        (status = 201, description = "Created", body = SessionView,
+            headers(("location" = String, description = "The session's URL"))),
         (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "Session cap reached", body = Problem, content_type = "application/problem+json"),
         (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
@@ -37,7 +43,7 @@ pub async fn create_session(
 ) -> Result<Response, ApiError> {
     let config = body.parse()?;
     let session = state.registry.create(config)?;
-    let view = SessionView::of(&session);
+    let view = SessionView::of(&session)?;
     let location = format!("/v1/sessions/{}", session.id);
     Ok((
         StatusCode::CREATED,
@@ -48,22 +54,28 @@ pub async fn create_session(
 }
 
 /// List sessions.
+///
+/// Every live session with its current state, sorted by id, and the session cap.
 #[utoipa::path(get, path = "/v1/sessions", tag = "sessions",
     responses((status = 200, description = "Live sessions", body = SessionList)))]
-pub async fn list_sessions(AxState(state): AxState<AppState>) -> ApiJson<SessionList> {
+pub async fn list_sessions(
+    AxState(state): AxState<AppState>,
+) -> Result<ApiJson<SessionList>, ApiError> {
     let sessions = state
         .registry
         .list()
         .iter()
         .map(|s| SessionView::of(s))
-        .collect();
-    ApiJson(SessionList {
+        .collect::<Result<_, _>>()?;
+    Ok(ApiJson(SessionList {
         sessions,
         max_sessions: state.registry.max_sessions(),
-    })
+    }))
 }
 
 /// Get a session.
+///
+/// Its configuration as given (defaults filled in), warnings, and current state.
 #[utoipa::path(get, path = "/v1/sessions/{id}", tag = "sessions",
     params(("id" = String, Path, description = "Session id (UUID)")),
     responses(
@@ -75,10 +87,12 @@ pub async fn get_session(
     ApiPath(id): ApiPath<String>,
 ) -> Result<ApiJson<SessionView>, ApiError> {
     let session = lookup(&state, &id)?;
-    Ok(ApiJson(SessionView::of(&session)))
+    Ok(ApiJson(SessionView::of(&session)?))
 }
 
 /// Delete a session.
+///
+/// Stops its run and closes its streams (close code 4000).
 #[utoipa::path(delete, path = "/v1/sessions/{id}", tag = "sessions",
     params(("id" = String, Path, description = "Session id (UUID)")),
     responses(
@@ -93,7 +107,12 @@ pub async fn delete_session(
     Ok(StatusCode::NO_CONTENT)
 }
 
-/// Advance a session by `duration` seconds or `steps` output intervals.
+/// Advance a session by a duration or a number of steps.
+///
+/// Exactly one of `duration` (simulated seconds, rounded up to whole output intervals) or
+/// `steps` (output intervals). Each interval is recorded as one history sample; a step that
+/// pushes samples out of the history ring buffer says so in `evicted` and `warnings`. The step
+/// runs on a copy and is committed whole, so a failed step leaves the session unchanged.
 #[utoipa::path(post, path = "/v1/sessions/{id}/step", tag = "sessions", request_body = StepRequest,
     params(("id" = String, Path, description = "Session id (UUID)")),
     responses(
@@ -103,7 +122,7 @@ pub async fn delete_session(
         (status = 409, description = "The session is running", body = Problem, content_type = "application/problem+json"),
         (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "Invalid request or work limit exceeded; session unchanged", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid request, simulation failure or work limit exceeded; session unchanged", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn step_session(
     AxState(state): AxState<AppState>,
@@ -111,24 +130,28 @@ pub async fn step_session(
     ApiJson(body): ApiJson<StepRequest>,
 ) -> Result<ApiJson<StepResponse>, ApiError> {
     let session = lookup(&state, &id)?;
-    let amount = match (body.duration, body.steps) {
-        (Some(d), None) => StepAmount::Duration(d),
-        (None, Some(n)) => StepAmount::Steps(n),
-        _ => {
-            return Err(ApiError::invalid(
-                "give exactly one of `duration` (s) or `steps`",
-            ));
-        }
-    };
-    let out = session.step(amount).await?;
+    let out = session.step(body.amount()).await?;
+    let mut warnings = Vec::new();
+    if out.evicted > 0 {
+        warnings.push(format!(
+            "this step evicted {} samples from the history (capacity {}); raise history_capacity \
+             or download the trajectory more often",
+            out.evicted, session.config.history_capacity
+        ));
+    }
     Ok(ApiJson(StepResponse {
-        state: StateView::of(&out.snapshot),
+        state: StateView::of(&out.snapshot)?,
         intervals: out.intervals,
+        evicted: out.evicted,
+        warnings,
         work: out.work.into(),
     }))
 }
 
-/// Replace the controller of a live session (its integral states restart at zero).
+/// Replace the controller of a live session.
+///
+/// Takes effect at the current simulated time (recorded as an event); integral states restart
+/// at zero. The session is unchanged if the controller is invalid for it.
 #[utoipa::path(put, path = "/v1/sessions/{id}/controller", tag = "sessions", request_body = ControllerSpec,
     params(("id" = String, Path, description = "Session id (UUID)")),
     responses(
@@ -145,11 +168,14 @@ pub async fn put_controller(
     ApiJson(body): ApiJson<ControllerSpec>,
 ) -> Result<ApiJson<SessionView>, ApiError> {
     let session = lookup(&state, &id)?;
-    session.change(Change::Controller(body)).await?;
-    Ok(ApiJson(SessionView::of(&session)))
+    set_controller(&session, &body).await?;
+    Ok(ApiJson(SessionView::of(&session)?))
 }
 
-/// Replace the reference of a live session (`null` removes it).
+/// Replace the reference of a live session.
+///
+/// Takes effect at the current simulated time (recorded as an event); `null` removes the
+/// reference (allowed for the open-loop controllers only).
 #[utoipa::path(put, path = "/v1/sessions/{id}/reference", tag = "sessions", request_body = Option<ReferenceSpec>,
     params(("id" = String, Path, description = "Session id (UUID)")),
     responses(
@@ -166,12 +192,42 @@ pub async fn put_reference(
     ApiJson(body): ApiJson<Option<ReferenceSpec>>,
 ) -> Result<ApiJson<SessionView>, ApiError> {
     let session = lookup(&state, &id)?;
-    session.change(Change::Reference(body)).await?;
-    Ok(ApiJson(SessionView::of(&session)))
+    set_reference(&session, body.as_ref()).await?;
+    Ok(ApiJson(SessionView::of(&session)?))
 }
 
-/// Start running in real time x `rate` (or as fast as possible with `"max"`, which needs
-/// `until`). Calling it on a running session changes its rate.
+/// Parse a controller and apply it to a live session (REST and stream commands).
+pub(super) async fn set_controller(
+    session: &Arc<Session>,
+    spec: &ControllerSpec,
+) -> Result<(), ApiError> {
+    let controller = spec.build(&session.config.inertia)?;
+    session
+        .change(Change::Controller(controller), Some(spec.echo()))
+        .await?;
+    Ok(())
+}
+
+/// Parse a reference and apply it to a live session (REST and stream commands).
+pub(super) async fn set_reference(
+    session: &Arc<Session>,
+    spec: Option<&ReferenceSpec>,
+) -> Result<(), ApiError> {
+    let reference = spec.map(ReferenceSpec::build).transpose()?;
+    session
+        .change(
+            Change::Reference(reference.map(Arc::new)),
+            spec.map(ReferenceSpec::echo),
+        )
+        .await?;
+    Ok(())
+}
+
+/// Start running in real time, or as fast as possible.
+///
+/// The session advances on its own at `rate` times the wall clock, or as fast as possible
+/// with `"max"` (which needs `until`), until paused, deleted, `until` is reached or the server
+/// stops. Calling it on a running session changes its rate.
 #[utoipa::path(post, path = "/v1/sessions/{id}/run", tag = "sessions", request_body = RunRequest,
     params(("id" = String, Path, description = "Session id (UUID)")),
     responses(
@@ -189,10 +245,12 @@ pub async fn run_session(
 ) -> Result<ApiJson<StateView>, ApiError> {
     let session = lookup(&state, &id)?;
     session.run(body.rate.into(), body.until)?;
-    Ok(ApiJson(StateView::of(&session.snapshot())))
+    Ok(ApiJson(StateView::of(&session.snapshot())?))
 }
 
-/// Stop a running session (no-op when it is not running).
+/// Stop a running session.
+///
+/// A no-op when it is not running.
 #[utoipa::path(post, path = "/v1/sessions/{id}/pause", tag = "sessions",
     params(("id" = String, Path, description = "Session id (UUID)")),
     responses(
@@ -205,38 +263,13 @@ pub async fn pause_session(
 ) -> Result<ApiJson<StateView>, ApiError> {
     let session = lookup(&state, &id)?;
     session.pause();
-    Ok(ApiJson(StateView::of(&session.snapshot())))
+    Ok(ApiJson(StateView::of(&session.snapshot())?))
 }
 
-/// Stream the session's state over a websocket (see the README for the frame layout and
-/// commands). Unknown sessions are a 404 before the upgrade.
-#[utoipa::path(get, path = "/v1/sessions/{id}/stream", tag = "streams",
-    params(("id" = String, Path, description = "Session id (UUID)"), super::stream::StreamQuery),
-    responses(
-        (status = 101, description = "Switching to the websocket protocol"),
-        (status = 400, description = "Bad query or not a websocket request", body = Problem, content_type = "application/problem+json"),
-        (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "Invalid hz or every", body = Problem, content_type = "application/problem+json"),
-    ))]
-pub async fn stream_session(
-    AxState(state): AxState<AppState>,
-    ApiPath(id): ApiPath<String>,
-    ApiQuery(q): ApiQuery<super::stream::StreamQuery>,
-    ws: Result<
-        axum::extract::WebSocketUpgrade,
-        axum::extract::ws::rejection::WebSocketUpgradeRejection,
-    >,
-) -> Result<Response, ApiError> {
-    let session = lookup(&state, &id)?;
-    let pace = q.pace()?;
-    let ws = ws
-        .map_err(|r| ApiError::new(StatusCode::BAD_REQUEST, "websocket-required", r.body_text()))?;
-    let registry = state.registry.clone();
-    let format = q.format;
-    Ok(ws.on_upgrade(move |socket| super::stream::serve(socket, session, registry, pace, format)))
-}
-
-/// The current state.
+/// The current state of a session.
+///
+/// Angles wrapped and unwrapped, rates, energy, Clairaut momentum, line of sight, free-motion
+/// classification, torque, the reference and tracking error in closed loop, and the run state.
 #[utoipa::path(get, path = "/v1/sessions/{id}/state", tag = "sessions",
     params(("id" = String, Path, description = "Session id (UUID)")),
     responses(
@@ -247,10 +280,15 @@ pub async fn get_state(
     AxState(state): AxState<AppState>,
     ApiPath(id): ApiPath<String>,
 ) -> Result<ApiJson<StateView>, ApiError> {
-    Ok(ApiJson(StateView::of(&lookup(&state, &id)?.snapshot())))
+    Ok(ApiJson(StateView::of(&lookup(&state, &id)?.snapshot())?))
 }
 
-/// The recorded history, as JSON or CSV (`?format=csv`, columns as the JSON sample fields).
+/// The recorded history of a session, as JSON or CSV.
+///
+/// Samples oldest first (`since` resumes after a given time). JSON has the samples, the evicted
+/// count and the live changes; CSV (`format=csv`) has one row per sample with the same fields
+/// flattened (`torque_theta`, `reference_phi`, ...), only the columns the session has, every
+/// number written as a float, and a `Content-Disposition` file name.
 #[utoipa::path(get, path = "/v1/sessions/{id}/trajectory", tag = "sessions",
     params(("id" = String, Path, description = "Session id (UUID)"), TrajectoryQuery),
     responses(
@@ -267,41 +305,97 @@ pub async fn get_trajectory(
     let session = lookup(&state, &id)?;
     let inertia = session.config.inertia;
     let (samples, evicted) = session.history_since(q.since);
-    let views = samples.iter().map(|s| SampleView::of(&inertia, s));
+    let views: Vec<SampleView> = samples
+        .iter()
+        .map(|s| SampleView::of(&inertia, s))
+        .collect();
+    if views
+        .iter()
+        .any(|v| !(v.energy.is_finite() && v.clairaut_momentum.is_finite()))
+    {
+        return Err(ApiError::non_finite("a sample's energy or momentum"));
+    }
     Ok(match q.format {
         TrajectoryFormat::Json => {
             let events = session
-                .control_specs()
+                .control_echo()
                 .1
                 .iter()
                 .map(EventView::from)
                 .collect();
             axum::Json(Trajectory {
-                samples: views.collect(),
+                samples: views,
                 evicted,
                 events,
             })
             .into_response()
         }
         TrajectoryFormat::Csv => {
-            let mut out = String::with_capacity(64 + samples.len() * 160);
-            out.push_str(CSV_HEADER);
+            let parts = CsvParts::of(&views);
+            let mut out = String::with_capacity(256 + views.len() * 200);
+            out.push_str(&SampleView::csv_header(parts));
             out.push('\n');
-            for v in views {
-                v.csv_row(&mut out);
+            for v in &views {
+                v.csv_row(parts, &mut out);
             }
-            ([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], out).into_response()
+            let name = csv_file_name(session.config.name.as_deref(), session.id);
+            (
+                [
+                    (header::CONTENT_TYPE, "text/csv; charset=utf-8".to_string()),
+                    (
+                        header::CONTENT_DISPOSITION,
+                        format!("attachment; filename=\"{name}.csv\""),
+                    ),
+                ],
+                out,
+            )
+                .into_response()
         }
     })
 }
 
+/// A file name from the session's name (letters, digits, `-`, `_`, `.` kept; others `_`), or
+/// its id.
+fn csv_file_name(name: Option<&str>, id: Uuid) -> String {
+    match name.map(str::trim).filter(|n| !n.is_empty()) {
+        Some(n) => n
+            .chars()
+            .take(100)
+            .map(|c| {
+                if c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.') {
+                    c
+                } else {
+                    '_'
+                }
+            })
+            .collect(),
+        None => id.to_string(),
+    }
+}
+
 /// Liveness.
+///
+/// Always 200 while the process serves requests; reports the version and the session count.
 #[utoipa::path(get, path = "/healthz", tag = "meta",
     responses((status = 200, description = "Alive", body = Health)))]
 pub async fn healthz(AxState(state): AxState<AppState>) -> ApiJson<Health> {
     ApiJson(Health {
         status: "ok",
         version: env!("CARGO_PKG_VERSION"),
-        sessions: state.registry.list().len(),
+        sessions: state.registry.len(),
     })
+}
+
+/// The problem types, for the API description.
+pub(super) fn problem_table() -> String {
+    let mut s = String::from("\n\nProblem types (`type` = `/problems/<slug>`):\n");
+    for p in ProblemType::ALL {
+        s.push_str(&format!(
+            "\n- `{}` ({}): {}",
+            p.slug(),
+            p.status().as_u16(),
+            p.title()
+        ));
+    }
+    s
 }

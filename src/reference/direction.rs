@@ -11,7 +11,7 @@
 use super::{ReferenceError, finite};
 use crate::control::RefSample;
 use crate::torus::{lift_near, shortest_diff};
-use std::f64::consts::PI;
+use std::f64::consts::{FRAC_PI_2, PI};
 
 /// Which of the two configurations pointing along the target was chosen.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -33,6 +33,15 @@ impl Direction {
     pub fn new(azimuth: f64, elevation: f64) -> Result<Self, ReferenceError> {
         finite("direction", "azimuth", azimuth)?;
         finite("direction", "elevation", elevation)?;
+        if elevation.abs() > FRAC_PI_2 {
+            return Err(ReferenceError::OutOfRange {
+                reference: "direction",
+                name: "elevation",
+                min: -FRAC_PI_2,
+                max: FRAC_PI_2,
+                value: elevation,
+            });
+        }
         Ok(Self { azimuth, elevation })
     }
 

@@ -66,6 +66,42 @@ pub enum ReferenceError {
         index: usize,
         value: f64,
     },
+    /// A list is longer than [`MAX_REFERENCE_POINTS`].
+    #[error("{reference}: {name} has {len} entries; at most {max}")]
+    TooLong {
+        reference: &'static str,
+        name: &'static str,
+        max: usize,
+        len: usize,
+    },
+    /// A parameter is outside its closed range.
+    #[error("{reference}: {name} must be in [{min}, {max}], got {value}")]
+    OutOfRange {
+        reference: &'static str,
+        name: &'static str,
+        min: f64,
+        max: f64,
+        value: f64,
+    },
+}
+
+/// Most points a samples or waypoints reference may have.
+pub const MAX_REFERENCE_POINTS: usize = 10_000;
+
+pub(crate) fn at_most(
+    reference: &'static str,
+    name: &'static str,
+    len: usize,
+) -> Result<(), ReferenceError> {
+    if len > MAX_REFERENCE_POINTS {
+        return Err(ReferenceError::TooLong {
+            reference,
+            name,
+            max: MAX_REFERENCE_POINTS,
+            len,
+        });
+    }
+    Ok(())
 }
 
 pub(crate) fn finite(

@@ -22,6 +22,7 @@ const NAME: &str = "samples";
 impl Samples {
     /// At least one sample; equal lengths; finite values; strictly increasing times.
     pub fn new(t: Vec<f64>, theta: Vec<f64>, phi: Vec<f64>) -> Result<Self, ReferenceError> {
+        super::at_most(NAME, "t", t.len())?;
         if t.len() != theta.len() || t.len() != phi.len() {
             return Err(ReferenceError::LengthMismatch {
                 reference: NAME,

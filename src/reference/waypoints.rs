@@ -23,6 +23,7 @@ pub struct Waypoints {
 
 impl Waypoints {
     pub fn new(points: Vec<Waypoint>) -> Result<Self, ReferenceError> {
+        super::at_most("waypoints", "points", points.len())?;
         if points.is_empty() {
             return Err(ReferenceError::TooShort {
                 reference: "waypoints",

@@ -7,7 +7,7 @@ use crate::control::{RefSample, TrackingError};
 use crate::model::{State, kinetic_energy};
 
 use super::run::{RunInfo, RunRate};
-use super::{Session, SessionData};
+use super::session::{Session, SessionData};
 
 /// One published state.
 #[derive(Debug, Clone, PartialEq)]

@@ -10,12 +10,10 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use super::{Session, SessionError};
+use super::{RequestError, Session, SessionError};
 
 /// Runner tick period.
 pub const RUN_TICK: Duration = Duration::from_millis(10);
-/// Output intervals advanced inline per tick before moving the batch to the blocking pool.
-pub const INLINE_STEPS: u64 = 2_000;
 /// Output intervals per blocking chunk (max rate or catch-up).
 pub const CHUNK_STEPS: u64 = 20_000;
 /// Slowest and fastest real-time rates.
@@ -60,7 +58,7 @@ impl Default for RunInfo {
 }
 
 #[derive(Debug)]
-pub(super) struct RunControl {
+pub(crate) struct RunControl {
     pub(super) info: RunInfo,
     generation: u64,
     wall0: Instant,
@@ -90,20 +88,16 @@ impl Session {
         if let RunRate::Realtime(r) = rate
             && !(r.is_finite() && (MIN_RATE..=MAX_RATE).contains(&r))
         {
-            return Err(SessionError::Invalid(format!(
-                "rate must be in [{MIN_RATE}, {MAX_RATE}] or \"max\", got {r}"
-            )));
+            return Err(RequestError::Rate(r).into());
         }
         let t = self.time_dt().0;
         if let Some(u) = until
             && !(u.is_finite() && u > t)
         {
-            return Err(SessionError::Invalid(format!(
-                "until must be finite and after the current time {t}, got {u}"
-            )));
+            return Err(RequestError::Until { t, until: u }.into());
         }
         if rate == RunRate::Max && until.is_none() {
-            return Err(SessionError::Invalid("a \"max\" run needs `until`".into()));
+            return Err(RequestError::MaxNeedsUntil.into());
         }
         if self.is_closed() {
             return Err(SessionError::NotFound(self.id));
@@ -201,11 +195,7 @@ impl Session {
             if n > 0 {
                 // Catch-up is bounded per tick so one session cannot hog the runtime.
                 let n = n.min(4 * CHUNK_STEPS);
-                let result = if n <= INLINE_STEPS {
-                    self.advance_inline(n).await
-                } else {
-                    self.advance_blocking(n).await
-                };
+                let result = self.advance(n).await;
                 if let Err(e) = result {
                     self.stop_with(generation, Some(format!("simulation failed: {e}")));
                     return;

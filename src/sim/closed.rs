@@ -14,7 +14,7 @@
 
 use std::sync::Arc;
 
-use super::{MAX_INTERNAL_STEPS_PER_INTERVAL, Method, SimError};
+use super::{LoopError, MAX_INTERNAL_STEPS_PER_INTERVAL, Method, SimError};
 use crate::control::{
     ControlContext, ControlError, Controller, RefSample, Scratch, TrackingError,
     pointing_error_angle, tracking_error,
@@ -90,7 +90,7 @@ const MIDPOINT_TOL: f64 = 1e-15;
 const MIDPOINT_MAX_ITER: u32 = 100;
 
 fn needs_reference(c: &dyn Controller) -> bool {
-    !matches!(c.name(), "none" | "constant_torque")
+    c.needs_reference()
 }
 
 impl Closed {
@@ -103,36 +103,28 @@ impl Closed {
         state: &State,
     ) -> Result<Self, SimError> {
         if control.reference.is_none() && needs_reference(control.controller.as_ref()) {
-            return Err(SimError::InvalidControl(format!(
-                "controller {} needs a reference",
-                control.controller.name()
-            )));
+            return Err(LoopError::NeedsReference {
+                controller: control.controller.name(),
+            }
+            .into());
         }
         let dt = method.dt();
         let (period_steps, period) = match control.control_rate_hz {
             None => {
                 if plant.sensor.is_some() {
-                    return Err(SimError::InvalidControl(
-                        "a sensor model (noise or quantization) needs a sampled controller: set control_rate_hz"
-                            .into(),
-                    ));
+                    return Err(LoopError::SensorNeedsSampling.into());
                 }
                 (None, 0.0)
             }
             Some(f) => {
                 if !f.is_finite() || f <= 0.0 {
-                    return Err(SimError::InvalidControl(format!(
-                        "control_rate_hz must be finite and > 0, got {f}"
-                    )));
+                    return Err(LoopError::InvalidRate { hz: f }.into());
                 }
                 let period = 1.0 / f;
                 let m = period / dt;
                 let mr = m.round();
                 if mr < 1.0 || (m - mr).abs() > 1e-9 * m.max(1.0) || mr > 1e9 {
-                    return Err(SimError::InvalidControl(format!(
-                        "the control period 1/control_rate_hz = {period} s must be a whole multiple \
-                         of the integrator dt = {dt} s"
-                    )));
+                    return Err(LoopError::PeriodNotMultiple { period, dt }.into());
                 }
                 (Some(mr as u64), period)
             }
@@ -206,10 +198,10 @@ impl Closed {
         state: &mut State,
     ) -> Result<(), SimError> {
         if self.control.reference.is_none() && needs_reference(controller.as_ref()) {
-            return Err(SimError::InvalidControl(format!(
-                "controller {} needs a reference",
-                controller.name()
-            )));
+            return Err(LoopError::NeedsReference {
+                controller: controller.name(),
+            }
+            .into());
         }
         let old = std::mem::replace(&mut self.control.controller, controller);
         let saved = self.ls.clone();
@@ -230,10 +222,10 @@ impl Closed {
         state: &mut State,
     ) -> Result<(), SimError> {
         if reference.is_none() && needs_reference(self.control.controller.as_ref()) {
-            return Err(SimError::InvalidControl(format!(
-                "controller {} needs a reference",
-                self.control.controller.name()
-            )));
+            return Err(LoopError::NeedsReference {
+                controller: self.control.controller.name(),
+            }
+            .into());
         }
         let old = std::mem::replace(&mut self.control.reference, reference.map(Arc::new));
         let saved = self.ls.clone();
@@ -406,7 +398,7 @@ impl Closed {
         }
         let mut next = State::new(x1[0], x1[1], x1[2], x1[3]);
         if !next.is_finite() || !x1[4].is_finite() || !x1[5].is_finite() {
-            return Err(SimError::NonFinite { t: t1 });
+            return Err(crate::ode::OdeError::NonFinite { t: t1 }.into());
         }
         if !sampled {
             ls.integral = [x1[4], x1[5]];

@@ -26,20 +26,9 @@ pub use closed::{ControlLoop, ControlReport};
 /// Why a simulation step failed. The simulation is left unchanged by a failed step.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SimError {
-    /// The state became NaN or infinite.
-    #[error("state became non-finite at t = {t}")]
-    NonFinite { t: f64 },
-    /// An implicit solve did not converge.
-    #[error(
-        "implicit solve did not converge after {iterations} iterations (residual {residual:e})"
-    )]
-    NotConverged { iterations: u32, residual: f64 },
-    /// The adaptive step size fell below the resolvable minimum.
-    #[error("adaptive step size underflow at t = {t} (h = {h:e})")]
-    StepSizeUnderflow { t: f64, h: f64 },
-    /// The step budget of one call was exhausted.
-    #[error("work limit of {steps} internal steps reached")]
-    WorkLimit { steps: u64 },
+    /// The integrator failed (non-finite state, no convergence, step-size underflow, work limit).
+    #[error(transparent)]
+    Ode(#[from] OdeError),
     /// Invalid integrator settings.
     #[error("invalid integrator setting {name}: {reason}")]
     InvalidSetting { name: &'static str, reason: String },
@@ -47,25 +36,33 @@ pub enum SimError {
     #[error("controller failed: {0}")]
     Control(#[from] ControlError),
     /// Invalid controller / reference / plant combination.
-    #[error("{0}")]
-    InvalidControl(String),
+    #[error(transparent)]
+    Loop(#[from] LoopError),
 }
 
-impl From<OdeError> for SimError {
-    fn from(e: OdeError) -> Self {
-        match e {
-            OdeError::NotConverged {
-                iterations,
-                residual,
-            } => SimError::NotConverged {
-                iterations,
-                residual,
-            },
-            OdeError::StepSizeUnderflow { t, h } => SimError::StepSizeUnderflow { t, h },
-            OdeError::WorkLimit { steps } => SimError::WorkLimit { steps },
-            OdeError::NonFinite { t } => SimError::NonFinite { t },
-        }
-    }
+/// Why a controller, reference, plant and control rate do not make a loop.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LoopError {
+    /// The controller tracks a reference and none was given.
+    #[error("controller {controller} needs a reference")]
+    NeedsReference { controller: &'static str },
+    /// A sensor model only makes sense with sampled-data control.
+    #[error(
+        "a sensor model (noise or quantization) needs a sampled controller: set control_rate_hz"
+    )]
+    SensorNeedsSampling,
+    /// The control rate is not finite and > 0.
+    #[error("control_rate_hz must be finite and > 0, got {hz}")]
+    InvalidRate { hz: f64 },
+    /// The control period is not a whole multiple of the integrator step.
+    #[error(
+        "the control period 1/control_rate_hz = {period} s must be a whole multiple of the \
+         integrator dt = {dt} s"
+    )]
+    PeriodNotMultiple { period: f64, dt: f64 },
+    /// A controller or reference change on an open-loop simulation.
+    #[error("open-loop simulation has no {what}")]
+    OpenLoop { what: &'static str },
 }
 
 /// Integration method and its settings.
@@ -218,7 +215,7 @@ impl Simulation {
     ) -> Result<Self, SimError> {
         method.validate()?;
         if !state.is_finite() || !t0.is_finite() {
-            return Err(SimError::NonFinite { t: t0 });
+            return Err(OdeError::NonFinite { t: t0 }.into());
         }
         let dopri = match method {
             Method::Dopri5 { rtol, atol, .. } => {
@@ -260,9 +257,7 @@ impl Simulation {
     pub fn set_controller(&mut self, controller: Arc<dyn Controller>) -> Result<(), SimError> {
         let t = self.time();
         let Some(c) = self.closed.as_mut() else {
-            return Err(SimError::InvalidControl(
-                "open-loop simulation has no controller".into(),
-            ));
+            return Err(LoopError::OpenLoop { what: "controller" }.into());
         };
         c.set_controller(&self.inertia, controller, t, &mut self.state)
     }
@@ -271,9 +266,7 @@ impl Simulation {
     pub fn set_reference(&mut self, reference: Option<Reference>) -> Result<(), SimError> {
         let t = self.time();
         let Some(c) = self.closed.as_mut() else {
-            return Err(SimError::InvalidControl(
-                "open-loop simulation has no reference".into(),
-            ));
+            return Err(LoopError::OpenLoop { what: "reference" }.into());
         };
         c.set_reference(&self.inertia, reference, t, &mut self.state)
     }
@@ -410,7 +403,7 @@ impl Simulation {
         };
         let s = State::from_array(next);
         if !s.is_finite() {
-            return Err(SimError::NonFinite { t: t1 });
+            return Err(OdeError::NonFinite { t: t1 }.into());
         }
         self.state = s;
         self.n += 1;

@@ -103,13 +103,20 @@ async fn trajectory_carries_torque_reference_and_measured_columns() {
     assert_eq!(r.status, StatusCode::OK, "{}", r.text);
     let traj = app.trajectory(&id, "").await.body;
     for smp in traj["samples"].as_array().unwrap() {
-        assert!(f(&smp["torque_theta"]).abs() <= 0.5);
-        assert_eq!(smp["theta_ref"], 1.0);
-        assert!(smp["measured_theta"].is_number());
+        assert!(f(&smp["torque"]["theta"]).abs() <= 0.5);
+        assert_eq!(smp["reference"]["theta"], 1.0);
+        assert!(smp["measured"]["theta"].is_number());
     }
-    let csv = app.trajectory(&id, "format=csv").await.text;
+    let r = app.trajectory(&id, "format=csv").await;
+    let csv = r.text;
     let header = csv.lines().next().unwrap();
-    for col in ["torque_theta", "torque_phi", "theta_ref", "measured_theta"] {
+    for col in [
+        "torque_theta",
+        "torque_phi",
+        "reference_theta",
+        "tracking_error_norm",
+        "measured_theta",
+    ] {
         assert!(header.split(',').any(|h| h == col), "{header}");
     }
 }
@@ -353,5 +360,6 @@ async fn equilibria_of_pointing_and_augmented_pd() {
             "reference": {"type": "setpoint", "theta": 1, "phi": 2}
         }))
         .await;
-    assert_invalid(&r);
+    // The schema admits only controllers with a smooth potential, so this is a body error.
+    assert_problem(&r, StatusCode::UNPROCESSABLE_ENTITY, "invalid-body");
 }

@@ -109,15 +109,21 @@ async fn session_lifecycle_with_real_numbers() {
             lines[0]
         );
     }
-    // Row 1235 equals JSON sample 1234 field by field (shortest round-trip formatting).
-    // Optional columns (reference, measured state) are empty in an open-loop session.
+    // Row 1235 equals JSON sample 1234 field by field (shortest round-trip formatting; the
+    // CSV flattens nested fields: `torque_theta` is `torque.theta`). An open-loop session has
+    // no reference or measured columns at all, as its JSON samples have no such fields; every
+    // number is written as a float so readers infer float columns.
     let row: Vec<&str> = lines[1235].split(',').collect();
     assert_eq!(row.len(), header.len());
+    assert_eq!(header.len(), 11, "{}", lines[0]);
     for (k, key) in header.iter().enumerate() {
-        match samples[1234].get(*key) {
-            Some(v) => assert_eq!(row[k].parse::<f64>().unwrap(), f(v), "{key}"),
-            None => assert_eq!(row[k], "", "{key}"),
-        }
+        let v = csv_field(&samples[1234], key).unwrap_or_else(|| panic!("no JSON field for {key}"));
+        assert_eq!(row[k].parse::<f64>().unwrap(), f(v), "{key}");
+        assert!(
+            row[k].contains(['.', 'e', 'N', 'i']),
+            "{key} = {} is not float-formatted",
+            row[k]
+        );
     }
 
     let r = app.delete_session(&id).await;
@@ -204,8 +210,8 @@ async fn error_cases_use_the_problem_format() {
         (M::DELETE, "/v1/sessions/00000000-0000-4000-8000-000000000000".into(), None, String::new(), S::NOT_FOUND, "not-found"),
         (M::POST, "/v1/sessions/00000000-0000-4000-8000-000000000000/step".into(), json_ct, r#"{"steps": 1}"#.into(), S::NOT_FOUND, "not-found"),
         // Step requests: neither/both fields, zero, negative, too much work, bad duration.
-        (M::POST, step.clone(), json_ct, "{}".into(), invalid, "invalid-parameters"),
-        (M::POST, step.clone(), json_ct, r#"{"steps": 1, "duration": 1}"#.into(), invalid, "invalid-parameters"),
+        (M::POST, step.clone(), json_ct, "{}".into(), invalid, "invalid-body"),
+        (M::POST, step.clone(), json_ct, r#"{"steps": 1, "duration": 1}"#.into(), invalid, "invalid-body"),
         (M::POST, step.clone(), json_ct, r#"{"steps": 0}"#.into(), invalid, "invalid-parameters"),
         (M::POST, step.clone(), json_ct, r#"{"steps": -5}"#.into(), invalid, "invalid-body"),
         (M::POST, step.clone(), json_ct, r#"{"steps": 1000000000}"#.into(), invalid, "work-limit"),
@@ -281,4 +287,17 @@ async fn history_ring_buffer_evicts_oldest() {
     assert_eq!(traj["evicted"], 71); // 121 recorded (t = 0 and 120 steps), 50 kept.
     assert!((f(&samples[0]["t"]) - 0.71).abs() < 1e-12);
     assert!((f(&samples[49]["t"]) - 1.20).abs() < 1e-12);
+}
+
+/// The JSON value a flattened CSV column stands for (`torque_theta` -> `torque.theta`).
+fn csv_field<'a>(sample: &'a Value, key: &str) -> Option<&'a Value> {
+    if let Some(v) = sample.get(key) {
+        return Some(v);
+    }
+    for prefix in ["torque", "reference", "tracking_error", "measured"] {
+        if let Some(rest) = key.strip_prefix(prefix).and_then(|r| r.strip_prefix('_')) {
+            return sample.get(prefix)?.get(rest);
+        }
+    }
+    None
 }

@@ -1,0 +1,107 @@
+//! Commands a client sends on a stream (JSON text frames), executed against the session with
+//! the same parsing and errors as the REST endpoints; each gets an `ack` or an `error` frame.
+
+use std::sync::Arc;
+
+use axum::extract::ws::{Message, Utf8Bytes};
+use serde::Deserialize;
+use serde_json::Value;
+
+use crate::http::sessions::{set_controller, set_reference};
+use crate::http::wire::session::RateSpec;
+use crate::http::wire::{ApiError, ControllerSpec, ProblemType, ReferenceSpec};
+use crate::session::{Session, StepAmount};
+
+/// A command a client sends on the stream.
+#[derive(Debug, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+enum Command {
+    SetReference {
+        reference: Option<ReferenceSpec>,
+    },
+    SetController {
+        controller: ControllerSpec,
+    },
+    Run {
+        #[serde(default = "one")]
+        rate: RateSpec,
+        #[serde(default)]
+        until: Option<f64>,
+    },
+    Pause,
+    Step {
+        #[serde(default)]
+        duration: Option<f64>,
+        #[serde(default)]
+        steps: Option<u64>,
+    },
+}
+
+fn one() -> RateSpec {
+    RateSpec::Factor(1.0)
+}
+
+/// The error frame of a failed command.
+pub fn error_frame(id: &Value, e: &ApiError) -> Message {
+    let p = e.problem();
+    let v = serde_json::json!({
+        "type": "error",
+        "id": id,
+        "title": p.title,
+        "status": p.status,
+        "detail": p.detail,
+        "problem": p,
+    });
+    Message::Text(Utf8Bytes::from(v.to_string()))
+}
+
+/// Execute one command frame and answer it.
+pub async fn execute(session: &Arc<Session>, text: &str) -> Message {
+    let mut v: Value = match serde_json::from_str(text) {
+        Ok(v) => v,
+        Err(e) => {
+            return error_frame(
+                &Value::Null,
+                &ApiError::new(ProblemType::BadRequest, format!("malformed command: {e}")),
+            );
+        }
+    };
+    let id = v
+        .as_object_mut()
+        .and_then(|o| o.remove("id"))
+        .unwrap_or(Value::Null);
+    let cmd: Command = match serde_json::from_value(v) {
+        Ok(c) => c,
+        Err(e) => return error_frame(&id, &ApiError::invalid(format!("invalid command: {e}"))),
+    };
+    let result: Result<(), ApiError> = async {
+        match cmd {
+            Command::SetReference { reference } => {
+                set_reference(session, reference.as_ref()).await?
+            }
+            Command::SetController { controller } => set_controller(session, &controller).await?,
+            Command::Run { rate, until } => session.run(rate.into(), until)?,
+            Command::Pause => session.pause(),
+            Command::Step { duration, steps } => {
+                let amount = match (duration, steps) {
+                    (Some(d), None) => StepAmount::Duration(d),
+                    (None, Some(n)) => StepAmount::Steps(n),
+                    _ => {
+                        return Err(ApiError::invalid(
+                            "give exactly one of `duration` or `steps`",
+                        ));
+                    }
+                };
+                session.step(amount).await?;
+            }
+        }
+        Ok(())
+    }
+    .await;
+    match result {
+        Ok(()) => Message::Text(Utf8Bytes::from(
+            serde_json::json!({"type": "ack", "id": id, "t": session.time_dt().0}).to_string(),
+        )),
+        Err(e) => error_frame(&id, &e),
+    }
+}

@@ -1,0 +1,234 @@
+//! `GET /v1/sessions/{id}/stream`: the websocket stream of a session's state, and the commands a
+//! client may send on it.
+//!
+//! Each client has a reader task that executes commands ([`command`]) and a writer that sends
+//! frames ([`frame`]) paced in one of two modes: [`hz`] (a frame per tick of a frame rate, from
+//! the session's latest published state: a `watch`, so a slow client skips frames, is told how
+//! many through `dropped`, and never slows the simulation, the other clients, or grows a queue)
+//! or [`every`] (one frame per n-th simulation step, from the history). The socket logic is
+//! generic over `Sink`/`Stream` so tests can drive it with channels. Sends that do not complete
+//! within [`SEND_TIMEOUT`] close the connection (the client stopped reading). Keepalive: a ping
+//! every [`PING_INTERVAL`].
+//!
+//! Close codes: 1000 normal (client closed), 1001 server shutting down, 4000 session deleted,
+//! 1011 server error.
+
+pub mod command;
+pub mod every;
+pub mod frame;
+pub mod hz;
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use axum::extract::State as AxState;
+use axum::extract::ws::Message;
+use axum::response::Response;
+use futures_util::{Sink, SinkExt, Stream, StreamExt};
+use serde::Deserialize;
+use serde_json::Value;
+use tokio::sync::mpsc;
+
+pub use frame::{BINARY_FIELDS, StreamFormat};
+
+use super::AppState;
+use super::extract::{ApiPath, ApiQuery};
+use super::sessions::lookup;
+use super::wire::{ApiError, Problem, ProblemType};
+use crate::session::{Registry, Session};
+
+/// Default frame rate, Hz.
+pub const DEFAULT_HZ: f64 = 30.0;
+/// Highest frame rate a client may ask for, Hz.
+pub const MAX_HZ: f64 = 1000.0;
+/// Largest `every`.
+pub const MAX_EVERY: u64 = 1_000_000;
+/// A send that takes longer than this closes the connection.
+pub const SEND_TIMEOUT: Duration = Duration::from_secs(10);
+/// Keepalive ping period.
+pub const PING_INTERVAL: Duration = Duration::from_secs(15);
+/// Most frames sent per wake-up in `every` mode; older pending steps are dropped.
+pub const MAX_FRAMES_PER_WAKE: usize = 256;
+
+/// Query of the stream endpoint.
+#[derive(Debug, Clone, Copy, Default, Deserialize, utoipa::IntoParams)]
+#[serde(deny_unknown_fields)]
+#[into_params(parameter_in = Query)]
+pub struct StreamQuery {
+    /// Frames per second, in (0, 1000] (default 30).
+    #[param(exclusive_minimum = 0.0, maximum = 1000.0)]
+    pub hz: Option<f64>,
+    /// Instead of a frame rate: one frame every n-th simulation step, n in [1, 1000000].
+    #[param(minimum = 1, maximum = 1000000)]
+    pub every: Option<u64>,
+    /// `json` (default) or `binary`.
+    #[serde(default)]
+    pub format: StreamFormat,
+}
+
+/// How frames are paced.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Pace {
+    /// A frame per tick while running, and on every change while not running.
+    Hz(f64),
+    /// One frame per n-th step, from the history.
+    Every(u64),
+}
+
+impl StreamQuery {
+    /// Validate.
+    pub fn pace(&self) -> Result<Pace, ApiError> {
+        match (self.hz, self.every) {
+            (Some(_), Some(_)) => Err(ApiError::invalid("give `hz` or `every`, not both")),
+            (_, Some(n)) if n == 0 || n > MAX_EVERY => Err(ApiError::invalid(format!(
+                "every must be in [1, {MAX_EVERY}]"
+            ))),
+            (_, Some(n)) => Ok(Pace::Every(n)),
+            (Some(h), None) if !(h.is_finite() && h > 0.0 && h <= MAX_HZ) => Err(
+                ApiError::invalid(format!("hz must be in (0, {MAX_HZ}], got {h}")),
+            ),
+            (Some(h), None) => Ok(Pace::Hz(h)),
+            (None, None) => Ok(Pace::Hz(DEFAULT_HZ)),
+        }
+    }
+}
+
+/// Stream a session's state over a websocket.
+///
+/// Frames in JSON (the shared sample fields plus `seq`, `dropped`, `step`, `wall_time`,
+/// `running`, `lag`) or binary, paced by `hz` or `every`; commands (`set_reference`,
+/// `set_controller`, `run`, `pause`, `step`) as JSON text frames. See the README for the frame
+/// layout. Unknown sessions are a 404 before the upgrade.
+#[utoipa::path(get, path = "/v1/sessions/{id}/stream", tag = "streams",
+    params(("id" = String, Path, description = "Session id (UUID)"), StreamQuery),
+    responses(
+        (status = 101, description = "Switching to the websocket protocol"),
+        (status = 400, description = "Bad query or not a websocket request", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid hz or every", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn stream_session(
+    AxState(state): AxState<AppState>,
+    ApiPath(id): ApiPath<String>,
+    ApiQuery(q): ApiQuery<StreamQuery>,
+    ws: Result<
+        axum::extract::WebSocketUpgrade,
+        axum::extract::ws::rejection::WebSocketUpgradeRejection,
+    >,
+) -> Result<Response, ApiError> {
+    let session = lookup(&state, &id)?;
+    let pace = q.pace()?;
+    let ws = ws.map_err(|r| ApiError::new(ProblemType::WebsocketRequired, r.body_text()))?;
+    let registry = state.registry.clone();
+    let format = q.format;
+    Ok(ws.on_upgrade(move |socket| {
+        let (tx, rx) = socket.split();
+        serve(tx, rx, session, registry, pace, format)
+    }))
+}
+
+/// The sending half of a connection: frame numbering, drop accounting, send timeouts.
+pub struct Writer<W> {
+    tx: W,
+    seq: u64,
+    /// Frames skipped since the last frame sent.
+    pub dropped: u64,
+    format: StreamFormat,
+}
+
+impl<W: Sink<Message> + Unpin> Writer<W> {
+    /// Send a message; false when the client is gone or stopped reading.
+    pub async fn send(&mut self, msg: Message) -> bool {
+        matches!(
+            tokio::time::timeout(SEND_TIMEOUT, self.tx.send(msg)).await,
+            Ok(Ok(()))
+        )
+    }
+
+    /// Send a state frame with the next sequence number and the pending drop count.
+    pub async fn frame(&mut self, f: frame::StateFrame) -> bool {
+        let msg = f.encode(self.seq, self.dropped, self.format);
+        self.seq += 1;
+        self.dropped = 0;
+        self.send(msg).await
+    }
+
+    /// Send a close frame (best effort, 1 s).
+    pub async fn close(&mut self, code: u16, reason: &'static str) {
+        let _ = tokio::time::timeout(
+            Duration::from_secs(1),
+            self.tx.send(frame::close(code, reason)),
+        )
+        .await;
+    }
+}
+
+/// What ends a connection, other than the client.
+pub struct Signals {
+    /// Server shutdown.
+    pub shutdown: tokio::sync::watch::Receiver<bool>,
+    /// Session deleted.
+    pub closed: tokio::sync::watch::Receiver<bool>,
+}
+
+/// Resolves once the flag is (or becomes) true; pends for ever if its sender is gone.
+pub async fn signalled(rx: &mut tokio::sync::watch::Receiver<bool>) {
+    if rx.wait_for(|v| *v).await.is_err() {
+        std::future::pending::<()>().await;
+    }
+}
+
+/// Serve one websocket client of `session`: `tx`/`rx` are the two halves of the socket (or
+/// channels in tests).
+pub async fn serve<W, R, E>(
+    tx: W,
+    mut rx: R,
+    session: Arc<Session>,
+    registry: Arc<Registry>,
+    pace: Pace,
+    format: StreamFormat,
+) where
+    W: Sink<Message> + Unpin + Send,
+    R: Stream<Item = Result<Message, E>> + Unpin + Send + 'static,
+    E: Send + 'static,
+{
+    let (reply_tx, reply_rx) = mpsc::channel::<Message>(32);
+    let reader_session = session.clone();
+    let reader = tokio::spawn(async move {
+        while let Some(msg) = rx.next().await {
+            let reply = match msg {
+                Ok(Message::Text(t)) => command::execute(&reader_session, t.as_str()).await,
+                Ok(Message::Binary(_)) => command::error_frame(
+                    &Value::Null,
+                    &ApiError::new(ProblemType::BadRequest, "commands are JSON text frames"),
+                ),
+                Ok(Message::Close(_)) | Err(_) => break,
+                Ok(_) => continue, // ping/pong are handled by the protocol layer
+            };
+            if reply_tx.send(reply).await.is_err() {
+                break;
+            }
+        }
+    });
+    let writer = Writer {
+        tx,
+        seq: 0,
+        dropped: 0,
+        format,
+    };
+    let signals = Signals {
+        shutdown: registry.shutdown_signal(),
+        closed: session.closed_signal(),
+    };
+    let conn = hz::Connection {
+        writer,
+        replies: reply_rx,
+        reader,
+        signals,
+    };
+    let reader = match pace {
+        Pace::Hz(h) => hz::run(conn, &session, h).await,
+        Pace::Every(n) => every::run(conn, &session, n).await,
+    };
+    reader.abort();
+}

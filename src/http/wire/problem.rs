@@ -1,0 +1,256 @@
+//! The one error shape of the API: RFC 9457 problem details, `application/problem+json`.
+//!
+//! Every problem type the API can answer with is a variant of [`ProblemType`], with its slug,
+//! status and title in one place; the OpenAPI description and the README list them from here.
+
+use axum::extract::rejection::{JsonRejection, PathRejection, QueryRejection};
+use axum::http::{StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use serde::Serialize;
+use utoipa::ToSchema;
+
+use crate::control::ControlError;
+use crate::geometry::GeometryError;
+use crate::model::InertiaError;
+use crate::plant::PlantError;
+use crate::reference::ReferenceError;
+use crate::session::SessionError;
+use crate::sim::SimError;
+
+macro_rules! problem_types {
+    ($($(#[$doc:meta])* $variant:ident = ($slug:literal, $status:ident, $title:literal),)*) => {
+        /// Every kind of problem the API reports. `type` in a problem body is `/problems/<slug>`.
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+        pub enum ProblemType {
+            $($(#[$doc])* $variant,)*
+        }
+
+        impl ProblemType {
+            /// All problem types, in documentation order.
+            pub const ALL: &'static [ProblemType] = &[$(ProblemType::$variant,)*];
+
+            /// The stable slug (`type` is `/problems/<slug>`).
+            pub fn slug(self) -> &'static str {
+                match self { $(ProblemType::$variant => $slug,)* }
+            }
+
+            /// The HTTP status it is answered with.
+            pub fn status(self) -> StatusCode {
+                match self { $(ProblemType::$variant => StatusCode::$status,)* }
+            }
+
+            /// A short summary of the problem type (the same for every occurrence).
+            pub fn title(self) -> &'static str {
+                match self { $(ProblemType::$variant => $title,)* }
+            }
+        }
+    };
+}
+
+problem_types! {
+    /// The body is not valid JSON.
+    MalformedJson = ("malformed-json", BAD_REQUEST, "Malformed JSON"),
+    /// A request that is malformed in another way (e.g. a websocket command frame).
+    BadRequest = ("bad-request", BAD_REQUEST, "Bad request"),
+    /// The query string does not parse.
+    InvalidQuery = ("invalid-query", BAD_REQUEST, "Invalid query"),
+    /// A path parameter does not parse.
+    InvalidPath = ("invalid-path", BAD_REQUEST, "Invalid path parameter"),
+    /// A websocket endpoint was called without an upgrade.
+    WebsocketRequired = ("websocket-required", BAD_REQUEST, "Websocket upgrade required"),
+    /// No such resource (session id or route).
+    NotFound = ("not-found", NOT_FOUND, "Not found"),
+    /// The route exists, the method does not.
+    MethodNotAllowed = ("method-not-allowed", METHOD_NOT_ALLOWED, "Method not allowed"),
+    /// The session cap is reached.
+    SessionCapacity = ("session-capacity", CONFLICT, "Session limit reached"),
+    /// The session is running and the operation needs it paused.
+    SessionRunning = ("session-running", CONFLICT, "Session is running"),
+    /// The body is larger than the limit.
+    PayloadTooLarge = ("payload-too-large", PAYLOAD_TOO_LARGE, "Payload too large"),
+    /// The body is not `application/json`.
+    UnsupportedMediaType = ("unsupported-media-type", UNSUPPORTED_MEDIA_TYPE, "Unsupported media type"),
+    /// The JSON has the wrong shape (wrong types, unknown or missing fields).
+    InvalidBody = ("invalid-body", UNPROCESSABLE_ENTITY, "Invalid body"),
+    /// Well-formed values that are out of range or inconsistent.
+    InvalidParameters = ("invalid-parameters", UNPROCESSABLE_ENTITY, "Invalid parameters"),
+    /// More work than one request may do.
+    WorkLimit = ("work-limit", UNPROCESSABLE_ENTITY, "Work limit exceeded"),
+    /// The simulation failed while stepping; the session is unchanged.
+    SimulationFailed = ("simulation-failed", UNPROCESSABLE_ENTITY, "Simulation failed"),
+    /// A geometric solve did not converge.
+    GeometryNotConverged = ("geometry-not-converged", UNPROCESSABLE_ENTITY, "Geometry did not converge"),
+    /// The inputs are valid but a result overflowed to a non-finite number.
+    NonFiniteResult = ("non-finite-result", UNPROCESSABLE_ENTITY, "Non-finite result"),
+    /// A bug: never the client's fault.
+    Internal = ("internal", INTERNAL_SERVER_ERROR, "Internal error"),
+}
+
+/// Problem details (RFC 9457). `type` is a stable identifier of the kind of problem.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+#[schema(example = json!({"type": "/problems/not-found", "title": "Not found", "status": 404,
+    "detail": "no session with id \"3f1c\""}))]
+pub struct Problem {
+    /// A URI reference naming the problem type, `/problems/<slug>` (the slugs are listed in
+    /// the API description).
+    #[serde(rename = "type")]
+    pub kind: String,
+    /// Short summary of the problem type.
+    pub title: String,
+    /// The HTTP status code.
+    pub status: u16,
+    /// What went wrong in this request.
+    pub detail: String,
+}
+
+/// An API error: a problem type plus what went wrong.
+#[derive(Debug, Clone)]
+pub struct ApiError {
+    kind: ProblemType,
+    detail: String,
+}
+
+impl ApiError {
+    /// A problem of type `kind`.
+    pub fn new(kind: ProblemType, detail: impl Into<String>) -> Self {
+        Self {
+            kind,
+            detail: detail.into(),
+        }
+    }
+    /// 422 `invalid-parameters`.
+    pub fn invalid(detail: impl Into<String>) -> Self {
+        Self::new(ProblemType::InvalidParameters, detail)
+    }
+    /// 422 `invalid-parameters` naming the field a core error came from.
+    pub fn field(field: &str, e: impl std::fmt::Display) -> Self {
+        Self::invalid(format!("{field}: {e}"))
+    }
+    /// 404 `not-found`.
+    pub fn not_found(detail: impl Into<String>) -> Self {
+        Self::new(ProblemType::NotFound, detail)
+    }
+    /// 422 `non-finite-result`: a result that would not be a finite number.
+    pub fn non_finite(what: &str) -> Self {
+        Self::new(
+            ProblemType::NonFiniteResult,
+            format!(
+                "{what} is not finite for these inputs (overflow); use inputs in the documented ranges"
+            ),
+        )
+    }
+    /// The problem type.
+    pub fn kind(&self) -> ProblemType {
+        self.kind
+    }
+    /// The status code.
+    pub fn status(&self) -> StatusCode {
+        self.kind.status()
+    }
+    /// The problem body.
+    pub fn problem(&self) -> Problem {
+        Problem {
+            kind: format!("/problems/{}", self.kind.slug()),
+            title: self.kind.title().to_string(),
+            status: self.kind.status().as_u16(),
+            detail: self.detail.clone(),
+        }
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        if self.status().is_server_error() {
+            tracing::error!(status = %self.status(), detail = %self.detail, "server error");
+        }
+        let body = serde_json::to_vec(&self.problem()).unwrap_or_default();
+        (
+            self.status(),
+            [(header::CONTENT_TYPE, "application/problem+json")],
+            body,
+        )
+            .into_response()
+    }
+}
+
+impl From<JsonRejection> for ApiError {
+    fn from(r: JsonRejection) -> Self {
+        let kind = match r.status() {
+            StatusCode::PAYLOAD_TOO_LARGE => ProblemType::PayloadTooLarge,
+            StatusCode::UNSUPPORTED_MEDIA_TYPE => ProblemType::UnsupportedMediaType,
+            StatusCode::UNPROCESSABLE_ENTITY => ProblemType::InvalidBody,
+            _ => ProblemType::MalformedJson,
+        };
+        Self::new(kind, r.body_text())
+    }
+}
+
+impl From<QueryRejection> for ApiError {
+    fn from(r: QueryRejection) -> Self {
+        Self::new(ProblemType::InvalidQuery, r.body_text())
+    }
+}
+
+impl From<PathRejection> for ApiError {
+    fn from(r: PathRejection) -> Self {
+        Self::new(ProblemType::InvalidPath, r.body_text())
+    }
+}
+
+impl From<InertiaError> for ApiError {
+    fn from(e: InertiaError) -> Self {
+        Self::field("inertia", e)
+    }
+}
+
+impl From<ControlError> for ApiError {
+    fn from(e: ControlError) -> Self {
+        Self::field("controller", e)
+    }
+}
+
+impl From<ReferenceError> for ApiError {
+    fn from(e: ReferenceError) -> Self {
+        Self::field("reference", e)
+    }
+}
+
+impl From<PlantError> for ApiError {
+    fn from(e: PlantError) -> Self {
+        Self::field("plant", e)
+    }
+}
+
+impl From<GeometryError> for ApiError {
+    fn from(e: GeometryError) -> Self {
+        match e {
+            GeometryError::NotConverged { .. } => {
+                Self::new(ProblemType::GeometryNotConverged, e.to_string())
+            }
+            _ => Self::invalid(e.to_string()),
+        }
+    }
+}
+
+impl From<tokio::task::JoinError> for ApiError {
+    fn from(e: tokio::task::JoinError) -> Self {
+        Self::new(ProblemType::Internal, format!("worker task failed: {e}"))
+    }
+}
+
+impl From<SessionError> for ApiError {
+    fn from(e: SessionError) -> Self {
+        let detail = e.to_string();
+        let kind = match &e {
+            SessionError::NotFound(_) => ProblemType::NotFound,
+            SessionError::Capacity { .. } => ProblemType::SessionCapacity,
+            SessionError::TooMuchWork(_) => ProblemType::WorkLimit,
+            SessionError::Sim(_) => ProblemType::SimulationFailed,
+            SessionError::Setup(SimError::Ode(_)) => ProblemType::InvalidParameters,
+            SessionError::Setup(_) | SessionError::Invalid(_) => ProblemType::InvalidParameters,
+            SessionError::Worker(_) => ProblemType::Internal,
+            SessionError::Running => ProblemType::SessionRunning,
+        };
+        Self::new(kind, detail)
+    }
+}

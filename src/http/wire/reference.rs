@@ -1,0 +1,171 @@
+//! The reference (desired motion) of a session on the wire, and its parsing into a core
+//! [`Reference`].
+
+// The schema bounds of `elevation` are pi/2 written out: schema attributes take literals only.
+#![allow(clippy::approx_constant)]
+
+use std::f64::consts::FRAC_PI_2;
+
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+use super::{ApiError, MAX_ANGLE, MAX_FREQUENCY_HZ, Pair, angles_schema, bounded, phase_schema};
+use crate::reference::{
+    Direction, MAX_REFERENCE_POINTS, Reference, Samples, Setpoint, Sinusoid, Waypoint, Waypoints,
+};
+
+/// One waypoint of a setpoint-to-setpoint maneuver.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct WaypointSpec {
+    /// rad.
+    #[schema(minimum = -1e6, maximum = 1e6)]
+    pub theta: f64,
+    /// rad.
+    #[schema(minimum = -1e6, maximum = 1e6)]
+    pub phi: f64,
+    /// How long this setpoint is held before the next, s (the last is held for ever).
+    #[schema(exclusive_minimum = 0.0, maximum = 1e9)]
+    pub hold: f64,
+}
+
+/// A reference (desired motion).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ReferenceSpec {
+    /// A fixed configuration.
+    #[schema(title = "SetpointReference")]
+    Setpoint {
+        /// rad.
+        #[schema(minimum = -1e6, maximum = 1e6)]
+        theta: f64,
+        /// rad.
+        #[schema(minimum = -1e6, maximum = 1e6)]
+        phi: f64,
+    },
+    /// r(t) = center + amplitude sin(2 pi f t + phase) per axis, analytic rdot and rddot.
+    #[schema(title = "SinusoidReference")]
+    Sinusoid {
+        /// rad.
+        #[schema(schema_with = angles_schema)]
+        center: Pair,
+        /// rad (>= 0).
+        #[schema(schema_with = amplitude_schema)]
+        amplitude: Pair,
+        /// Hz (>= 0).
+        #[schema(schema_with = frequency_schema)]
+        frequency_hz: Pair,
+        /// rad (default 0).
+        #[serde(default)]
+        #[schema(schema_with = phase_schema)]
+        phase: Pair,
+    },
+    /// Setpoints switched in order after their hold times (Figure 17).
+    #[schema(title = "WaypointsReference")]
+    Waypoints {
+        /// At least one, at most 10,000.
+        #[schema(min_items = 1, max_items = 10000)]
+        points: Vec<WaypointSpec>,
+    },
+    /// Time-stamped angles, interpolated by cubic Hermite (continuous first derivative).
+    /// `t`, `theta` and `phi` have the same length; `t` increases strictly.
+    #[schema(title = "SamplesReference")]
+    Samples {
+        /// Strictly increasing times, s.
+        #[schema(min_items = 2, max_items = 10000)]
+        t: Vec<f64>,
+        /// rad.
+        #[schema(min_items = 2, max_items = 10000)]
+        theta: Vec<f64>,
+        /// rad.
+        #[schema(min_items = 2, max_items = 10000)]
+        phi: Vec<f64>,
+    },
+    /// A LOS target on S2: azimuth alpha and elevation psi, rad. The pointing controller uses
+    /// it directly; the others get the preimage configuration nearest to the current one.
+    #[schema(title = "DirectionReference")]
+    Direction {
+        /// rad.
+        #[schema(minimum = -1e6, maximum = 1e6)]
+        azimuth: f64,
+        /// rad, in [-pi/2, pi/2].
+        #[schema(minimum = -1.5707963267948966, maximum = 1.5707963267948966)]
+        elevation: f64,
+    },
+}
+
+/// Sinusoid amplitudes, rad, in [0, MAX_ANGLE].
+fn amplitude_schema() -> utoipa::openapi::Object {
+    super::pair_in(
+        0.0,
+        MAX_ANGLE,
+        "Per-axis amplitudes (theta, phi), rad, >= 0.",
+    )
+}
+
+/// Frequencies, Hz, in [0, MAX_FREQUENCY_HZ].
+fn frequency_schema() -> utoipa::openapi::Object {
+    super::pair_in(
+        0.0,
+        MAX_FREQUENCY_HZ,
+        "Per-axis frequencies (theta, phi), Hz, >= 0.",
+    )
+}
+
+impl ReferenceSpec {
+    /// Build the core reference.
+    pub fn build(&self) -> Result<Reference, ApiError> {
+        let angle =
+            |name: &str, x: f64| bounded(&format!("reference.{name}"), x, -MAX_ANGLE, MAX_ANGLE);
+        Ok(match self {
+            ReferenceSpec::Setpoint { theta, phi } => {
+                Reference::Setpoint(Setpoint::new(angle("theta", *theta)?, angle("phi", *phi)?)?)
+            }
+            ReferenceSpec::Sinusoid {
+                center,
+                amplitude,
+                frequency_hz,
+                phase,
+            } => Reference::Sinusoid(Sinusoid::new(
+                center.bounded("reference.center", -MAX_ANGLE, MAX_ANGLE)?,
+                amplitude.bounded("reference.amplitude", 0.0, MAX_ANGLE)?,
+                frequency_hz.bounded("reference.frequency_hz", 0.0, MAX_FREQUENCY_HZ)?,
+                phase.bounded("reference.phase", -MAX_ANGLE, MAX_ANGLE)?,
+            )?),
+            ReferenceSpec::Waypoints { points } => {
+                let mut pts = Vec::with_capacity(points.len().min(MAX_REFERENCE_POINTS));
+                for p in points.iter().take(MAX_REFERENCE_POINTS + 1) {
+                    pts.push(Waypoint {
+                        q: [angle("theta", p.theta)?, angle("phi", p.phi)?],
+                        hold: bounded("reference.hold", p.hold, 0.0, 1e9)?,
+                    });
+                }
+                Reference::Waypoints(Waypoints::new(pts)?)
+            }
+            ReferenceSpec::Samples { t, theta, phi } => {
+                for (name, v) in [("theta", theta), ("phi", phi)] {
+                    for x in v.iter().take(MAX_REFERENCE_POINTS) {
+                        angle(name, *x)?;
+                    }
+                }
+                Reference::Samples(Samples::new(t.clone(), theta.clone(), phi.clone())?)
+            }
+            ReferenceSpec::Direction { azimuth, elevation } => {
+                Reference::Direction(Direction::new(
+                    angle("azimuth", *azimuth)?,
+                    bounded("reference.elevation", *elevation, -FRAC_PI_2, FRAC_PI_2)?,
+                )?)
+            }
+        })
+    }
+
+    /// The echo kept by the session layer (this spec as JSON).
+    pub fn echo(&self) -> serde_json::Value {
+        serde_json::to_value(self).unwrap_or_default()
+    }
+
+    /// Read an echo back (it was written by [`ReferenceSpec::echo`]).
+    pub fn from_echo(v: &serde_json::Value) -> Option<Self> {
+        serde_json::from_value(v.clone()).ok()
+    }
+}
