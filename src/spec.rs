@@ -42,7 +42,7 @@ pub enum DerivativeOn {
     Measurement,
 }
 
-/// A controller (model.md section 9). Gains are per axis `[theta, phi]` unless scalar.
+/// A controller (docs/theory.md section 9). Gains are per axis `[theta, phi]` unless scalar.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
 pub enum ControllerSpec {
@@ -90,14 +90,14 @@ pub enum ControllerSpec {
         /// Damping, N m s / rad.
         kd: [f64; 2],
     },
-    /// Augmented PD on T2 with covariant feedforward (model.md 9.4).
+    /// Augmented PD on T2 with covariant feedforward (docs/theory.md section 9.4).
     AugmentedPd {
         /// Stiffness of phi_err = k (2 - cos e_theta - cos e_phi), N m.
         k: f64,
         /// Damping, N m s / rad.
         kd: [f64; 2],
     },
-    /// Geometric PD (model.md 9.5, 9.6): u = beta M log_q(r) - alpha M (qdot - P rdot) + feedforward,
+    /// Geometric PD (docs/theory.md sections 9.5, 9.6): u = beta M log_q(r) - alpha M (qdot - P rdot) + feedforward,
     /// with the closed form on flat inertias and the exact log map otherwise.
     GeometricPd {
         /// Stiffness, 1/s^2.

@@ -6,7 +6,7 @@ use crate::control::{Controller, Potential, RefSample};
 use crate::torus::wrap_2pi;
 use std::f64::consts::TAU;
 
-/// Betti numbers of T2 (b_0, b_1, b_2), model.md section 8.
+/// Betti numbers of T2 (b_0, b_1, b_2), docs/theory.md section 8.
 pub const TORUS_BETTI: [usize; 3] = [1, 2, 1];
 
 /// Why an analysis could not run.

@@ -1,4 +1,4 @@
-//! Equilibrium analysis of control potentials on T2 (model.md section 8; issue 3).
+//! Equilibrium analysis of control potentials on T2 (docs/theory.md sections 8 and 13).
 //!
 //! Critical points of a smooth potential V on T2 are found numerically, without using any known case
 //! list: Levenberg-Marquardt/Newton iterations on the gradient (Jacobian = Hessian) from every node of a

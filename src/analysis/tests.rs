@@ -1,4 +1,4 @@
-//! Tests of the equilibrium analysis against closed forms (model.md 9.3, 9.4 and section 8).
+//! Tests of the equilibrium analysis against closed forms (docs/theory.md sections 8, 9.3, 9.4 and 13).
 
 use super::equilibria::*;
 use super::solver::{norm2, torus_dist};

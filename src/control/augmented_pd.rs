@@ -1,4 +1,4 @@
-//! Augmented PD on T2 (model.md 9.4; article Theorem 1 with (45), (56)-(59)).
+//! Augmented PD on T2 (docs/theory.md section 9.4; article Theorem 1 with (45), (56)-(59)).
 //!
 //! Configuration error (potential) phi_err = k (2 - cos(theta - theta_r) - cos(phi - phi_r))  [J],
 //! Euclidean transport in coordinates, constant positive-(semi)definite diagonal Kd:
@@ -6,7 +6,7 @@
 //!   u = -k (sin(theta - theta_r), sin(phi - phi_r)) - Kd (qdot - rdot) + M(q) (rddot + Gamma(q)(qdot, rdot)),
 //!
 //! the last term being the covariant derivative of rdot along q (feedforward (45)); Gamma(q)(v, w)^i =
-//! Gamma^i_jk v^j w^k with the Christoffel symbols of model.md section 3. The closed loop has the
+//! Gamma^i_jk v^j w^k with the Christoffel symbols (T3) of docs/theory.md section 3. The closed loop has the
 //! strict Lyapunov-like function W = 1/2 edot^T M edot + phi_err with dW/dt = -edot^T Kd edot.
 //! k is the article's alpha in (56) (N m, stiffness); kd in N m s/rad. Angle differences through
 //! `shortest_diff` (sin is 2 pi-periodic, so wrapping changes only rounding).

@@ -1,4 +1,4 @@
-//! Computed torque on T2 (model.md 9.2; article sidebar (S6)-(S9)):
+//! Computed torque on T2 (docs/theory.md section 9.2; article sidebar (S6)-(S9)):
 //!
 //! u = M(q) (rddot - Kp e - Kd edot) + C(q, qdot) qdot,  e = shortest_diff(q, r), edot = qdot - rdot,
 //!

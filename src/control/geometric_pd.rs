@@ -1,4 +1,4 @@
-//! Geometric PD on the DGT for any inertia (model.md 9.6, after Bullo and Lewis).
+//! Geometric PD on the DGT for any inertia (docs/theory.md section 9.6, after Bullo and Lewis).
 //!
 //! With v = log_q(r) (the exact log map, warm-started between calls) and P the parallel
 //! transport from r to q along the minimal geodesic:

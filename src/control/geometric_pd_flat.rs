@@ -1,4 +1,4 @@
-//! Geometric PD on the flat DGT (model.md 9.5; article (61)-(73)). Flat inertias only (jz = jx,
+//! Geometric PD on the flat DGT (docs/theory.md section 9.5; article (61)-(73)). Flat inertias only (jz = jx,
 //! [`crate::model::Inertia::is_flat`]); a curved inertia is an error ([`ControlError::NonFlatInertia`]).
 //!
 //! On the flat DGT M = diag(a, jy) is constant and the minimal displacement from r to q is the

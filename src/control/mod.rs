@@ -1,4 +1,4 @@
-//! Controllers of model.md section 9 behind one trait.
+//! Controllers of docs/theory.md section 9 behind one trait.
 //!
 //! Conventions (all controllers): q = (theta, phi) in rad, qdot in rad/s, torque u = (u_theta, u_phi)
 //! in N m; the tracking error is e = q - r taken as the shortest signed angle difference per
@@ -136,7 +136,7 @@ pub enum ControlError {
     /// The controller needs a flat inertia (jz = jx) and got a curved one.
     #[error(
         "{controller} needs a flat inertia (|jz - jx| <= 1e-12 relative), got jx = {jx}, jz = {jz}; \
-         the non-flat geometric PD needs the exact log map (geometry issue)"
+         curved inertias use the geometric PD on the exact log map (docs/theory.md section 9.6)"
     )]
     NonFlatInertia {
         controller: &'static str,
@@ -278,7 +278,7 @@ pub struct TrackingError {
 }
 
 /// The tracking error the service reports: shortest signed differences and their metric norm
-/// (model.md section 2, g(v, v) = v^T M(phi) v).
+/// (docs/theory.md section 2, g(v, v) = v^T M(phi) v).
 pub fn tracking_error(inertia: &Inertia, s: &State, r: &RefSample) -> TrackingError {
     let e = wrapped_error([s.theta, s.phi], r.q);
     let edot = [s.theta_dot - r.qdot[0], s.phi_dot - r.qdot[1]];

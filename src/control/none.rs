@@ -2,7 +2,7 @@
 
 use super::{ControlContext, ControlError, Controller};
 
-/// The zero controller (free motion: geodesics, model.md section 5).
+/// The zero controller (free motion: geodesics, docs/theory.md section 5).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct NoControl;
 

@@ -1,4 +1,4 @@
-//! PID in joint coordinates (model.md 9.1): u = -Kp e - Ki I - Kd edot, per axis.
+//! PID in joint coordinates (docs/theory.md section 9.1): u = -Kp e - Ki I - Kd edot, per axis.
 //!
 //! * e = q - r: the shortest signed difference in (-pi, pi] per axis (default), or, with
 //!   `unwrapped = true`, the raw difference on the real line (reproduces the wrap pathology of the
@@ -18,7 +18,7 @@ use super::{
 /// Which derivative the D term acts on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum DerivativeMode {
-    /// edot = qdot - rdot (model.md 9.1).
+    /// edot = qdot - rdot (docs/theory.md section 9.1).
     #[default]
     OnError,
     /// edot = qdot (derivative on measurement).
@@ -226,7 +226,7 @@ mod tests {
 
     #[test]
     fn pd_rk4_matches_an_independent_dopri5_on_the_figure10_torus() {
-        // Issue 3: ki = 0, kp = kd = 4, (0, 0) at rest -> setpoint (1, 0.5), RK4 dt = 1e-3 for 10 s
+        // The reference case: ki = 0, kp = kd = 4, (0, 0) at rest -> setpoint (1, 0.5), RK4 dt = 1e-3 for 10 s
         // against Dormand-Prince 5(4) at tolerance 1e-12.
         let inertia = Inertia::figure10();
         let pid = Pid::new([4.0; 2], [0.0; 2], [4.0; 2]).unwrap();

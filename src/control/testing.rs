@@ -1,4 +1,4 @@
-//! Test-only closed-loop RK4 (fixed step) for controller checks: the plant is model.md (13) with the
+//! Test-only closed-loop RK4 (fixed step) for controller checks: the plant is docs/theory.md (13) with the
 //! controller evaluated in every stage and the integral states integrated alongside.
 
 use super::{ControlContext, Controller, RefSample};

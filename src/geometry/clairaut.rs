@@ -1,11 +1,11 @@
 //! Clairaut quadratures for unit-speed geodesics of ds^2 = a(phi) dtheta^2 + jy dphi^2
-//! (model.md sections 5 and 10).
+//! (docs/theory.md sections 5 and 10.1).
 //!
 //! Band coordinate: psi = phi - phi*, phi* the a_max parallel, so that
 //! a(psi) = a_max - delta sin^2 psi, delta = |D|, a_min = a_max - delta (period pi, even).
 //! A "cell" is psi in [-pi/2, pi/2]: the band of the a_max parallel psi = 0 between two a_min
 //! parallels. With s = c^2 (c = a theta' the Clairaut constant of a unit-speed geodesic),
-//! along an arc on which psi is monotone (model.md section 10):
+//! along an arc on which psi is monotone (docs/theory.md (T17), section 10.1):
 //!
 //! ```text
 //! dtheta = c sqrt(jy) I1,  I1 = int dpsi / sqrt(a (a - s))

@@ -1,4 +1,4 @@
-//! The cut locus C(p) (model.md sections 7 and 10) and dist(p, C(p)).
+//! The cut locus C(p) (docs/theory.md sections 7 and 10.6) and dist(p, C(p)).
 //!
 //! Branches:
 //! * the antipodal meridian theta = theta_p + pi (the reflection theta -> 2 theta_p - theta is

@@ -1,6 +1,6 @@
 //! The exponential map: the geodesic from q with initial velocity v, followed for time t
 //! (geodesic equations (14), (15): theta'' = -(a'/a) theta' phi', phi'' = a'/(2 jy) theta'^2),
-//! and its free-motion kind from c = a theta' and E = 1/2 g(v, v) (model.md section 5).
+//! and its free-motion kind from c = a theta' and E = 1/2 g(v, v) (docs/theory.md section 5).
 //!
 //! Integration: Dormand-Prince 5(4) at rtol = atol = 1e-13 (non-flat); straight lines (flat).
 //! Energy and the Clairaut integral are conserved; the tests check both.
@@ -10,7 +10,7 @@ use super::{Result, check_finite};
 use crate::model::Inertia;
 use crate::torus::Config;
 
-/// Free-motion kind of a geodesic (model.md section 5, article Table 2).
+/// Free-motion kind of a geodesic (docs/theory.md section 5, article Table 2).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum GeodesicKind {
     /// v = 0.
@@ -166,7 +166,7 @@ mod tests {
 
     #[test]
     fn figure10_initial_conditions_classify_as_the_article_says() {
-        // model.md section 5: (0, pi/2, .8164, 0) parallel (unstable, a = a_min = 3);
+        // docs/theory.md section 5: (0, pi/2, .8164, 0) parallel (unstable, a = a_min = 3);
         // (0, 1, .7794, 0) bound; asymptotic: c^2/(2E) = a_min exactly.
         let i = Inertia::figure10();
         let pi2 = std::f64::consts::FRAC_PI_2;

@@ -1,4 +1,4 @@
-//! Geodesic families between two points and their one-unknown solves (model.md section 10):
+//! Geodesic families between two points and their one-unknown solves (docs/theory.md section 10.2):
 //! the candidates that [`super::minimal`] minimizes over.
 //!
 //! * monotone arcs (phi monotone: crossing, or bound without turning point), s = c^2 in

@@ -1,4 +1,4 @@
-//! The flat DGT (jz = jx, model.md section 6, article (16)-(19)): M is constant, geodesics are
+//! The flat DGT (jz = jx, docs/theory.md section 6, article (16)-(19)): M is constant, geodesics are
 //! straight lines, dist^2 = a wrap(dtheta)^2 + jy wrap(dphi)^2 with wrap into [-pi, pi].
 
 use crate::model::Inertia;

@@ -1,4 +1,4 @@
-//! Injectivity radius of the DGT (model.md section 7): i = min over p of dist(p, C(p)).
+//! Injectivity radius of the DGT (docs/theory.md sections 7 and 10.7): i = min over p of dist(p, C(p)).
 //!
 //! The metric depends on phi only and is invariant under phi -> -phi and phi -> pi - phi
 //! (a(phi) = A + D cos^2 phi), so p is reduced to theta = 0, phi in [0, pi/2]; the outer

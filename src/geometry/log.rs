@@ -1,6 +1,6 @@
 //! The log map: log_q(r) = L u, the initial velocity of the minimal geodesic from q reaching r
 //! at time 1 (u its unit initial velocity, L = dist(q, r), so |log_q(r)|_g = dist(q, r);
-//! model.md section 6).
+//! docs/theory.md (T9), sections 6 and 10.4).
 //!
 //! On the cut locus (two or more minimal geodesics) the result is still defined by a
 //! deterministic tie-break: the geodesic whose unit initial direction in the orthonormal frame

@@ -1,4 +1,4 @@
-//! Minimal geodesics between two points of the DGT (model.md sections 6 and 10).
+//! Minimal geodesics between two points of the DGT (docs/theory.md sections 6 and 10.3).
 //!
 //! dist(p, r) is the least length over all lifts (theta_r + 2 pi k, phi_r + 2 pi l) of the end
 //! point and all geodesic families (monotone arcs, bound paths with turning points, meridians,
@@ -7,7 +7,7 @@
 //! flat bounds sqrt(a_min dtheta^2 + jy dphi^2) <= L <= sqrt(a_max dtheta^2 + jy dphi^2).
 //! Ties: every geodesic with length <= dist + [`TIE_TOLERANCE`] max(1, dist) and a distinct
 //! initial direction (> [`DIRECTION_TOLERANCE`] apart in the orthonormal frame) is returned.
-//! Flat inertias use the closed form of model.md section 6. Accuracy: lengths agree with
+//! Flat inertias use the closed form (T8) of docs/theory.md section 6. Accuracy: lengths agree with
 //! independent shooting to ~2e-12 on the test sets (tests: 1,020 random pairs).
 
 use super::families::{Hints, Setup, candidates_hinted, velocities};
@@ -198,7 +198,7 @@ pub fn sample_path(inertia: &Inertia, from: Config, g: &Geodesic, n: usize) -> R
     super::exp::exp_path(inertia, from, g.initial_velocity, g.length, n)
 }
 
-/// dist(p, r) (model.md (9)).
+/// dist(p, r) (docs/theory.md (9)).
 pub fn distance(inertia: &Inertia, p: Config, r: Config) -> Result<f64> {
     if inertia.is_flat() {
         check_finite(&[p.theta, p.phi, r.theta, r.phi], "point")?;

@@ -1,4 +1,4 @@
-//! Exact geometry of the double-gimbal torus (model.md sections 4-7 and 10).
+//! Exact geometry of the double-gimbal torus (docs/theory.md sections 4-7 and 10).
 //!
 //! Pure functions of an [`Inertia`](crate::model::Inertia) and points/vectors: minimal geodesics
 //! and distance ([`minimal`]), exp and log maps ([`exp`], [`log`]), parallel transport and

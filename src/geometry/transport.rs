@@ -1,4 +1,4 @@
-//! Parallel transport (model.md (20): dv^i/dtau = -Gamma^i_jk dsigma^j/dtau v^k) and holonomy.
+//! Parallel transport (docs/theory.md (20), sections 6 and 10.5: dv^i/dtau = -Gamma^i_jk dsigma^j/dtau v^k) and holonomy.
 //!
 //! In the orthonormal frame e1 = e_theta / sqrt(a), e2 = e_phi / sqrt(jy) the Levi-Civita
 //! connection form of ds^2 = a dtheta^2 + jy dphi^2 is omega_12 = -(sqrt a)_phi / sqrt(jy) dtheta
@@ -15,7 +15,7 @@
 //! (and dtheta a'(phi0) / (2 sqrt(a jy)) when dphi = 0). The tests check it against Runge-Kutta
 //! integration of (20) to 1e-12. For a closed path the total rotation is the holonomy angle;
 //! by Stokes it equals the integral of K dA over the enclosed region for a counter-clockwise
-//! contractible loop (K = -(sqrt a)'' / (jy sqrt a), model.md section 4), which the tests check.
+//! contractible loop (K = -(sqrt a)'' / (jy sqrt a), docs/theory.md (T5), section 4), which the tests check.
 //! Along a geodesic the tangent is parallel, so a vector keeps its angle to the tangent.
 
 use super::log::frame_angle;

@@ -1,4 +1,4 @@
-//! `/v1/geometry/*`: exact geometry of the double-gimbal torus (model.md sections 4-7).
+//! `/v1/geometry/*`: exact geometry of the double-gimbal torus (docs/theory.md sections 4-7 and 10).
 //! CPU-heavy work runs on the blocking pool; request sizes are capped.
 
 use axum::extract::State as AxState;

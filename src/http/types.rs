@@ -358,7 +358,7 @@ pub enum MotionKind {
 }
 
 /// The free-motion (geodesic) classification of a state, from its invariants c and E
-/// (model.md section 5). It describes the motion the state would follow with zero torque.
+/// (docs/theory.md section 5). It describes the motion the state would follow with zero torque.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct Classification {
     /// The kind.

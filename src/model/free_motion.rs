@@ -1,4 +1,4 @@
-//! Classification of free motions (geodesics) from their invariants (model.md section 5,
+//! Classification of free motions (geodesics) from their invariants (docs/theory.md section 5,
 //! article Table 2 and Figure 10).
 //!
 //! Along a free motion the energy E and the Clairaut momentum c = a(phi) thetadot are constant and

@@ -1,4 +1,4 @@
-//! Validated inertia parameters (model.md section 2).
+//! Validated inertia parameters (docs/theory.md section 2).
 
 use std::fmt;
 

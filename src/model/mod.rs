@@ -1,4 +1,4 @@
-//! The double-gimbal mechanism's physics (model.md sections 2-4; the article's (5)-(17)).
+//! The double-gimbal mechanism's physics (docs/theory.md sections 2-4; the article's (5)-(17)).
 //!
 //! Everything here is a pure function of explicit arguments. Conventions: q = (theta, phi) in
 //! radians, qdot in rad/s, torques u = (u_theta, u_phi) in N m, inertias in kg m^2.
@@ -55,7 +55,7 @@ impl State {
     }
 }
 
-/// Nonzero Christoffel symbols of the kinetic-energy metric (model.md section 3, article Table 1).
+/// Nonzero Christoffel symbols of the kinetic-energy metric (docs/theory.md (T3), section 3; article Table 1).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Christoffel {
     /// Gamma^theta_{theta phi} = Gamma^theta_{phi theta} = a'(phi) / (2 a(phi)).
@@ -102,7 +102,7 @@ pub fn coriolis(inertia: &Inertia, s: &State) -> [f64; 2] {
     ]
 }
 
-/// Gaussian curvature K(phi) = D (D cos^4 phi + 2 A cos^2 phi - A) / (jy a(phi)^2), model.md section 4.
+/// Gaussian curvature K(phi) = D (D cos^4 phi + 2 A cos^2 phi - A) / (jy a(phi)^2), docs/theory.md (T5), section 4.
 #[inline]
 pub fn gaussian_curvature(inertia: &Inertia, phi: f64) -> f64 {
     let (a_cap, d) = (inertia.cap_a(), inertia.cap_d());

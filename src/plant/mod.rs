@@ -1,4 +1,4 @@
-//! Plant realism options (issue 3), all off by default: torque saturation, friction with stiction,
+//! Plant realism options (docs/theory.md section 12), all off by default: torque saturation, friction with stiction,
 //! disturbance torques and a sensor model; plus the seeded PRNG that drives every random stream.
 //!
 //! Torque path (N m): controller u_c -> saturation -> + disturbance d(t) -> u (applied to the joints);
@@ -91,7 +91,7 @@ pub(crate) fn check_nonneg2(name: &'static str, v: [f64; 2]) -> Result<(), Plant
     Ok(())
 }
 
-/// All realism options; `Plant::default()` is the ideal plant of model.md (13).
+/// All realism options; `Plant::default()` is the ideal plant of docs/theory.md (13).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Plant {
     pub torque_limit: Option<TorqueLimit>,

@@ -1,7 +1,7 @@
 //! A line-of-sight target on S2: azimuth alpha and elevation psi (rad), i.e. the unit vector
-//! LOS(alpha, psi) = (cos psi cos alpha, cos psi sin alpha, sin psi) (model.md (6)).
+//! LOS(alpha, psi) = (cos psi cos alpha, cos psi sin alpha, sin psi) (docs/theory.md (6)).
 //!
-//! LOS is two-to-one (model.md section 1): the preimages are (alpha, psi) ([`Preimage::Primary`]) and
+//! LOS is two-to-one (docs/theory.md section 1): the preimages are (alpha, psi) ([`Preimage::Primary`]) and
 //! (alpha + pi, pi - psi) ([`Preimage::Flipped`]). [`Direction::sample`] returns the one nearest to the
 //! current configuration in the flat torus distance sqrt(d_theta^2 + d_phi^2) of shortest differences
 //! (ties go to Primary), lifted next to the current angles, with zero velocity and acceleration.

@@ -1,4 +1,4 @@
-//! References (desired motions) for the controllers: model.md section 9 and issue 3.
+//! References (desired motions) for the controllers (docs/theory.md sections 9 and 14).
 //!
 //! Every reference maps time t (s) and the current configuration (needed only by [`Direction`], which
 //! picks the preimage nearest to it) to a [`RefSample`] (rad, rad/s, rad/s^2).

@@ -1,4 +1,4 @@
-//! Angles on the circle S1 and points on the torus T2 = S1 x S1 (model.md section 1).
+//! Angles on the circle S1 and points on the torus T2 = S1 x S1 (docs/theory.md section 1).
 //!
 //! Invariants: a [`Config`] built with [`Config::wrapped`] has both angles in [0, 2 pi).
 //! Raw angle subtraction is never done elsewhere in the crate: every angle difference goes

@@ -73,7 +73,7 @@ fn points_slightly_off_the_rings_have_one_minimal_geodesic() {
 
 #[test]
 fn reflected_parallel_arc_absent_for_figure10_present_for_anisotropic() {
-    // model.md section 10: no arc for the article's inertias (Loki's figure shows two rings),
+    // docs/theory.md section 7: no arc for the article's inertias (Loki's figure shows two rings),
     // an arc for strongly anisotropic sets.
     let f = Inertia::figure10();
     for &phi in &[0.3, 0.7, 1.2, 2.0] {

@@ -62,7 +62,7 @@ fn unit_speed_and_clairaut_of_every_returned_geodesic() {
 
 #[test]
 fn clairaut_agrees_with_shooting_to_1e10() {
-    // The issue asks for 1,000 random pairs in release; debug runs a smaller sample.
+    // Release runs 1,020 random pairs (340 per inertia set); debug runs a smaller sample.
     let n = if cfg!(debug_assertions) { 6 } else { 340 };
     let mut worst: f64 = 0.0;
     for (name, i) in test_inertias() {
