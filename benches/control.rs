@@ -1,4 +1,4 @@
-//! Controller benchmarks (issue 3): one torque evaluation per controller, and a 10 s closed-loop
+//! Controller benchmarks: one torque evaluation per controller, and a 10 s closed-loop
 //! simulation per controller (RK4, dt = 1e-3, Figure 10 inertia).
 //!
 //! Run: `cargo bench --bench control`.

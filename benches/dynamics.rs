@@ -1,4 +1,4 @@
-//! Dynamics benchmarks (issue 2): one RK4 step through the library's `Simulation` (`advance`: the
+//! Dynamics benchmarks: one RK4 step through the library's `Simulation` (`advance`: the
 //! integrator step alone; `step`: the step plus the recorded sample), free and with constant torque, against a minimal hand-inlined RK4 of the same equations; and one
 //! simulated second of DOPRI5 at rtol 1e-9.
 //!

@@ -1,4 +1,4 @@
-//! Geometry benchmarks (issue 4): distance (cold, non-flat), log (cold and warm-started),
+//! Geometry benchmarks: distance (cold, non-flat), log (cold and warm-started),
 //! cut locus at 256 points per branch, injectivity radius, and one non-flat geometric PD torque.
 //!
 //! Run: `cargo bench --bench geometry`.

@@ -45,7 +45,7 @@ fn wrap(x: f64) -> f64 {
 
 #[test]
 fn pd_to_setpoint_matches_an_independent_integration() {
-    // The case: pid with ki = 0, kp = kd = 4, from rest at (0, 0) to (1, 0.5), Figure 10
+    // The reference case: pid with ki = 0, kp = kd = 4, from rest at (0, 0) to (1, 0.5), Figure 10
     // inertia, RK4 dt = 1e-3 for 10 s, against the PD law written out here and integrated with
     // Dormand-Prince at 1e-12.
     let i = Inertia::figure10();

@@ -1,4 +1,4 @@
-//! The article's Figure 10 initial conditions (model.md section 5), classified from their
+//! The article's Figure 10 initial conditions (docs/theory.md section 5), classified from their
 //! invariants c and E, and checked against integration.
 
 use std::f64::consts::FRAC_PI_2;
