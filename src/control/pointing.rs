@@ -1,7 +1,8 @@
 //! Gravity-like pointing (docs/theory.md section 9.3; article (35)-(37), (41), (42)).
 //!
 //! A virtual uniform field g = Kp (cos psi cos alpha, cos psi sin alpha, sin psi) pulls a unit mass at
-//! the tip of the LOS. Potential (sign as in docs/theory.md (38); the article's printed (38) has a sign typo, section 15)
+//! the tip of the LOS. Potential (sign as in docs/theory.md (38); the article's printed (38) has a
+//! sign typo, docs/theory.md section 15)
 //!
 //!   V = -LOS . g = -Kp (sin phi sin psi + cos(alpha - theta) cos phi cos psi)          [J]
 //!

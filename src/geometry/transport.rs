@@ -1,4 +1,5 @@
-//! Parallel transport (docs/theory.md (20), sections 6 and 10.5: dv^i/dtau = -Gamma^i_jk dsigma^j/dtau v^k) and holonomy.
+//! Parallel transport (docs/theory.md (20): dv^i/dtau = -Gamma^i_jk dsigma^j/dtau v^k) and holonomy
+//! (docs/theory.md sections 6 and 10.5).
 //!
 //! In the orthonormal frame e1 = e_theta / sqrt(a), e2 = e_phi / sqrt(jy) the Levi-Civita
 //! connection form of ds^2 = a dtheta^2 + jy dphi^2 is omega_12 = -(sqrt a)_phi / sqrt(jy) dtheta
