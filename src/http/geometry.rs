@@ -41,7 +41,11 @@ fn family(f: geometry::minimal::Family) -> FamilyView {
     }
 }
 
-/// Distance and every minimal geodesic between two points (global over all lifts).
+/// Distance and every minimal geodesic between two points.
+///
+/// Global over all lifts of `to`: every minimal geodesic with its unit initial velocity,
+/// length, winding numbers and family, optionally sampled as a path that ends at `to`. Two or
+/// more tie when `to` is on the cut locus of `from` (docs/theory.md sections 6 and 10.3).
 #[utoipa::path(post, path = "/v1/geometry/distance", tag = "geometry", request_body = DistanceRequest,
     responses(
         (status = 200, description = "The minimal geodesics", body = DistanceResponse),
@@ -87,7 +91,11 @@ pub async fn distance(
     .await
 }
 
-/// The log map log_q(r).
+/// The log map of one point at another.
+///
+/// log_q(r): the initial velocity of the minimal geodesic from q reaching r at time 1 (its
+/// metric norm is the distance), with the documented tie-break on the cut locus
+/// (docs/theory.md section 10.4).
 #[utoipa::path(post, path = "/v1/geometry/log", tag = "geometry", request_body = LogRequest,
     responses(
         (status = 200, description = "log_q(r)", body = LogResponse),
@@ -114,7 +122,11 @@ pub async fn log(
     .await
 }
 
-/// Follow the geodesic from a point and velocity for a time (the exp map), with its kind.
+/// Follow a geodesic from a point and velocity (the exp map).
+///
+/// The end point (unwrapped and wrapped), the end velocity, optionally the sampled path, and
+/// the free-motion kind with its invariants, energy and Clairaut momentum (docs/theory.md
+/// sections 5 and 10.4).
 #[utoipa::path(post, path = "/v1/geometry/geodesic", tag = "geometry", request_body = GeodesicRequest,
     responses(
         (status = 200, description = "The geodesic", body = GeodesicResponse),
@@ -177,7 +189,11 @@ pub async fn geodesic(
     .await
 }
 
-/// Parallel transport (20) of a vector along a path or a minimal geodesic.
+/// Parallel transport of a vector along a path or a minimal geodesic.
+///
+/// Integrates the transport equation (20) along straight coordinate segments through the given
+/// vertices, or along the minimal geodesic between two points; for a closed path, the holonomy
+/// angle (docs/theory.md sections 6 and 10.5).
 #[utoipa::path(post, path = "/v1/geometry/parallel-transport", tag = "geometry", request_body = TransportRequest,
     responses(
         (status = 200, description = "The transported vector", body = TransportResponse),
@@ -223,8 +239,11 @@ pub async fn parallel_transport(
     .await
 }
 
-/// The cut locus of a point: every branch, each point certified by two or more minimal
-/// geodesics of equal length.
+/// The cut locus of a point.
+///
+/// Every branch, each sampled point certified by two or more minimal geodesics of equal
+/// length, and the distance from the point to its cut locus (docs/theory.md sections 7 and
+/// 10.6).
 #[utoipa::path(post, path = "/v1/geometry/cut-locus", tag = "geometry", request_body = CutLocusRequest,
     responses(
         (status = 200, description = "The cut locus", body = CutLocusResponse),
@@ -281,7 +300,11 @@ pub async fn cut_locus(
     .await
 }
 
-/// The injectivity radius of the DGT for an inertia.
+/// The injectivity radius of the double-gimbal torus.
+///
+/// The minimum over points of the distance to their cut locus, where it is attained, the
+/// shortest closed geodesic, Klingenberg's conjugate-radius bound and the article's estimate
+/// for comparison (docs/theory.md sections 7 and 10.7).
 #[utoipa::path(post, path = "/v1/geometry/injectivity-radius", tag = "geometry", request_body = InjectivityRequest,
     responses(
         (status = 200, description = "The injectivity radius", body = InjectivityResponse),
@@ -309,6 +332,8 @@ pub async fn injectivity_radius(
 }
 
 /// Gaussian curvature and Christoffel symbols at an inner angle.
+///
+/// The metric depends on phi only, so these do too (docs/theory.md sections 2 and 4).
 #[utoipa::path(post, path = "/v1/geometry/curvature", tag = "geometry", request_body = CurvatureRequest,
     responses(
         (status = 200, description = "Curvature", body = CurvatureResponse),

@@ -176,7 +176,10 @@ pub async fn put_controller(
 ///
 /// Takes effect at the current simulated time (recorded as an event); `null` removes the
 /// reference (allowed for the open-loop controllers only).
-#[utoipa::path(put, path = "/v1/sessions/{id}/reference", tag = "sessions", request_body = Option<ReferenceSpec>,
+#[utoipa::path(put, path = "/v1/sessions/{id}/reference", tag = "sessions",
+    request_body(content = Option<ReferenceSpec>,
+        example = json!({"type": "sinusoid", "center": {"theta": 0.0, "phi": 0.3},
+            "amplitude": {"theta": 0.5, "phi": 0.2}, "frequency_hz": {"theta": 0.1, "phi": 0.1}})),
     params(("id" = String, Path, description = "Session id (UUID)")),
     responses(
         (status = 200, description = "The session with its new reference", body = SessionView),

@@ -301,3 +301,92 @@ fn csv_field<'a>(sample: &'a Value, key: &str) -> Option<&'a Value> {
     }
     None
 }
+
+/// No number in a response is ever `null`: walk a body and name the first null found.
+fn first_null(v: &Value, at: &str) -> Option<String> {
+    match v {
+        Value::Null => Some(at.to_string()),
+        Value::Array(a) => a
+            .iter()
+            .enumerate()
+            .find_map(|(i, x)| first_null(x, &format!("{at}[{i}]"))),
+        Value::Object(m) => m
+            .iter()
+            .find_map(|(k, x)| first_null(x, &format!("{at}.{k}"))),
+        _ => None,
+    }
+}
+
+#[tokio::test]
+async fn overflowing_inputs_are_refused_and_nothing_is_null() {
+    let app = TestApp::spawn().await;
+    let inertia = |iz: f64, jy: f64| json!({"iz": iz, "jx": 1.0, "jy": jy, "jz": 2.0});
+    let sessions = "/v1/sessions";
+    let cases = [
+        (sessions, json!({"inertia": inertia(1e308, 4.0)})),
+        (sessions, json!({"inertia": inertia(2.0, 5e-324)})),
+        (
+            sessions,
+            json!({"inertia": inertia(2.0, 4.0),
+                   "controller": {"type": "pid", "kp": [1e308, 1.0], "kd": [1.0, 1.0]},
+                   "reference": {"type": "setpoint", "theta": 1.0, "phi": 0.5}}),
+        ),
+        (
+            sessions,
+            json!({"inertia": inertia(2.0, 4.0),
+                   "controller": {"type": "pid", "kp": [1.0, 1.0], "kd": [1.0, 1.0]},
+                   "reference": {"type": "setpoint", "theta": 1e308, "phi": 0.5}}),
+        ),
+        (
+            "/v1/geometry/curvature",
+            json!({"inertia": inertia(1e308, 4.0), "phi": 0.3}),
+        ),
+        (
+            "/v1/geometry/curvature",
+            json!({"inertia": inertia(2.0, 5e-324), "phi": 0.3}),
+        ),
+        (
+            "/v1/geometry/injectivity-radius",
+            json!({"inertia": inertia(2.0, 5e-324)}),
+        ),
+        (
+            "/v1/analysis/equilibria",
+            json!({"inertia": inertia(2.0, 4.0),
+                   "controller": {"type": "pointing", "kp": 1e308, "kd": [1.0, 1.0]},
+                   "reference": {"type": "direction", "azimuth": 0.5, "elevation": 0.3}}),
+        ),
+    ];
+    for (path, body) in cases {
+        let r = app
+            .request(M::POST, path, Some("application/json"), body.to_string())
+            .await;
+        assert_problem(&r, StatusCode::UNPROCESSABLE_ENTITY, "invalid-parameters");
+        assert!(
+            r.body["detail"]
+                .as_str()
+                .unwrap()
+                .contains("must be finite and in"),
+            "{}",
+            r.text
+        );
+    }
+    // The largest accepted values give finite numbers everywhere.
+    let id = app
+        .create(&json!({"inertia": inertia(1e6, 1e-6),
+                        "initial": {"theta": 1e6, "phi": -1e6, "theta_dot": 1e6, "phi_dot": -1e6},
+                        "integrator": {"method": "rk4", "dt": 1e-9}}))
+        .await;
+    let r = app.step(&id, &json!({"steps": 10})).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text);
+    for r in [
+        r,
+        app.state(&id).await,
+        app.get_session(&id).await,
+        app.trajectory(&id, "").await,
+        app.curvature(&json!({"inertia": inertia(1e6, 1e-6), "phi": 0.3}))
+            .await,
+    ] {
+        assert_eq!(r.status, StatusCode::OK, "{}", r.text);
+        assert_eq!(first_null(&r.body, "$"), None, "{}", r.text);
+    }
+}

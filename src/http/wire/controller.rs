@@ -28,6 +28,7 @@ pub enum DerivativeOn {
 /// each in [0, 1e9] in its SI unit; torques in [-1e9, 1e9] N m.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+#[schema(example = json!({"type": "pid", "kp": [4.0, 4.0], "ki": [0.5, 0.5], "kd": [3.0, 3.0]}))]
 pub enum ControllerSpec {
     /// No torque.
     #[schema(title = "NoController")]

@@ -32,6 +32,7 @@ pub struct WaypointSpec {
 /// A reference (desired motion).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+#[schema(example = json!({"type": "setpoint", "theta": 1.0, "phi": 0.5}))]
 pub enum ReferenceSpec {
     /// A fixed configuration.
     #[schema(title = "SetpointReference")]
