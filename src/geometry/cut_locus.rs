@@ -20,17 +20,16 @@
 //! are a continuation: each solve is warm-started from the previous one's roots.
 //!
 //! Every returned point is certified: [`minimal_geodesics`](super::minimal::minimal_geodesics) finds >= 2 minimal geodesics of
-//! equal length (within [`TIE_TOLERANCE`](super::minimal::TIE_TOLERANCE)) with distinct initial
+//! equal length (within [`TIE_TOLERANCE`](super::geodesic::TIE_TOLERANCE)) with distinct initial
 //! directions. Points that fail are dropped (counted in `uncertified`).
 
-use super::families::Hints;
-use super::injectivity::shortest_closed_geodesic_length;
+use super::error::{Result, check_finite};
+use super::families::candidates::Hints;
 use super::log::frame_angle;
 #[cfg(test)]
 use super::minimal::minimal_geodesics;
 use super::minimal::{distance, minimal_geodesics_hinted};
 use super::roots::sampled_min;
-use super::{Result, check_finite};
 use crate::model::Inertia;
 use crate::torus::{Config, shortest_diff, wrap_2pi, wrap_pi};
 use std::f64::consts::{PI, TAU};
@@ -264,7 +263,7 @@ pub fn search_extra_branches(
     } else {
         f64::INFINITY
     };
-    let cut_lb = conj.min(0.5 * shortest_closed_geodesic_length(inertia)) * (1.0 - 1e-9);
+    let cut_lb = conj.min(0.5 * inertia.shortest_closed_geodesic_length()) * (1.0 - 1e-9);
     let edge_upper = (inertia.a_max() * h * h).max(inertia.jy() * h * h).sqrt();
     let phi_r = reflected_parallel(inertia, p);
     let near_known = |a: Config, b: Config| {

@@ -5,8 +5,8 @@
 //! Integration: Dormand-Prince 5(4) at rtol = atol = 1e-13 (non-flat); straight lines (flat).
 //! Energy and the Clairaut integral are conserved; the tests check both.
 
+use super::error::{Result, check_finite};
 use super::ode::dopri5;
-use super::{Result, check_finite};
 use crate::model::Inertia;
 use crate::torus::Config;
 

@@ -11,12 +11,12 @@
 //! meridian); Klingenberg's bound i >= min(pi / sqrt(K_max), l / 2), so i = l / 2 whenever
 //! pi / sqrt(K_max) >= l / 2 (K_max > 0); and the article's estimate pi sqrt(jy).
 
-use super::Result;
 use super::cut_locus::distance_to_cut_locus;
+use super::error::Result;
 use super::roots::sampled_min;
 use crate::model::Inertia;
 use crate::torus::Config;
-use std::f64::consts::{FRAC_PI_2, PI, TAU};
+use std::f64::consts::{FRAC_PI_2, PI};
 
 /// Injectivity radius and the bounds it is compared with.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -33,9 +33,10 @@ pub struct InjectivityRadius {
     pub article_estimate: f64,
 }
 
-/// l = 2 pi min(sqrt(a_min), sqrt(jy)).
+/// l = 2 pi min(sqrt(a_min), sqrt(jy)) (kept for callers of this path; the value is
+/// [`Inertia::shortest_closed_geodesic_length`], which the cut locus uses too).
 pub fn shortest_closed_geodesic_length(inertia: &Inertia) -> f64 {
-    TAU * inertia.a_min().sqrt().min(inertia.jy().sqrt())
+    inertia.shortest_closed_geodesic_length()
 }
 
 /// Compute the injectivity radius (see the module docs).
@@ -57,7 +58,7 @@ pub fn injectivity_radius(inertia: &Inertia) -> Result<InjectivityRadius> {
     Ok(InjectivityRadius {
         injectivity_radius: best.1,
         attained_at: Config::new(0.0, best.0),
-        shortest_closed_geodesic_length: shortest_closed_geodesic_length(inertia),
+        shortest_closed_geodesic_length: inertia.shortest_closed_geodesic_length(),
         conjugate_radius_bound: (k_max > 0.0 && !inertia.is_flat()).then(|| PI / k_max.sqrt()),
         article_estimate: PI * inertia.jy().sqrt(),
     })
@@ -66,6 +67,7 @@ pub fn injectivity_radius(inertia: &Inertia) -> Result<InjectivityRadius> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::f64::consts::TAU;
 
     #[test]
     fn flat_injectivity_radius_is_pi_min_sqrt_a_sqrt_jy() {

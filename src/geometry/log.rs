@@ -17,9 +17,10 @@
 //! 2 (|dq| + |dr|) < margin, with |.| the flat upper bound sqrt(a_max dtheta^2 + jy dphi^2).
 //! The margin is decreased by that amount at every warm step and a full solve refreshes it.
 
-use super::families::{Cand, Setup, velocities};
-use super::minimal::{Family, MinimalGeodesics, TIE_TOLERANCE, minimal_geodesics};
-use super::{Result, check_finite};
+use super::error::{Result, check_finite};
+use super::families::common::{Cand, Setup, monotone_smax, velocities};
+use super::geodesic::{Family, MinimalGeodesics, TIE_TOLERANCE};
+use super::minimal::minimal_geodesics;
 use crate::model::Inertia;
 use crate::torus::{Config, lift_near, shortest_diff};
 use std::f64::consts::{PI, TAU};
@@ -169,7 +170,7 @@ fn family_range(st: &Setup, c: &Cand) -> (f64, f64) {
     let psi_t = st.psi_p + c.dpsi;
     match c.family {
         Family::Bound { .. } => (b.a_min, b.a(st.psi_p).min(b.a(psi_t))),
-        _ => (0.0, super::families::monotone_smax(b, st.psi_p, psi_t).0),
+        _ => (0.0, monotone_smax(b, st.psi_p, psi_t).0),
     }
 }
 

@@ -10,71 +10,16 @@
 //! Flat inertias use the closed form of model.md section 6. Accuracy: lengths agree with
 //! independent shooting to ~2e-12 on the test sets (tests: 1,020 random pairs).
 
-use super::families::{Hints, Setup, candidates_hinted, velocities};
+use super::error::{Result, check_finite};
+use super::families::candidates::{Hints, candidates_hinted};
+use super::families::common::{Setup, velocities};
 use super::flat::flat_minimal_lifts;
-use super::{Result, check_finite};
 use crate::model::Inertia;
 use crate::torus::{Config, shortest_diff};
 
-/// Relative tolerance within which two geodesic lengths count as equal (ties).
-pub const TIE_TOLERANCE: f64 = 1e-9;
-/// Two unit initial directions (in the orthonormal frame) closer than this are the same.
-pub const DIRECTION_TOLERANCE: f64 = 1e-7;
-
-/// Targets within this phi-distance of p's critical parallel are joined by the parallel.
-pub const PARALLEL_SNAP: f64 = 1e-12;
-
-/// Which family a geodesic belongs to.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Family {
-    /// p = r: the constant curve.
-    Zero,
-    /// A straight line of a flat inertia.
-    Flat,
-    /// theta constant (c = 0).
-    Meridian,
-    /// phi constant on a critical parallel.
-    Parallel,
-    /// phi strictly monotone (crossing, or a bound arc without turning point).
-    Monotone,
-    /// A bound path with `turns` >= 1 turning points, leaving upward (`up`, phi increasing).
-    Bound { turns: u32, up: bool },
-}
-
-/// One geodesic from p to a lift of r, parametrized by arc length.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Geodesic {
-    /// Unit-speed initial velocity [theta_dot, phi_dot] (metric norm 1; zero for [`Family::Zero`]).
-    pub initial_velocity: [f64; 2],
-    /// Unit-speed velocity on arrival at r.
-    pub final_velocity: [f64; 2],
-    /// Length (= arrival time).
-    pub length: f64,
-    /// Winding numbers [k_theta, k_phi]: the end lift is p + (wrap_pi(dtheta) + 2 pi k_theta,
-    /// wrap_pi(dphi) + 2 pi k_phi).
-    pub winding: [i64; 2],
-    /// Unwrapped displacement [dtheta, dphi] from p to the end lift.
-    pub displacement: [f64; 2],
-    /// Clairaut constant c = a(phi) theta_dot of the unit-speed geodesic.
-    pub clairaut: f64,
-    /// Geodesic family.
-    pub family: Family,
-}
-
-/// All minimal geodesics from p to r.
-#[derive(Debug, Clone, PartialEq)]
-pub struct MinimalGeodesics {
-    /// dist(p, r).
-    pub distance: f64,
-    /// Every minimal geodesic (within [`TIE_TOLERANCE`]), with distinct initial directions,
-    /// sorted by length.
-    pub geodesics: Vec<Geodesic>,
-    /// True when two or more minimal geodesics with distinct directions were found.
-    pub on_cut_locus: bool,
-    /// Length of the best competing geodesic (or pruning bound) minus the distance; 0 on the
-    /// cut locus.
-    pub margin: f64,
-}
+pub use super::geodesic::{
+    DIRECTION_TOLERANCE, Family, Geodesic, MinimalGeodesics, PARALLEL_SNAP, TIE_TOLERANCE,
+};
 
 /// Unit direction in the orthonormal frame (sqrt(a) theta_dot, sqrt(jy) phi_dot).
 fn frame_dir(inertia: &Inertia, phi: f64, v: [f64; 2]) -> [f64; 2] {
@@ -155,7 +100,7 @@ pub(crate) fn minimal_geodesics_hinted(
         }
     }
     if all.is_empty() {
-        return Err(super::GeometryError::NotConverged {
+        return Err(super::error::GeometryError::NotConverged {
             what: "minimal geodesic search",
             iterations: 0,
             residual: 0.0,

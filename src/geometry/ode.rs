@@ -1,7 +1,7 @@
 //! The geometry's ODE entry point: the crate's adaptive Dormand-Prince ([`crate::ode`]), in
 //! either time direction, with errors in this module's terms.
 
-use super::{GeometryError, Result};
+use super::error::{GeometryError, Result};
 
 /// Integrate y' = f(t, y) from t0 to t1 (either direction) with tolerances rtol, atol.
 /// Returns y(t1) or NotConverged after `max_steps` steps.

@@ -4,8 +4,8 @@
 //! d(delta y)/dt = J(y) delta y for d y / d alpha, integrated with Dormand-Prince 5(4) at 1e-13.
 //! Shares no code with the Clairaut quadratures.
 
+use super::error::{GeometryError, Result};
 use super::ode::dopri5;
-use super::{GeometryError, Result};
 use crate::model::Inertia;
 use crate::torus::{Config, shortest_diff};
 

@@ -18,9 +18,9 @@
 //! contractible loop (K = -(sqrt a)'' / (jy sqrt a), model.md section 4), which the tests check.
 //! Along a geodesic the tangent is parallel, so a vector keeps its angle to the tangent.
 
+use super::error::{GeometryError, Result, check_finite};
 use super::log::frame_angle;
 use super::minimal::minimal_geodesics;
-use super::{GeometryError, Result, check_finite};
 use crate::model::Inertia;
 use crate::torus::{Config, shortest_diff};
 

@@ -178,4 +178,12 @@ impl Inertia {
     pub fn k_max(&self) -> f64 {
         (1.0 - self.a_min() / self.a_max()) / self.jy
     }
+    /// Length of the shortest closed geodesic, l = 2 pi min(sqrt(a_min), sqrt(jy)): the a_min
+    /// parallel or a meridian (model.md section 7; the argument is in the docs of
+    /// [`crate::geometry::injectivity`]). Both the injectivity radius (i <= l / 2) and the
+    /// cut-locus search (Klingenberg's bound) use it.
+    #[inline]
+    pub fn shortest_closed_geodesic_length(&self) -> f64 {
+        std::f64::consts::TAU * self.a_min().sqrt().min(self.jy.sqrt())
+    }
 }

@@ -1,5 +1,5 @@
 use super::*;
-use crate::geometry::minimal::TIE_TOLERANCE;
+use crate::geometry::geodesic::TIE_TOLERANCE;
 use crate::geometry::testutil::{Rng, test_inertias};
 
 fn check_certified(i: &Inertia, p: Config, c: &CutPoint) {

@@ -1,0 +1,243 @@
+//! Enumeration of the candidate geodesics of a target: every lift within the flat bounds and
+//! every family on it (monotone arc, parallel, bound paths pruned by their phi variation),
+//! each solved by [`super::monotone`] or [`super::bound`], with warm starts ([`Hints`]) for a
+//! continuation of nearby targets.
+
+use super::bound::solve_bound;
+use super::common::{Cand, FOLD_SLACK, Setup};
+use super::monotone::solve_monotone;
+use crate::geometry::clairaut::{Band, Param};
+use crate::geometry::geodesic::{Family, PARALLEL_SNAP, TIE_TOLERANCE};
+use std::f64::consts::{FRAC_PI_2, PI, TAU};
+
+/// Bound families are skipped by their lower bound (see [`candidates_hinted`]) only when it
+/// exceeds the best length so far by this fraction: a skipped family's bound then stands in for
+/// its length in the reported margin, which so stays >= 5 % of the distance (most skipped
+/// families are far longer; the margin sizes the warm window of [`log_warm`](crate::geometry::log::log_warm)).
+const FAMILY_PRUNE_SLACK: f64 = 0.05;
+
+/// Warm starts for a continuation of nearby targets (e.g. the points of a cut-locus branch):
+/// the roots found by the previous [`candidates_hinted`] call, by (winding, turns, up):
+/// s for monotone arcs (turns = 0), v and d dtheta / dv for bound families. They only seed the solves: each root
+/// is still solved to the same tolerance.
+#[derive(Debug, Default, Clone)]
+pub(crate) struct Hints {
+    prev: Vec<(HintKey, (f64, f64))>,
+    next: Vec<(HintKey, (f64, f64))>,
+}
+
+type HintKey = (i64, i64, u32, bool);
+
+impl Hints {
+    /// (root, d dtheta / d root or NaN)
+    fn get(&self, k: HintKey) -> Option<(f64, f64)> {
+        self.prev.iter().find(|(kk, _)| *kk == k).map(|x| x.1)
+    }
+    fn put(&mut self, k: HintKey, v: (f64, f64)) {
+        self.next.push((k, v));
+    }
+    fn advance(&mut self) {
+        std::mem::swap(&mut self.prev, &mut self.next);
+        self.next.clear();
+    }
+}
+
+/// All candidate geodesics from the setup, pruned by the flat bounds, each family solve seeded
+/// from `hints` when given (and its root recorded there). Also returns the smallest flat lower
+/// bound of a lift that was pruned (infinity if none).
+pub(crate) fn candidates_hinted(st: &Setup, mut hints: Option<&mut Hints>) -> (Vec<Cand>, f64) {
+    let b = &st.band;
+    let (dt0, dp0) = (st.dtheta0, st.dpsi0);
+    let upper = (b.a_max * dt0 * dt0 + b.jy * dp0 * dp0).sqrt();
+    let kt_max = (upper / b.a_min.sqrt() / TAU + 0.5).ceil() as i64 + 1;
+    let kp_max = (upper / b.sqrt_jy() / TAU + 0.5).ceil() as i64 + 1;
+    let mut lifts: Vec<(f64, i64, i64)> = Vec::with_capacity(16);
+    // Lifts never examined: those excluded here (lb > upper) and those outside the k ranges
+    // (lb larger still); their smallest lb bounds every competitor from below.
+    let mut pruned = f64::INFINITY;
+    for kt in -kt_max..=kt_max {
+        let dt = dt0 + TAU * kt as f64;
+        for kp in -kp_max..=kp_max {
+            let dp = dp0 + TAU * kp as f64;
+            let lb = (b.a_min * dt * dt + b.jy * dp * dp).sqrt();
+            if lb <= upper * (1.0 + 1e-12) + 1e-300 {
+                lifts.push((lb, kt, kp));
+            } else {
+                pruned = pruned.min(lb);
+            }
+        }
+    }
+    lifts.sort_by(|x, y| x.0.total_cmp(&y.0));
+    let theta_half_min = 0.5 * PI * (b.jy / b.delta).sqrt();
+    let mut best = f64::INFINITY;
+    let mut out: Vec<Cand> = Vec::with_capacity(8);
+    // Family solves depend on |dtheta| only (the sign of c follows dtheta), and a monotone arc
+    // over a psi-interval of length exactly pi gives the same integrals up or down (a has
+    // period pi): mirror-image lifts (cut points on the two rings) reuse one solve.
+    type Key = (u64, u64, u32, u8);
+    type Solved = Option<(Param, f64, f64, f64)>;
+    let mut memo: Vec<(Key, Solved)> = Vec::with_capacity(8);
+    let mut cached = |key: Key, solve: &dyn Fn() -> Solved| {
+        if let Some((_, v)) = memo.iter().find(|(k, _)| *k == key) {
+            return *v;
+        }
+        let v = solve();
+        memo.push((key, v));
+        v
+    };
+    for &(lb, kt, kp) in &lifts {
+        let lim = best.min(upper);
+        if lb > lim * (1.0 + TIE_TOLERANCE) + TIE_TOLERANCE {
+            pruned = pruned.min(lb);
+            break;
+        }
+        let dt = dt0 + TAU * kt as f64;
+        let dp = dp0 + TAU * kp as f64;
+        let adt = dt.abs();
+        let psi_t = st.psi_p + dp;
+        let winding = [kt, kp];
+        let push = |out: &mut Vec<Cand>,
+                    best: &mut f64,
+                    par: Param,
+                    length: f64,
+                    up: bool,
+                    turns: u32,
+                    family: Family| {
+            out.push(Cand {
+                s: par.s,
+                par,
+                length,
+                dtheta: dt,
+                dpsi: dp,
+                up,
+                turns,
+                family,
+                winding,
+            });
+            if length < *best {
+                *best = length;
+            }
+        };
+        let dp_key = if dp.abs() == PI { PI } else { dp };
+        let hkey = (kt, kp, 0, true);
+        let seed = hints.as_deref().and_then(|h| h.get(hkey)).map(|g| g.0);
+        if dp != 0.0
+            && let Some((s, l, _, _)) = cached((adt.to_bits(), dp_key.to_bits(), 0, 2), &|| {
+                solve_monotone(b, st.psi_p, psi_t, adt, seed).map(|(p, l)| (p, l, p.s, f64::NAN))
+            })
+        {
+            if let Some(h) = hints.as_deref_mut() {
+                h.put(hkey, (s.s, f64::NAN));
+            }
+            let fam = if adt == 0.0 {
+                Family::Meridian
+            } else {
+                Family::Monotone
+            };
+            push(&mut out, &mut best, s, l, dp > 0.0, 0, fam);
+        }
+        if dp.abs() <= PARALLEL_SNAP && (2.0 * st.psi_p).sin().abs() < 1e-12 && adt > 0.0 {
+            // On a critical parallel (or within PARALLEL_SNAP of it): the parallel itself, plus
+            // the meridian step |dp| (a curve of length <= the geodesic's + O(dp)).
+            let par = Param::from_top(b, b.delta * st.psi_p.sin().powi(2));
+            push(
+                &mut out,
+                &mut best,
+                par,
+                par.s.sqrt() * adt + b.sqrt_jy() * dp.abs(),
+                true,
+                0,
+                Family::Parallel,
+            );
+        }
+        // Lower bound of a bound path's length (n turns, leaving up or down): any curve has
+        // L >= sqrt(a_min dtheta^2 + jy V^2) with V its total phi variation, and the turning
+        // points satisfy |psi_T| >= psi_m = max(|psi_p|, |psi_t|), so V >= psi_m - psi_p
+        // + 2 (n - 1) psi_m + (psi_m -+ psi_t) (n odd / even; psi -> -psi when leaving down).
+        let psi_m = st.psi_p.abs().max(psi_t.abs());
+        let bound_lb = |n: u32, up: bool| {
+            let (p0, p1) = if up {
+                (st.psi_p, psi_t)
+            } else {
+                (-st.psi_p, -psi_t)
+            };
+            let last = if n.is_multiple_of(2) {
+                psi_m + p1
+            } else {
+                psi_m - p1
+            };
+            let var = psi_m - p0 + 2.0 * (n - 1) as f64 * psi_m + last;
+            (b.a_min * adt * adt + b.jy * var * var).sqrt()
+        };
+        let hopeless =
+            |lb: f64, best: f64| lb > best.min(upper) * (1.0 + FAMILY_PRUNE_SLACK) + TIE_TOLERANCE;
+        if adt > 0.0 && st.psi_p.abs() < FRAC_PI_2 && psi_t.abs() < FRAC_PI_2 && {
+            let lb = bound_lb(1, true).min(bound_lb(1, false));
+            let h = hopeless(lb, best);
+            if h {
+                pruned = pruned.min(lb);
+            }
+            !h
+        } {
+            let nmax = 1 + (adt / theta_half_min).floor() as u32;
+            // dtheta is smallest at the family's end v = 0 (an end is the turning point), where
+            // the parameter is the same for every (n, up): reject hopeless families at once.
+            let sin2 = st.psi_p.sin().powi(2).max(psi_t.sin().powi(2));
+            let cos2 = st.psi_p.cos().powi(2).min(psi_t.cos().powi(2));
+            let end = Param::bound(b, sin2, cos2, 0.0);
+            let (q0, ht0, hp0) = b.bound_parts(end, st.psi_p, psi_t);
+            'turns: for n in 1..=nmax {
+                for up in [true, false] {
+                    let lb = bound_lb(n, up);
+                    if hopeless(lb, best) {
+                        pruned = pruned.min(lb);
+                        // the bound grows with n: later families are pruned as well
+                        if !up || hopeless(bound_lb(n, false), best) {
+                            pruned = pruned.min(bound_lb(n, false));
+                            if hopeless(bound_lb(n + 1, true).min(bound_lb(n + 1, false)), best) {
+                                break 'turns;
+                            }
+                        }
+                        continue;
+                    }
+                    let i0 = Band::combine_bound(q0, ht0, hp0, n, up);
+                    let at_end = b.dtheta_length(end, i0);
+                    if at_end.0 - adt > FOLD_SLACK * adt.max(1.0) {
+                        continue;
+                    }
+                    // On the reflected parallel (psi_t = -psi_p) the up and down paths are
+                    // swapped by the isometry (theta, psi) -> (c - theta, -psi) with reversal.
+                    let twin = (psi_t + st.psi_p).abs() <= 4.0 * f64::EPSILON;
+                    let key = (
+                        adt.to_bits(),
+                        dp.to_bits(),
+                        n,
+                        if twin { 3 } else { up as u8 },
+                    );
+                    let hkey = (kt, kp, n, up);
+                    let guess = hints.as_deref().and_then(|h| h.get(hkey));
+                    if let Some((s, l, v, slope)) = cached(key, &|| {
+                        solve_bound(b, st.psi_p, psi_t, adt, (n, up), guess, Some(at_end))
+                    }) {
+                        if let Some(h) = hints.as_deref_mut() {
+                            h.put(hkey, (v, slope));
+                        }
+                        push(
+                            &mut out,
+                            &mut best,
+                            s,
+                            l,
+                            up,
+                            n,
+                            Family::Bound { turns: n, up },
+                        );
+                    }
+                }
+            }
+        }
+    }
+    if let Some(h) = hints {
+        h.advance();
+    }
+    (out, pruned)
+}

@@ -1,0 +1,275 @@
+//! The monotone-arc family (phi monotone: crossing, or bound without turning point): safeguarded
+//! Newton in the crossing regime, bracketing Brent solves near the separatrix and the fold.
+
+use super::common::{CORRECTED_FTOL, FOLD_SLACK, ONE_STEP_FTOL, Recent, monotone_smax};
+use crate::geometry::clairaut::{Band, Param};
+use crate::geometry::roots::brent_root;
+
+/// Safeguarded Newton on c for a monotone arc whose root lies in the crossing regime, where
+/// dtheta(c) = sqrt(jy) c I1(c^2) is smooth with d dtheta / dc = sqrt(jy) (I1 + 2 c^2 J),
+/// J = dI1/ds ([`Band::crossing_half3`]). Seeded by the constant-a model; bisection keeps it in
+/// the bracket. None when the root is not safely in the crossing regime (near the separatrix
+/// or beyond): the bracketing solvers of [`solve_monotone`] take over.
+fn newton_monotone(
+    b: &Band,
+    psi_p: f64,
+    psi_t: f64,
+    adt: f64,
+    s_end: f64,
+    seed: Option<f64>,
+) -> Option<(Param, f64)> {
+    let am = 0.25 * (b.a(psi_p) + b.a(psi_t) + 2.0 * b.a(0.5 * (psi_p + psi_t)));
+    let dps = psi_t - psi_p;
+    let s0 = am * am * adt * adt / (b.jy * dps * dps + am * adt * adt);
+    let s_cap = s_end.min(b.a_min);
+    if s0 >= 0.98 * s_cap {
+        return None;
+    }
+    let (mut lo, mut hi) = (0.0, s_cap.sqrt());
+    // a warm start (the root of a nearby solve) when it lies in the crossing regime
+    let s0 = seed.filter(|&g| g > 0.0 && g < 0.98 * s_cap).unwrap_or(s0);
+    let mut c = s0.sqrt();
+    for _ in 0..16 {
+        let cp = Param::from_s(b, c * c);
+        if cp.eps <= 1e-6 * b.a_min {
+            return None;
+        }
+        let i = b.crossing_monotone3(cp, psi_p, psi_t);
+        let f = b.sqrt_jy() * c * i.0 - adt;
+        // length at the target (first-order residual correction, see CORRECTED_FTOL)
+        let len = b.sqrt_jy() * (cp.s * i.0 + i.1) - c * f;
+        if f.abs() <= CORRECTED_FTOL * adt {
+            return Some((cp, len));
+        }
+        if f < 0.0 {
+            lo = c
+        } else {
+            hi = c
+        }
+        let df = b.sqrt_jy() * (i.0 + 2.0 * c * c * i.2);
+        let mut cn = c - f / df;
+        if !(cn > lo && cn < hi) {
+            cn = 0.5 * (lo + hi);
+        } else if f.abs() <= ONE_STEP_FTOL * adt {
+            // the last Newton step leaves a residual O(f^2): take it without evaluating again
+            return Some((Param::from_s(b, cn * cn), len));
+        }
+        if hi - lo <= 4.0 * f64::EPSILON * hi {
+            return Some((cp, len));
+        }
+        c = cn;
+    }
+    None
+}
+
+/// Safeguarded Newton in v (eps = a_min e^-v) for a monotone arc through an a_min parallel,
+/// in the crossing regime for every finite v. dtheta grows about linearly in v near the
+/// separatrix, with d dtheta / dv = eps d dtheta / ds = eps sqrt(jy) (I1 + 2 s J) / (2 c)
+/// ([`Band::crossing_monotone3`]); bisection (or doubling while no upper end is known) keeps it
+/// in the bracket. None lets the bracketing solver take over.
+fn newton_monotone_v(b: &Band, psi_p: f64, psi_t: f64, adt: f64, v0: f64) -> Option<(Param, f64)> {
+    let amin = b.a_min;
+    let (mut lo, mut hi) = (0.0, f64::INFINITY);
+    let mut v = v0;
+    for _ in 0..24 {
+        let cp = Param::from_eps(b, amin * (-v).exp());
+        if !(cp.eps > 0.0 && cp.s > 0.0) {
+            return None;
+        }
+        let i = b.crossing_monotone3(cp, psi_p, psi_t);
+        let c = cp.s.sqrt();
+        let f = b.sqrt_jy() * c * i.0 - adt;
+        let len = b.sqrt_jy() * (cp.s * i.0 + i.1) - c * f;
+        if f.abs() <= CORRECTED_FTOL * adt {
+            return Some((cp, len));
+        }
+        if f < 0.0 {
+            lo = v
+        } else {
+            hi = v
+        }
+        if hi.is_finite() && hi - lo <= 4.0 * f64::EPSILON * hi {
+            return Some((cp, len));
+        }
+        let df = cp.eps * b.sqrt_jy() * (i.0 + 2.0 * cp.s * i.2) / (2.0 * c);
+        let mut vn = v - f / df;
+        if !(vn > lo && vn < hi) {
+            vn = if hi.is_finite() {
+                0.5 * (lo + hi)
+            } else {
+                (2.0 * v).max(v + 1.0)
+            };
+        } else if f.abs() <= ONE_STEP_FTOL * adt {
+            // the last Newton step leaves a residual O(f^2): take it without evaluating again
+            return Some((Param::from_eps(b, amin * (-vn).exp()), len));
+        }
+        if vn.is_nan() || vn > 88.0 {
+            return None;
+        }
+        v = vn;
+    }
+    None
+}
+
+/// Solve the monotone-arc family psi_p -> psi_t for |dtheta| = adt. Returns (parameter, length).
+/// Root variable: top = a_max - s on [top_min, a_max], or, when the arc meets an a_min parallel,
+/// v with eps = a_min e^-v (dtheta grows linearly in v there).
+pub(crate) fn solve_monotone(
+    b: &Band,
+    psi_p: f64,
+    psi_t: f64,
+    adt: f64,
+    seed: Option<f64>,
+) -> Option<(Param, f64)> {
+    if adt == 0.0 {
+        return Some((Param::from_s(b, 0.0), b.sqrt_jy() * (psi_t - psi_p).abs()));
+    }
+    let (s_end, contains) = monotone_smax(b, psi_p, psi_t);
+    if let Some(r) = newton_monotone(b, psi_p, psi_t, adt, s_end, seed) {
+        return Some(r);
+    }
+    let eval = |cp: Param| b.dtheta_length(cp, b.monotone(cp, psi_p, psi_t));
+    let recent = Recent::new();
+    let eval_at = |x: f64, cp: Param| {
+        let (d, l) = eval(cp);
+        recent.note(x, d, l);
+        d - adt
+    };
+    // length at the target, with the first-order residual correction (see CORRECTED_FTOL)
+    let len_at = |x: f64, cp: Param| {
+        let (d, l) = recent.get(x).unwrap_or_else(|| eval(cp));
+        l - cp.s.sqrt() * (d - adt)
+    };
+    // Small Clairaut constants (dtheta small against dphi): solve in c itself, where dtheta is
+    // nearly linear and s = c^2 keeps full relative precision (top or eps would not).
+    {
+        let am = 0.25 * (b.a(psi_p) + b.a(psi_t) + 2.0 * b.a(0.5 * (psi_p + psi_t)));
+        let dps = psi_t - psi_p;
+        let s0 = am * am * adt * adt / (b.jy * dps * dps + am * adt * adt);
+        let c_cap = 0.5 * s_end.sqrt();
+        if s0.sqrt() < c_cap {
+            let g = |c: f64| eval_at(c, Param::from_s(b, c * c));
+            let (mut c0, mut f0) = (0.0, -adt);
+            let mut c1 = (1.5 * s0.sqrt()).min(c_cap);
+            let mut f1 = g(c1);
+            while f1 < 0.0 && c1 < c_cap {
+                (c0, f0) = (c1, f1);
+                c1 = (4.0 * c1).min(c_cap);
+                f1 = g(c1);
+            }
+            if f1 >= 0.0 {
+                let (c, _) = brent_root(g, (c0, f0), (c1, f1), 0.0, CORRECTED_FTOL * adt, 200)?;
+                let cp = Param::from_s(b, c * c);
+                return Some((cp, len_at(c, cp)));
+            }
+        }
+    }
+    if contains {
+        let amin = b.a_min;
+        let pv = |v: f64| Param::from_eps(b, amin * (-v).exp());
+        let f = |v: f64| eval_at(v, pv(v));
+        // initial guess from a constant-a model (a = mean of a): s0 = a^2 X^2 / (jy dpsi^2 + a X^2)
+        let am = 0.5 * (b.a_min + b.a_max);
+        let dps = psi_t - psi_p;
+        let s0 = (am * am * adt * adt / (b.jy * dps * dps + am * adt * adt)).min(0.999 * amin);
+        let g = -(-s0 / amin).ln_1p();
+        // a warm start, else the model's guess
+        let g = seed
+            .filter(|&sd| sd > 0.0 && sd < amin)
+            .map_or(g, |sd| -(-sd / amin).ln_1p());
+        if g > 0.0
+            && let Some(r) = newton_monotone_v(b, psi_p, psi_t, adt, g)
+        {
+            return Some(r);
+        }
+        let fg = f(g);
+        let (mut v0, mut f0, mut v1, mut f1);
+        if fg > 0.0 {
+            (v0, f0, v1, f1) = (0.0, -adt, g, fg);
+            let x = 0.8 * g;
+            let fx = f(x);
+            if fx <= 0.0 {
+                (v0, f0) = (x, fx)
+            } else {
+                (v1, f1) = (x, fx)
+            }
+        } else {
+            (v0, f0) = (g, fg);
+            v1 = g + 0.5;
+            f1 = f(v1);
+            let mut step = 2.0;
+            while f1 <= 0.0 {
+                if v1 > 88.0 {
+                    return None;
+                }
+                v0 = v1;
+                f0 = f1;
+                v1 += step;
+                step *= 2.0;
+                f1 = f(v1);
+            }
+        }
+        let (v, _) = brent_root(f, (v0, f0), (v1, f1), 0.0, CORRECTED_FTOL * adt, 200)?;
+        let cp = pv(v);
+        Some((cp, len_at(v, cp)))
+    } else {
+        // The end nearest the a_min parallel becomes the turning point at the family's end;
+        // parametrize by top near the a_max parallel and by eps near the a_min one.
+        let sin2 = psi_p.sin().powi(2).max(psi_t.sin().powi(2));
+        let cos2 = psi_p.cos().powi(2).min(psi_t.cos().powi(2));
+        let near_top = sin2 < 0.5;
+        let (x_end, x_far) = if near_top {
+            (b.delta * sin2, b.a_max)
+        } else {
+            (-b.delta * cos2, b.a_min)
+        };
+        let pt = |x: f64| {
+            if x == x_end {
+                Param::bound(b, sin2, cos2, 0.0)
+            } else if near_top {
+                Param::from_top(b, x)
+            } else {
+                Param::from_eps(b, x)
+            }
+        };
+        let (dmin, lmin) = eval(pt(x_end));
+        let fmin = dmin - adt;
+        if fmin < 0.0 {
+            // at the fold with the bound family (an end is the turning point) accept rounding
+            return (fmin > -FOLD_SLACK * adt.max(1.0)).then_some((pt(x_end), lmin));
+        }
+        let f = |x: f64| eval_at(x, pt(x));
+        // initial guess from a constant-a model, then a tight bracket around it
+        let am = 0.25 * (b.a(psi_p) + b.a(psi_t) + 2.0 * b.a(0.5 * (psi_p + psi_t)));
+        let dps = psi_t - psi_p;
+        let s_end = if near_top {
+            b.a_max - x_end
+        } else {
+            b.a_min - x_end
+        };
+        let s0 = (am * am * adt * adt / (b.jy * dps * dps + am * adt * adt)).min(s_end);
+        let x0 = if near_top { b.a_max - s0 } else { b.a_min - s0 };
+        let (mut lo, mut flo, mut hi, mut fhi) = (x_end, fmin, x_far, -adt);
+        if x0 > lo && x0 < hi {
+            let f0 = f(x0);
+            if f0 > 0.0 {
+                (lo, flo) = (x0, f0)
+            } else {
+                (hi, fhi) = (x0, f0)
+            }
+            let h = 0.1 * (hi - lo).abs().min((x_far - x_end).abs() * 0.02);
+            let x1 = if f0 > 0.0 { x0 + h } else { x0 - h };
+            if x1 > lo && x1 < hi {
+                let f1 = f(x1);
+                if f1 > 0.0 {
+                    (lo, flo) = (x1, f1)
+                } else {
+                    (hi, fhi) = (x1, f1)
+                }
+            }
+        }
+        let (x, _) = brent_root(f, (lo, flo), (hi, fhi), 0.0, CORRECTED_FTOL * adt, 200)?;
+        let cp = pt(x);
+        Some((cp, len_at(x, cp)))
+    }
+}
