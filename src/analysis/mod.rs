@@ -14,9 +14,11 @@ mod linalg;
 mod solver;
 #[cfg(test)]
 mod tests;
+mod types;
 
-pub use equilibria::{
-    AnalysisError, AnalysisOptions, CriticalCurve, Equilibrium, EquilibriumKind, EquilibriumReport,
-    TORUS_BETTI, controller_equilibria, find_equilibria,
-};
+pub use equilibria::{controller_equilibria, find_equilibria};
 pub use linalg::{SymEigen, sym_eigen};
+pub use types::{
+    AnalysisError, AnalysisOptions, CriticalCurve, Equilibrium, EquilibriumKind, EquilibriumReport,
+    TORUS_BETTI,
+};

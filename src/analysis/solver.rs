@@ -1,8 +1,8 @@
 //! Numerical kernels of the equilibrium analysis: a Levenberg-Marquardt/Newton solver for grad V = 0
 //! and the continuation that follows a curve of degenerate critical points.
 
-use super::equilibria::{CriticalCurve, EquilibriumKind};
 use super::linalg::sym_eigen;
+use super::types::{CriticalCurve, EquilibriumKind};
 use crate::control::Potential;
 use crate::torus::{shortest_diff, wrap_2pi};
 use std::f64::consts::TAU;

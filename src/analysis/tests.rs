@@ -2,6 +2,7 @@
 
 use super::equilibria::*;
 use super::solver::{norm2, torus_dist};
+use super::types::*;
 use crate::control::{AugmentedPd, Pointing};
 use crate::control::{Potential, RefSample};
 use crate::model::line_of_sight;
