@@ -1,6 +1,6 @@
 //! Critical points of a control potential on T2 (see the module docs of [`crate::analysis`]).
 
-use super::linalg::sym_eigen;
+use super::linalg::{mat2, sym_eigen};
 use super::solver::{norm2, solve, torus_dist, trace_curve};
 use super::types::{
     AnalysisError, AnalysisOptions, CriticalCurve, Equilibrium, EquilibriumKind, EquilibriumReport,
@@ -9,6 +9,10 @@ use super::types::{
 use crate::control::{Controller, Potential, RefSample};
 use crate::torus::wrap_2pi;
 use std::f64::consts::TAU;
+
+/// Resolution (rad) of the coordinates in the order of the reported equilibria: far above the
+/// rounding of a converged critical point, far below [`AnalysisOptions::dedup_distance`].
+const SORT_QUANTUM: f64 = 1e-9;
 
 /// The analysis for a controller with a smooth potential (pointing, augmented_pd) and reference r.
 pub fn controller_equilibria(
@@ -57,10 +61,8 @@ pub fn find_equilibria<F: Fn([f64; 2]) -> Potential>(
     let mut scale: f64 = 0.0;
     for &s in &seeds {
         let p = f(s);
-        let h = p.hessian;
-        scale = scale
-            .max(norm2(p.gradient))
-            .max((h[0][0].powi(2) + 2.0 * h[0][1].powi(2) + h[1][1].powi(2)).sqrt());
+        // the Frobenius norm of the Hessian
+        scale = scale.max(norm2(p.gradient)).max(mat2(p.hessian).norm());
     }
     if scale == 0.0 {
         scale = 1.0;
@@ -151,20 +153,17 @@ pub fn find_equilibria<F: Fn([f64; 2]) -> Potential>(
         }
     }
 
-    equilibria.sort_by(|a, b| {
+    // Coordinates enter the order quantized to SORT_QUANTUM: points with the same theta up to
+    // rounding (e.g. the gimbal-lock saddles at phi = pi/2 and 3 pi/2) are ordered by phi, not by
+    // the last bits of the solver's iterate.
+    let grid = |x: f64| (x / SORT_QUANTUM).round() as i64;
+    equilibria.sort_by_key(|e| {
         (
-            a.kind == EquilibriumKind::Degenerate,
-            a.morse_index,
-            a.q[0],
-            a.q[1],
+            e.kind == EquilibriumKind::Degenerate,
+            e.morse_index,
+            grid(e.q[0]),
+            grid(e.q[1]),
         )
-            .partial_cmp(&(
-                b.kind == EquilibriumKind::Degenerate,
-                b.morse_index,
-                b.q[0],
-                b.q[1],
-            ))
-            .unwrap_or(std::cmp::Ordering::Equal)
     });
     let mut counts = [0; 3];
     for e in equilibria

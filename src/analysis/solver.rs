@@ -1,10 +1,11 @@
 //! Numerical kernels of the equilibrium analysis: a Levenberg-Marquardt/Newton solver for grad V = 0
 //! and the continuation that follows a curve of degenerate critical points.
 
-use super::linalg::sym_eigen;
+use super::linalg::{mat2, solve2, sym_eigen};
 use super::types::{CriticalCurve, EquilibriumKind};
 use crate::control::Potential;
 use crate::torus::{shortest_diff, wrap_2pi};
+use nalgebra::{Matrix2, Vector2};
 use std::f64::consts::TAU;
 
 /// Euclidean norm of a 2-vector.
@@ -35,24 +36,14 @@ pub(crate) fn solve<F: Fn([f64; 2]) -> Potential>(
         if norm2(g) <= tol {
             return Some(q);
         }
-        let h = p.hessian;
-        // A = H^2 + mu I, rhs = H g.
-        let a00 = h[0][0] * h[0][0] + h[0][1] * h[1][0] + mu;
-        let a01 = h[0][0] * h[0][1] + h[0][1] * h[1][1];
-        let a11 = h[1][0] * h[0][1] + h[1][1] * h[1][1] + mu;
-        let b = [
-            h[0][0] * g[0] + h[0][1] * g[1],
-            h[1][0] * g[0] + h[1][1] * g[1],
-        ];
-        let det = a00 * a11 - a01 * a01;
-        if det == 0.0 || !det.is_finite() {
+        // A = H^2 + mu I, rhs = H g (H symmetric: H^2 = H^T H, the Gauss-Newton matrix).
+        let h = mat2(p.hessian);
+        let a = h * h + Matrix2::identity() * mu;
+        let Some(step) = solve2(&a, h * Vector2::from(g)) else {
             mu = mu.max(1e-300) * 10.0;
             continue;
-        }
-        let mut d = [
-            -(a11 * b[0] - a01 * b[1]) / det,
-            -(a00 * b[1] - a01 * b[0]) / det,
-        ];
+        };
+        let mut d = [-step[0], -step[1]];
         let len = norm2(d);
         if len > 0.5 {
             d = [d[0] * 0.5 / len, d[1] * 0.5 / len];

@@ -96,7 +96,8 @@ pub struct CriticalCurve {
 /// The result of [`find_equilibria`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct EquilibriumReport {
-    /// Isolated critical points, sorted by (morse index, theta, phi).
+    /// Isolated critical points, sorted by (morse index, theta, phi), degenerate ones last;
+    /// coordinates compare at 1e-9 rad, so equal-theta points are ordered by phi.
     pub equilibria: Vec<Equilibrium>,
     /// Non-isolated critical sets (reported instead of sample points).
     pub non_isolated: Vec<CriticalCurve>,

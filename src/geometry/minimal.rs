@@ -22,6 +22,9 @@ pub use super::geodesic::{
 };
 
 /// Unit direction in the orthonormal frame (sqrt(a) theta_dot, sqrt(jy) phi_dot).
+// (Plain arrays here and in the family solves, not nalgebra: the distance and log-map hot paths
+// have no matrix algebra, only this diagonal scaling and 2-norms; the 2x2 solves of the crate
+// are in the shooting check and the equilibrium analysis, which use nalgebra.)
 fn frame_dir(inertia: &Inertia, phi: f64, v: [f64; 2]) -> [f64; 2] {
     [inertia.a(phi).sqrt() * v[0], inertia.jy().sqrt() * v[1]]
 }

@@ -8,6 +8,7 @@ use super::error::{GeometryError, Result};
 use super::ode::dopri5;
 use crate::model::Inertia;
 use crate::torus::{Config, shortest_diff};
+use nalgebra::{Matrix2, Vector2};
 
 /// A geodesic found by shooting.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -86,14 +87,17 @@ pub fn newton(
                 end: [y[0], y[1]],
             });
         }
-        // J = [[dtheta/dalpha, theta'], [dphi/dalpha, phi']]
-        let (j11, j12, j21, j22) = (y[4], y[2], y[5], y[3]);
-        let det = j11 * j22 - j12 * j21;
+        // J = [[dtheta/dalpha, theta'], [dphi/dalpha, phi']]; the Newton step solves J d = -r
+        let jac = Matrix2::new(y[4], y[2], y[5], y[3]);
+        let det = jac.determinant();
         if det.abs() < 1e-300 || !det.is_finite() {
             break;
         }
-        let mut da = -(j22 * r[0] - j12 * r[1]) / det;
-        let mut dt = -(-j21 * r[0] + j11 * r[1]) / det;
+        let Some(inv) = jac.try_inverse() else {
+            break;
+        };
+        let step = -(inv * Vector2::from(r));
+        let (mut da, mut dt) = (step[0], step[1]);
         let damp = (0.3 / da.abs().max(1e-300))
             .min(0.5 * t.max(0.1) / dt.abs().max(1e-300))
             .min(1.0);
