@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Find import cycles between the .rs files of a Rust library crate (python3 stdlib only).
 
-Usage: scripts/module_cycles.py [SRC_DIR] [--tests]
+Usage: scripts/module_cycles.py [SRC_DIR] [--tests] [--edges=PREFIX]
 
 Each file under SRC_DIR (default: src/ next to this script's parent) is mapped to its module
 path from the file system: lib.rs is the crate root, a/mod.rs and a.rs are `a`, a/b.rs is `a::b`.
@@ -28,6 +28,8 @@ exit status 1 only with --tests.
 
 Every elementary cycle is printed (Johnson-style enumeration per strongly connected component,
 capped at 500 per component), each edge with the line and path that causes it.
+--edges=PREFIX also lists the production edges out of files whose path starts with PREFIX
+(e.g. --edges=src/geometry), to review a layout.
 """
 
 import os
@@ -389,6 +391,7 @@ def report(title, cyc, evidence, rel):
 
 def main(argv):
     strict_tests = "--tests" in argv
+    edges_prefix = next((a.split("=", 1)[1] for a in argv if a.startswith("--edges=")), None)
     args = [a for a in argv if not a.startswith("--")]
     here = os.path.dirname(os.path.abspath(__file__))
     src = args[0] if args else os.path.join(os.path.dirname(here), "src")
@@ -414,6 +417,11 @@ def main(argv):
     nedges = sum(len(v) for v in prod.values())
     print(f"{nfiles} files, {nedges} production file edges, "
           f"{sum(len(v) for v in full.values())} with test code")
+    if edges_prefix is not None:
+        print(f"production edges out of {edges_prefix}*:")
+        for a in sorted(prod, key=rel):
+            if rel(a).startswith(edges_prefix):
+                print(f"  {rel(a)} -> " + ", ".join(sorted(rel(b) for b in prod[a])))
     report("cycles (production code)", pc, evidence, rel)
     report("cycles only through test code (#[cfg(test)])", tc, evidence, rel)
     bad = bool(prod_set) or (strict_tests and any(c is not None for c in tc))
