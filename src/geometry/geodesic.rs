@@ -13,7 +13,7 @@ pub const DIRECTION_TOLERANCE: f64 = 1e-7;
 pub const PARALLEL_SNAP: f64 = 1e-12;
 
 /// Which family a geodesic belongs to.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Family {
     /// p = r: the constant curve.
     Zero,
@@ -86,4 +86,27 @@ pub struct MinimalGeodesics {
     /// Length of the best competing geodesic (or pruning bound) minus the distance; 0 on the
     /// cut locus.
     pub margin: f64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn family_tags_and_turning_points() {
+        let b = Family::Bound {
+            turns: 3,
+            up: false,
+        };
+        assert_eq!((b.name(), b.turning_points()), ("bound", 3));
+        for (f, tag) in [
+            (Family::Zero, "zero"),
+            (Family::Flat, "flat"),
+            (Family::Meridian, "meridian"),
+            (Family::Parallel, "parallel"),
+            (Family::Monotone, "monotone"),
+        ] {
+            assert_eq!((f.name(), f.turning_points()), (tag, 0));
+        }
+    }
 }

@@ -6,6 +6,11 @@
 //! ([`injectivity`]). Independent checks: geodesic shooting ([`shooting`]) and a grid Dijkstra
 //! upper bound ([`dijkstra`]).
 //!
+//! Layout: the types the solvers share are in leaf files that import nothing from this module,
+//! [`geodesic`] ([`Geodesic`](geodesic::Geodesic), [`Family`](geodesic::Family), the tie
+//! tolerances) and [`error`]; the family solves behind [`minimal`] are in [`families`]. No file of
+//! the module imports from this mod.rs (check: `scripts/module_cycles.py`).
+//!
 //! Conventions: points are [`Config`](crate::torus::Config) (theta, phi) in radians, velocities
 //! `[theta_dot, phi_dot]`. No I/O, no threads, no allocation beyond result vectors.
 
