@@ -35,8 +35,8 @@ fn family(f: geometry::minimal::Family) -> FamilyView {
         Meridian => FamilyView::Meridian,
         Parallel => FamilyView::Parallel,
         Monotone => FamilyView::Monotone,
-        Bound { turns, .. } => FamilyView::Bound {
-            turning_points: turns,
+        Bound { .. } => FamilyView::Bound {
+            turning_points: f.turning_points(),
         },
     }
 }
