@@ -119,3 +119,12 @@ pub fn nonneg_pair_schema() -> utoipa::openapi::Object {
 pub fn phase_schema() -> utoipa::openapi::Object {
     pair_in(-MAX_ANGLE, MAX_ANGLE, "Per-axis phases (theta, phi), rad.")
 }
+
+/// Per-axis frequencies, Hz, in [0, MAX_FREQUENCY_HZ].
+pub fn frequency_schema() -> utoipa::openapi::Object {
+    pair_in(
+        0.0,
+        MAX_FREQUENCY_HZ,
+        "Per-axis frequencies (theta, phi), Hz, >= 0.",
+    )
+}

@@ -49,7 +49,7 @@ pub enum DisturbanceSpec {
         #[schema(schema_with = nonneg_pair_schema)]
         amplitude: Pair,
         /// Hz (>= 0).
-        #[schema(schema_with = frequency_schema)]
+        #[schema(schema_with = super::frequency_schema)]
         frequency_hz: Pair,
         /// rad (default 0).
         #[serde(default)]
@@ -67,14 +67,6 @@ pub enum DisturbanceSpec {
         #[schema(exclusive_minimum = 0.0, maximum = 1e6)]
         bandwidth_hz: f64,
     },
-}
-
-fn frequency_schema() -> utoipa::openapi::Object {
-    super::pair_in(
-        0.0,
-        MAX_FREQUENCY_HZ,
-        "Per-axis frequencies (theta, phi), Hz, >= 0.",
-    )
 }
 
 /// Sensor model: encoder quantization and Gaussian noise (needs `control_rate_hz`).

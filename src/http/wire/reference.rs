@@ -54,7 +54,7 @@ pub enum ReferenceSpec {
         #[schema(schema_with = amplitude_schema)]
         amplitude: Pair,
         /// Hz (>= 0).
-        #[schema(schema_with = frequency_schema)]
+        #[schema(schema_with = super::frequency_schema)]
         frequency_hz: Pair,
         /// rad (default 0).
         #[serde(default)]
@@ -101,15 +101,6 @@ fn amplitude_schema() -> utoipa::openapi::Object {
         0.0,
         MAX_ANGLE,
         "Per-axis amplitudes (theta, phi), rad, >= 0.",
-    )
-}
-
-/// Frequencies, Hz, in [0, MAX_FREQUENCY_HZ].
-fn frequency_schema() -> utoipa::openapi::Object {
-    super::pair_in(
-        0.0,
-        MAX_FREQUENCY_HZ,
-        "Per-axis frequencies (theta, phi), Hz, >= 0.",
     )
 }
 
