@@ -11,7 +11,7 @@
 //! k is the article's alpha in (56) (N m, stiffness); kd in N m s/rad. Angle differences through
 //! `shortest_diff` (sin is 2 pi-periodic, so wrapping changes only rounding).
 
-use super::{
+use super::law::{
     ControlContext, ControlError, Controller, Potential, RefSample, check_inputs, check_nonneg,
     check_nonneg2, q_qdot, wrapped_error,
 };
@@ -79,8 +79,7 @@ impl Controller for AugmentedPd {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::control::computed_torque::tests::sinusoid;
-    use crate::control::testing::{ClosedLoop, trajectory};
+    use crate::control::testing::{ClosedLoop, sinusoid, trajectory};
     use crate::model::{Inertia, State, kinetic_energy};
 
     #[test]
@@ -100,7 +99,7 @@ mod tests {
             let mut worst_tail: f64 = 0.0;
             for (k, x) in traj.iter().enumerate().skip(25_000) {
                 let r = sinusoid(k as f64 * dt);
-                let e = crate::control::wrapped_error([x[0], x[1]], r.q);
+                let e = crate::control::law::wrapped_error([x[0], x[1]], r.q);
                 worst_tail = worst_tail.max(e[0].abs()).max(e[1].abs());
             }
             assert!(

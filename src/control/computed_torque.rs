@@ -6,7 +6,7 @@
 //! (while |e_i| < pi; the error jumps by 2 pi where it crosses the seam at e_i = pi).
 //! Units: kp 1/s^2, kd 1/s (they are multiplied by M). Uses the model's own inertia (ctx.inertia).
 
-use super::{
+use super::law::{
     ControlContext, ControlError, Controller, check_inputs, check_nonneg2, q_qdot, wrapped_error,
 };
 use crate::model::inverse_dynamics;
@@ -51,42 +51,10 @@ impl Controller for ComputedTorque {
 }
 
 #[cfg(test)]
-pub(crate) mod tests {
+mod tests {
     use super::*;
-    use crate::control::RefSample;
-    use crate::control::testing::{ClosedLoop, trajectory};
+    use crate::control::testing::{ClosedLoop, linear_error, sinusoid, trajectory};
     use crate::model::{Inertia, State};
-    use std::f64::consts::TAU;
-
-    /// Analytic solution of e'' + kd e' + kp e = 0 with e(0) = e0, e'(0) = v0.
-    pub(crate) fn linear_error(kp: f64, kd: f64, e0: f64, v0: f64, t: f64) -> f64 {
-        let disc = kd * kd - 4.0 * kp;
-        let sigma = -0.5 * kd;
-        if disc < 0.0 {
-            let w = 0.5 * (-disc).sqrt();
-            (sigma * t).exp() * (e0 * (w * t).cos() + (v0 - sigma * e0) / w * (w * t).sin())
-        } else if disc > 0.0 {
-            let (s1, s2) = (sigma + 0.5 * disc.sqrt(), sigma - 0.5 * disc.sqrt());
-            let c1 = (v0 - s2 * e0) / (s1 - s2);
-            c1 * (s1 * t).exp() + (e0 - c1) * (s2 * t).exp()
-        } else {
-            (e0 + (v0 - sigma * e0) * t) * (sigma * t).exp()
-        }
-    }
-
-    /// r(t) = center + amp sin(2 pi f t + phase) per axis, with analytic derivatives.
-    pub(crate) fn sinusoid(t: f64) -> RefSample {
-        let (c, a, f, p) = ([0.3, -0.2], [0.8, 0.6], [0.25, 0.4], [0.1, 1.0]);
-        let mut r = RefSample::default();
-        for i in 0..2 {
-            let w = TAU * f[i];
-            let arg = w * t + p[i];
-            r.q[i] = c[i] + a[i] * arg.sin();
-            r.qdot[i] = a[i] * w * arg.cos();
-            r.qddot[i] = -a[i] * w * w * arg.sin();
-        }
-        r
-    }
 
     #[test]
     fn error_obeys_the_linear_error_system() {

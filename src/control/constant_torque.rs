@@ -1,6 +1,6 @@
 //! Constant torque: u = (u_theta, u_phi), N m, independent of state and reference.
 
-use super::{ControlContext, ControlError, Controller};
+use super::law::{ControlContext, ControlError, Controller};
 
 /// An open-loop constant torque, finite on both axes.
 #[derive(Debug, Clone, Copy, PartialEq)]

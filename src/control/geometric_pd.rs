@@ -16,7 +16,7 @@
 //! geodesic with the smallest counter-clockwise frame angle (deterministic), and the state
 //! reports `on_cut_locus`. Units: beta 1/s^2, alpha 1/s.
 
-use super::{ControlContext, ControlError, Controller, Scratch, check_inputs, q_qdot};
+use super::law::{ControlContext, ControlError, Controller, Scratch, check_inputs, q_qdot};
 use crate::geometry::{log::log_warm, transport::transport_along_geodesic};
 use crate::model::{Inertia, christoffel};
 use crate::torus::Config;
@@ -33,8 +33,8 @@ pub struct GeometricPd {
 impl GeometricPd {
     /// Validated gains (finite, >= 0).
     pub fn new(beta: f64, alpha: f64) -> Result<Self, ControlError> {
-        super::check_nonneg(NAME, "beta", beta)?;
-        super::check_nonneg(NAME, "alpha", alpha)?;
+        super::law::check_nonneg(NAME, "beta", beta)?;
+        super::law::check_nonneg(NAME, "alpha", alpha)?;
         Ok(Self { beta, alpha })
     }
 

@@ -10,7 +10,7 @@
 //! beta in 1/s^2, alpha in 1/s (scalars, >= 0). Undefined on the cut locus of r (e_i = pi): there the
 //! minimal displacement jumps; this implementation then uses e_i = +pi (shortest_diff's convention).
 
-use super::{
+use super::law::{
     ControlContext, ControlError, Controller, Potential, RefSample, check_inputs, check_nonneg,
     q_qdot, wrapped_error,
 };
@@ -92,8 +92,7 @@ impl Controller for GeometricPdFlat {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::control::computed_torque::tests::{linear_error, sinusoid};
-    use crate::control::testing::{ClosedLoop, trajectory};
+    use crate::control::testing::{ClosedLoop, linear_error, sinusoid, trajectory};
     use crate::model::State;
 
     #[test]

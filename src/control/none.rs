@@ -1,6 +1,6 @@
 //! No control: u = 0.
 
-use super::{ControlContext, ControlError, Controller};
+use super::law::{ControlContext, ControlError, Controller};
 
 /// The zero controller (free motion: geodesics, docs/theory.md section 5).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

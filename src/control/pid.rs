@@ -11,7 +11,7 @@
 //!
 //! Units: kp N m/rad, ki N m/(rad s), kd N m s/rad.
 
-use super::{
+use super::law::{
     ControlContext, ControlError, Controller, check_inputs, check_nonneg2, q_qdot, wrapped_error,
 };
 
@@ -163,8 +163,8 @@ impl Controller for Pid {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::control::law::{ControlError, RefSample};
     use crate::control::testing::{ClosedLoop, simulate};
-    use crate::control::{ControlError, RefSample};
     use crate::model::{Inertia, State};
     use std::f64::consts::PI;
 

@@ -19,7 +19,7 @@
 //! reference r means "point where r points". The reference velocity is ignored (regulation design).
 //! alpha - theta is taken through `shortest_diff`.
 
-use super::{
+use super::law::{
     ControlContext, ControlError, Controller, Potential, RefSample, check_inputs, check_nonneg,
     check_nonneg2,
 };
@@ -147,7 +147,7 @@ mod tests {
     use super::*;
     use crate::control::testing::{ClosedLoop, simulate};
     use crate::model::{Inertia, State};
-    use crate::plant::Xoshiro256StarStar;
+    use crate::plant::rng::Xoshiro256StarStar;
     use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
     fn torque_at_rest(c: &Pointing, q: [f64; 2], r: &RefSample) -> [f64; 2] {

@@ -1,8 +1,9 @@
 //! Test-only closed-loop RK4 (fixed step) for controller checks: the plant is docs/theory.md (13) with the
 //! controller evaluated in every stage and the integral states integrated alongside.
 
-use super::{ControlContext, Controller, RefSample};
+use super::law::{ControlContext, Controller, RefSample};
 use crate::model::{Inertia, State, forward_dynamics};
+use std::f64::consts::TAU;
 
 pub(crate) struct ClosedLoop<'a, F: Fn(f64) -> RefSample> {
     pub controller: &'a dyn Controller,
@@ -177,4 +178,34 @@ pub(crate) fn dopri5<const N: usize>(
         h *= (0.9 * err.max(1e-10).powf(-0.2)).clamp(0.2, 5.0);
     }
     x
+}
+
+/// Analytic solution of e'' + kd e' + kp e = 0 with e(0) = e0, e'(0) = v0.
+pub(crate) fn linear_error(kp: f64, kd: f64, e0: f64, v0: f64, t: f64) -> f64 {
+    let disc = kd * kd - 4.0 * kp;
+    let sigma = -0.5 * kd;
+    if disc < 0.0 {
+        let w = 0.5 * (-disc).sqrt();
+        (sigma * t).exp() * (e0 * (w * t).cos() + (v0 - sigma * e0) / w * (w * t).sin())
+    } else if disc > 0.0 {
+        let (s1, s2) = (sigma + 0.5 * disc.sqrt(), sigma - 0.5 * disc.sqrt());
+        let c1 = (v0 - s2 * e0) / (s1 - s2);
+        c1 * (s1 * t).exp() + (e0 - c1) * (s2 * t).exp()
+    } else {
+        (e0 + (v0 - sigma * e0) * t) * (sigma * t).exp()
+    }
+}
+
+/// r(t) = center + amp sin(2 pi f t + phase) per axis, with analytic derivatives.
+pub(crate) fn sinusoid(t: f64) -> RefSample {
+    let (c, a, f, p) = ([0.3, -0.2], [0.8, 0.6], [0.25, 0.4], [0.1, 1.0]);
+    let mut r = RefSample::default();
+    for i in 0..2 {
+        let w = TAU * f[i];
+        let arg = w * t + p[i];
+        r.q[i] = c[i] + a[i] * arg.sin();
+        r.qdot[i] = a[i] * w * arg.cos();
+        r.qddot[i] = -a[i] * w * w * arg.sin();
+    }
+    r
 }

@@ -2,8 +2,8 @@
 
 use axum::extract::State as AxState;
 
-use super::AppState;
 use super::extract::ApiJson;
+use super::state::AppState;
 use super::wire::analysis::{EquilibriaRequest, EquilibriaResponse};
 use super::wire::{ApiError, Problem};
 use crate::analysis::{AnalysisOptions, controller_equilibria};

@@ -3,8 +3,8 @@
 
 use axum::extract::State as AxState;
 
-use super::AppState;
 use super::extract::ApiJson;
+use super::state::AppState;
 use super::wire::geometry::*;
 use super::wire::{ApiError, MAX_ANGLE, Pair, Problem, bounded};
 use crate::geometry;

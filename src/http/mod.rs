@@ -8,6 +8,7 @@ pub mod analysis;
 pub mod extract;
 pub mod geometry;
 pub mod sessions;
+pub mod state;
 pub mod stream;
 pub mod wire;
 
@@ -23,17 +24,11 @@ use utoipa_axum::routes;
 use utoipa_swagger_ui::SwaggerUi;
 
 use crate::session::Registry;
+pub use state::AppState;
 pub use wire::{ApiError, Problem, ProblemType};
 
 /// Largest accepted request body, bytes.
 pub const MAX_BODY_BYTES: usize = 256 * 1024;
-
-/// Shared state of the handlers.
-#[derive(Debug, Clone)]
-pub struct AppState {
-    /// The sessions.
-    pub registry: Arc<Registry>,
-}
 
 #[derive(OpenApi)]
 #[openapi(

@@ -7,8 +7,8 @@ use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use uuid::Uuid;
 
-use super::AppState;
 use super::extract::{ApiJson, ApiPath, ApiQuery};
+use super::state::AppState;
 use super::wire::session::*;
 use super::wire::state::{CsvParts, SampleView, StateView};
 use super::wire::{ApiError, ControllerSpec, Problem, ProblemType, ReferenceSpec};

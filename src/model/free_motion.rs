@@ -8,7 +8,8 @@
 
 use std::f64::consts::{FRAC_PI_2, PI};
 
-use super::{Inertia, State, clairaut_momentum, kinetic_energy};
+use super::dynamics::{State, clairaut_momentum, kinetic_energy};
+use super::inertia::Inertia;
 use crate::torus::wrap_2pi;
 
 /// Relative tolerance on rho against a_min / a_max and on the critical-point test of a'(phi).

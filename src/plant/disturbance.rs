@@ -10,7 +10,7 @@
 //!   [0, bandwidth_hz], its time-average variance is std_i^2, and by the central limit theorem it is
 //!   close to Gaussian for the default N = 64.
 
-use super::PlantError;
+use super::error::PlantError;
 use super::rng::{SplitMix64, Xoshiro256StarStar};
 use std::f64::consts::TAU;
 
@@ -34,7 +34,7 @@ pub enum Disturbance {
 impl Disturbance {
     /// A validated constant disturbance.
     pub fn constant(value: [f64; 2]) -> Result<Self, PlantError> {
-        super::check_finite2("disturbance.value", value)?;
+        super::error::check_finite2("disturbance.value", value)?;
         Ok(Disturbance::Constant(value))
     }
 
@@ -44,9 +44,9 @@ impl Disturbance {
         frequency_hz: [f64; 2],
         phase: [f64; 2],
     ) -> Result<Self, PlantError> {
-        super::check_nonneg2("disturbance.amplitude", amplitude)?;
-        super::check_nonneg2("disturbance.frequency_hz", frequency_hz)?;
-        super::check_finite2("disturbance.phase", phase)?;
+        super::error::check_nonneg2("disturbance.amplitude", amplitude)?;
+        super::error::check_nonneg2("disturbance.frequency_hz", frequency_hz)?;
+        super::error::check_finite2("disturbance.phase", phase)?;
         Ok(Disturbance::Sinusoid {
             amplitude,
             frequency_hz,
@@ -85,7 +85,7 @@ pub struct BandLimitedNoise {
 impl BandLimitedNoise {
     /// std >= 0 per axis (N m), bandwidth > 0 (Hz), seed: the session seed (mixed with a stream id).
     pub fn new(std: [f64; 2], bandwidth_hz: f64, seed: u64) -> Result<Self, PlantError> {
-        super::check_nonneg2("disturbance.std", std)?;
+        super::error::check_nonneg2("disturbance.std", std)?;
         if !bandwidth_hz.is_finite() || bandwidth_hz <= 0.0 {
             return Err(PlantError::NotPositive {
                 name: "disturbance.bandwidth_hz",

@@ -23,7 +23,7 @@
 //! overshoots zero by at most (c + |tau|) dt / M_ii before it is reset). Units: b in N m s/rad, c and
 //! breakaway in N m. Requires breakaway_i >= c_i >= 0.
 
-use super::PlantError;
+use super::error::PlantError;
 use crate::model::{Inertia, State, coriolis};
 
 /// The discrete friction mode per axis [theta, phi], kept by the simulator beside the ODE state.

@@ -1,6 +1,6 @@
 //! Torque saturation per axis: u_i -> clamp(u_i, -limit_i, limit_i) (N m). A NaN torque stays NaN.
 
-use super::PlantError;
+use super::error::PlantError;
 
 /// Actuator limits [theta, phi], each > 0 (infinity = unlimited).
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -8,7 +8,7 @@
 //! alone, so measurement k is the same whatever happened before (bit-for-bit replay). The simulator
 //! numbers its measurements (e.g. the control sample index of a sampled-data controller).
 
-use super::PlantError;
+use super::error::PlantError;
 use super::rng::stream;
 use crate::model::State;
 use std::f64::consts::TAU;

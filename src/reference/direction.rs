@@ -8,7 +8,7 @@
 //! The pointing controller reads it as (alpha, psi); because it depends only on LOS(r), either
 //! preimage gives the same pointing torque.
 
-use super::{ReferenceError, finite};
+use super::error::{ReferenceError, finite};
 use crate::control::RefSample;
 use crate::torus::{lift_near, shortest_diff};
 use std::f64::consts::{FRAC_PI_2, PI};

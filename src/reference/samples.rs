@@ -5,7 +5,7 @@
 //! more than half a turn between samples). Outside [t_0, t_n] the end sample holds with zero velocity.
 //! Times in s (strictly increasing), angles in rad.
 
-use super::{ReferenceError, finite};
+use super::error::{ReferenceError, finite};
 use crate::control::RefSample;
 
 /// Interpolated sample reference.
@@ -22,7 +22,7 @@ const NAME: &str = "samples";
 impl Samples {
     /// At least one sample; equal lengths; finite values; strictly increasing times.
     pub fn new(t: Vec<f64>, theta: Vec<f64>, phi: Vec<f64>) -> Result<Self, ReferenceError> {
-        super::at_most(NAME, "t", t.len())?;
+        super::error::at_most(NAME, "t", t.len())?;
         if t.len() != theta.len() || t.len() != phi.len() {
             return Err(ReferenceError::LengthMismatch {
                 reference: NAME,

@@ -1,6 +1,6 @@
 //! Constant setpoint r = (theta, phi), rdot = rddot = 0 (rad).
 
-use super::{ReferenceError, finite};
+use super::error::{ReferenceError, finite};
 use crate::control::RefSample;
 
 /// A fixed configuration.

@@ -2,7 +2,7 @@
 //! rdot_i = amplitude_i w_i cos(.), rddot_i = -amplitude_i w_i^2 sin(.), w_i = 2 pi f_i.
 //! center, phase in rad; amplitude in rad (>= 0); frequency_hz in Hz (>= 0). Arrays are [theta, phi].
 
-use super::{ReferenceError, finite, nonneg};
+use super::error::{ReferenceError, finite, nonneg};
 use crate::control::RefSample;
 use std::f64::consts::TAU;
 

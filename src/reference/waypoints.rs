@@ -3,7 +3,7 @@
 //! earlier holds (s); before t = 0 the first point, after the total time the last point holds.
 //! rdot = rddot = 0 throughout (the reference jumps; the controller's own dynamics shape the motion).
 
-use super::{ReferenceError, finite};
+use super::error::{ReferenceError, finite};
 use crate::control::RefSample;
 
 /// One setpoint (rad) and how long it is held (s, > 0; the last one's hold only matters for `duration`).
@@ -23,7 +23,7 @@ pub struct Waypoints {
 
 impl Waypoints {
     pub fn new(points: Vec<Waypoint>) -> Result<Self, ReferenceError> {
-        super::at_most("waypoints", "points", points.len())?;
+        super::error::at_most("waypoints", "points", points.len())?;
         if points.is_empty() {
             return Err(ReferenceError::TooShort {
                 reference: "waypoints",

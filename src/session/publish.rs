@@ -6,8 +6,9 @@
 use crate::control::{RefSample, TrackingError};
 use crate::model::{State, kinetic_energy};
 
+use super::history::History;
 use super::run::{RunInfo, RunRate};
-use super::session::{Session, SessionData};
+use crate::sim::Simulation;
 
 /// One published state.
 #[derive(Debug, Clone, PartialEq)]
@@ -56,12 +57,11 @@ impl Published {
         }
     }
 
-    pub(super) fn of(version: u64, d: &SessionData, run: &RunInfo) -> Self {
-        let sim = &d.sim;
+    pub(super) fn of(version: u64, sim: &Simulation, history: &History, run: &RunInfo) -> Self {
         let report = sim.control_report();
         Self {
             version,
-            steps: d.history.recorded().saturating_sub(1),
+            steps: history.recorded().saturating_sub(1),
             t: sim.time(),
             state: *sim.state(),
             torque: sim.current_torque(),
@@ -73,31 +73,5 @@ impl Published {
             rate: run.rate,
             lag: run.lag,
         }
-    }
-}
-
-impl Session {
-    /// Subscribe to the session's published states.
-    pub fn subscribe(&self) -> tokio::sync::watch::Receiver<std::sync::Arc<Published>> {
-        self.updates.subscribe()
-    }
-
-    /// Resolves when the session is deleted.
-    pub fn closed_signal(&self) -> tokio::sync::watch::Receiver<bool> {
-        self.closed.subscribe()
-    }
-
-    /// True once deleted.
-    pub fn is_closed(&self) -> bool {
-        *self.closed.borrow()
-    }
-
-    /// Publish the current state now.
-    pub(super) fn publish_now(&self) {
-        let run = self.run_info();
-        let d = self.lock();
-        let version = self.updates.borrow().version + 1;
-        self.updates
-            .send_replace(std::sync::Arc::new(Published::of(version, &d, &run)));
     }
 }

@@ -5,8 +5,9 @@ use std::sync::{Arc, Mutex, MutexGuard};
 
 use uuid::Uuid;
 
+use super::config::SessionConfig;
+use super::error::SessionError;
 use super::session::{Session, setup_error};
-use super::{SessionConfig, SessionError};
 
 /// The map of live sessions. The std mutex guards only map operations (insert, remove, look
 /// up); building a session's simulation happens before it is taken.

@@ -1,5 +1,5 @@
-//! Real-time runs: a session advancing on its own task at `rate` times the wall clock, or as
-//! fast as possible ("max"), until paused, deleted, `until` is reached, or the server stops.
+//! The run state of a session: how fast it advances on its own and what its last run did
+//! (the task that runs it is in `runner`).
 //!
 //! The runner wakes every [`RUN_TICK`]; at each tick it computes the simulated time the wall clock
 //! asks for and advances to it. Small batches run inline on the async worker (well under a
@@ -7,10 +7,7 @@
 //! fast session never starves the others or the HTTP server. If the simulation cannot keep up,
 //! the shortfall is reported as `lag` (simulated seconds behind wall clock x rate).
 
-use std::sync::Arc;
 use std::time::{Duration, Instant};
-
-use super::{RequestError, Session, SessionError};
 
 /// Runner tick period.
 pub const RUN_TICK: Duration = Duration::from_millis(10);
@@ -60,9 +57,9 @@ impl Default for RunInfo {
 #[derive(Debug)]
 pub(crate) struct RunControl {
     pub(super) info: RunInfo,
-    generation: u64,
-    wall0: Instant,
-    sim0: f64,
+    pub(super) generation: u64,
+    pub(super) wall0: Instant,
+    pub(super) sim0: f64,
 }
 
 impl Default for RunControl {
@@ -72,155 +69,6 @@ impl Default for RunControl {
             generation: 0,
             wall0: Instant::now(),
             sim0: 0.0,
-        }
-    }
-}
-
-async fn signalled(rx: &mut tokio::sync::watch::Receiver<bool>) {
-    if rx.wait_for(|v| *v).await.is_err() {
-        std::future::pending::<()>().await;
-    }
-}
-
-impl Session {
-    /// Start (or re-rate) a run. Errors when `rate` or `until` is invalid.
-    pub fn run(self: &Arc<Self>, rate: RunRate, until: Option<f64>) -> Result<(), SessionError> {
-        if let RunRate::Realtime(r) = rate
-            && !(r.is_finite() && (MIN_RATE..=MAX_RATE).contains(&r))
-        {
-            return Err(RequestError::Rate(r).into());
-        }
-        let t = self.time_dt().0;
-        if let Some(u) = until
-            && !(u.is_finite() && u > t)
-        {
-            return Err(RequestError::Until { t, until: u }.into());
-        }
-        if rate == RunRate::Max && until.is_none() {
-            return Err(RequestError::MaxNeedsUntil.into());
-        }
-        if self.is_closed() {
-            return Err(SessionError::NotFound(self.id));
-        }
-        let generation = {
-            let mut rc = self.run_control();
-            rc.generation += 1;
-            rc.info = RunInfo {
-                running: true,
-                rate: Some(rate),
-                until,
-                lag: 0.0,
-                stopped: None,
-            };
-            rc.wall0 = Instant::now();
-            rc.sim0 = t;
-            rc.generation
-        };
-        self.publish_now();
-        let session = self.clone();
-        let shutdown = self.shutdown.clone();
-        tokio::spawn(async move { session.runner(generation, shutdown).await });
-        Ok(())
-    }
-
-    /// Stop a run (no-op when not running).
-    pub fn pause(&self) {
-        {
-            let mut rc = self.run_control();
-            rc.generation += 1;
-            rc.info.running = false;
-            rc.info.lag = 0.0;
-        }
-        self.publish_now();
-    }
-
-    /// The current run state.
-    pub fn run_info(&self) -> RunInfo {
-        self.run_control().info.clone()
-    }
-
-    fn stop_with(&self, generation: u64, reason: Option<String>) {
-        {
-            let mut rc = self.run_control();
-            if rc.generation != generation {
-                return;
-            }
-            rc.info.running = false;
-            rc.info.stopped = reason;
-        }
-        self.publish_now();
-    }
-
-    async fn runner(
-        self: Arc<Self>,
-        generation: u64,
-        mut shutdown: tokio::sync::watch::Receiver<bool>,
-    ) {
-        let mut tick = tokio::time::interval(RUN_TICK);
-        tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-        let mut closed = self.closed.subscribe();
-        let deleted = signalled(&mut closed);
-        let stopping = signalled(&mut shutdown);
-        tokio::pin!(deleted, stopping);
-        loop {
-            tokio::select! {
-                _ = tick.tick() => {}
-                _ = &mut deleted => return,
-                _ = &mut stopping => return,
-            }
-            let (rate, until, wall0, sim0) = {
-                let rc = self.run_control();
-                if rc.generation != generation || !rc.info.running {
-                    return;
-                }
-                (rc.info.rate, rc.info.until, rc.wall0, rc.sim0)
-            };
-            let (t, dt) = self.time_dt();
-            let target = match rate {
-                Some(RunRate::Realtime(r)) => sim0 + wall0.elapsed().as_secs_f64() * r,
-                _ => f64::INFINITY,
-            };
-            let goal = until.map_or(target, |u| target.min(u));
-            let wanted = ((goal - t) / dt + 1e-9).floor();
-            let n = if wanted.is_finite() {
-                wanted.max(0.0) as u64
-            } else {
-                CHUNK_STEPS
-            };
-            let n = if rate == Some(RunRate::Max) {
-                n.min(CHUNK_STEPS)
-            } else {
-                n
-            };
-            if n > 0 {
-                // Catch-up is bounded per tick so one session cannot hog the runtime.
-                let n = n.min(4 * CHUNK_STEPS);
-                let result = self.advance(n).await;
-                if let Err(e) = result {
-                    self.stop_with(generation, Some(format!("simulation failed: {e}")));
-                    return;
-                }
-            }
-            let t_now = self.time_dt().0;
-            let done = until.is_some_and(|u| t_now + 0.5 * dt >= u);
-            {
-                let mut rc = self.run_control();
-                if rc.generation == generation {
-                    rc.info.lag = if target.is_finite() {
-                        (target.min(until.unwrap_or(f64::INFINITY)) - t_now).max(0.0)
-                    } else {
-                        0.0
-                    };
-                }
-            }
-            if done {
-                self.stop_with(
-                    generation,
-                    Some(format!("reached until = {}", until.unwrap_or(t_now))),
-                );
-                return;
-            }
-            self.publish_now();
         }
     }
 }

@@ -6,13 +6,14 @@ use std::sync::{Arc, Mutex, MutexGuard};
 
 use uuid::Uuid;
 
+use super::config::{
+    Change, ChangeKind, Control, ControlEcho, Event, MAX_EVENTS, MAX_INTERNAL_STEPS_PER_REQUEST,
+    MAX_STEPS_PER_REQUEST, SessionConfig,
+};
+use super::error::{RequestError, SessionError, WorkLimit};
 use super::history::History;
 use super::publish::Published;
 use super::run::{RunControl, RunInfo};
-use super::{
-    Change, Control, ControlEcho, Event, MAX_EVENTS, MAX_INTERNAL_STEPS_PER_REQUEST,
-    MAX_STEPS_PER_REQUEST, RequestError, SessionConfig, SessionError, WorkLimit,
-};
 use crate::sim::{Sample, SimError, Simulation, StepStats};
 
 /// Batches up to this many intervals run inline on the async worker; larger ones on the
@@ -162,10 +163,8 @@ impl Draft {
                 .map_err(setup_error)?;
         }
         match kind {
-            super::ChangeKind::Controller => {
-                self.echo.controller = echo.clone().unwrap_or_default()
-            }
-            super::ChangeKind::Reference => self.echo.reference = echo.clone(),
+            ChangeKind::Controller => self.echo.controller = echo.clone().unwrap_or_default(),
+            ChangeKind::Reference => self.echo.reference = echo.clone(),
         }
         self.control = control;
         self.event = Some(Event { t, kind, echo });
@@ -386,4 +385,31 @@ fn intervals_for(amount: StepAmount, dt: f64) -> Result<u64, SessionError> {
         .into());
     }
     Ok(n)
+}
+
+impl Session {
+    /// Subscribe to the session's published states.
+    pub fn subscribe(&self) -> tokio::sync::watch::Receiver<std::sync::Arc<Published>> {
+        self.updates.subscribe()
+    }
+
+    /// Resolves when the session is deleted.
+    pub fn closed_signal(&self) -> tokio::sync::watch::Receiver<bool> {
+        self.closed.subscribe()
+    }
+
+    /// True once deleted.
+    pub fn is_closed(&self) -> bool {
+        *self.closed.borrow()
+    }
+
+    /// Publish the current state now.
+    pub(super) fn publish_now(&self) {
+        let run = self.run_info();
+        let d = self.lock();
+        let version = self.updates.borrow().version + 1;
+        self.updates.send_replace(std::sync::Arc::new(Published::of(
+            version, &d.sim, &d.history, &run,
+        )));
+    }
 }

@@ -14,7 +14,8 @@
 
 use std::sync::Arc;
 
-use super::{LoopError, MAX_INTERNAL_STEPS_PER_INTERVAL, Method, SimError};
+use super::error::{LoopError, SimError};
+use super::method::{MAX_INTERNAL_STEPS_PER_INTERVAL, Method};
 use crate::control::{
     ControlContext, ControlError, Controller, RefSample, Scratch, TrackingError,
     pointing_error_angle, tracking_error,

@@ -1,4 +1,5 @@
 use super::*;
+use crate::model::State;
 use crate::model::{Inertia, clairaut_momentum, kinetic_energy};
 use approx::assert_relative_eq;
 

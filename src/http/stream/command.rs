@@ -8,7 +8,7 @@ use serde::Deserialize;
 use serde_json::Value;
 
 use crate::http::sessions::{set_controller, set_reference};
-use crate::http::wire::session::RateSpec;
+use crate::http::wire::rate::RateSpec;
 use crate::http::wire::{ApiError, ControllerSpec, ProblemType, ReferenceSpec};
 use crate::session::{Session, StepAmount};
 

@@ -8,9 +8,8 @@ use axum::extract::ws::Message;
 use futures_util::Sink;
 use tokio::task::JoinHandle;
 
+use super::conn::{Connection, MAX_FRAMES_PER_WAKE, PING_INTERVAL, signalled};
 use super::frame::StateFrame;
-use super::hz::Connection;
-use super::{MAX_FRAMES_PER_WAKE, PING_INTERVAL, signalled};
 use crate::http::wire::state::SampleView;
 use crate::session::Session;
 

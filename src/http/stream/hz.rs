@@ -6,24 +6,11 @@ use std::time::Instant;
 
 use axum::extract::ws::Message;
 use futures_util::Sink;
-use tokio::sync::mpsc;
 use tokio::task::JoinHandle;
 
+use super::conn::{Connection, PING_INTERVAL, signalled};
 use super::frame::StateFrame;
-use super::{PING_INTERVAL, Signals, Writer, signalled};
 use crate::session::Session;
-
-/// A connection's parts shared by both pacing modes.
-pub struct Connection<W> {
-    /// The sending half.
-    pub writer: Writer<W>,
-    /// Replies to commands, from the reader task.
-    pub replies: mpsc::Receiver<Message>,
-    /// The reader task (ends when the client closes).
-    pub reader: JoinHandle<()>,
-    /// Shutdown and deletion.
-    pub signals: Signals,
-}
 
 /// Serve frames at `hz` until the client, the session or the server ends; returns the reader.
 pub async fn run<W: Sink<Message> + Unpin + Send>(

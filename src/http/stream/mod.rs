@@ -14,27 +14,28 @@
 //! 1011 server error.
 
 pub mod command;
+pub mod conn;
 pub mod every;
 pub mod frame;
 pub mod hz;
 
 use std::sync::Arc;
-use std::time::Duration;
 
 use axum::extract::State as AxState;
 use axum::extract::ws::Message;
 use axum::response::Response;
-use futures_util::{Sink, SinkExt, Stream, StreamExt};
+use futures_util::{Sink, Stream, StreamExt};
 use serde::Deserialize;
 use serde_json::Value;
 use tokio::sync::mpsc;
 
+pub use conn::{Connection, MAX_FRAMES_PER_WAKE, PING_INTERVAL, SEND_TIMEOUT, Signals, Writer};
 pub use frame::{BINARY_FIELDS, StreamFormat};
 
-use super::AppState;
 use super::extract::{ApiPath, ApiQuery};
 use super::sessions::lookup;
 use super::wire::{ApiError, Problem, ProblemType};
+use crate::http::state::AppState;
 use crate::session::{Registry, Session};
 
 /// Default frame rate, Hz.
@@ -43,12 +44,6 @@ pub const DEFAULT_HZ: f64 = 30.0;
 pub const MAX_HZ: f64 = 1000.0;
 /// Largest `every`.
 pub const MAX_EVERY: u64 = 1_000_000;
-/// A send that takes longer than this closes the connection.
-pub const SEND_TIMEOUT: Duration = Duration::from_secs(10);
-/// Keepalive ping period.
-pub const PING_INTERVAL: Duration = Duration::from_secs(15);
-/// Most frames sent per wake-up in `every` mode; older pending steps are dropped.
-pub const MAX_FRAMES_PER_WAKE: usize = 256;
 
 /// Query of the stream endpoint.
 #[derive(Debug, Clone, Copy, Default, Deserialize, utoipa::IntoParams)]
@@ -127,57 +122,6 @@ pub async fn stream_session(
     }))
 }
 
-/// The sending half of a connection: frame numbering, drop accounting, send timeouts.
-pub struct Writer<W> {
-    tx: W,
-    seq: u64,
-    /// Frames skipped since the last frame sent.
-    pub dropped: u64,
-    format: StreamFormat,
-}
-
-impl<W: Sink<Message> + Unpin> Writer<W> {
-    /// Send a message; false when the client is gone or stopped reading.
-    pub async fn send(&mut self, msg: Message) -> bool {
-        matches!(
-            tokio::time::timeout(SEND_TIMEOUT, self.tx.send(msg)).await,
-            Ok(Ok(()))
-        )
-    }
-
-    /// Send a state frame with the next sequence number and the pending drop count.
-    pub async fn frame(&mut self, f: frame::StateFrame) -> bool {
-        let msg = f.encode(self.seq, self.dropped, self.format);
-        self.seq += 1;
-        self.dropped = 0;
-        self.send(msg).await
-    }
-
-    /// Send a close frame (best effort, 1 s).
-    pub async fn close(&mut self, code: u16, reason: &'static str) {
-        let _ = tokio::time::timeout(
-            Duration::from_secs(1),
-            self.tx.send(frame::close(code, reason)),
-        )
-        .await;
-    }
-}
-
-/// What ends a connection, other than the client.
-pub struct Signals {
-    /// Server shutdown.
-    pub shutdown: tokio::sync::watch::Receiver<bool>,
-    /// Session deleted.
-    pub closed: tokio::sync::watch::Receiver<bool>,
-}
-
-/// Resolves once the flag is (or becomes) true; pends for ever if its sender is gone.
-pub async fn signalled(rx: &mut tokio::sync::watch::Receiver<bool>) {
-    if rx.wait_for(|v| *v).await.is_err() {
-        std::future::pending::<()>().await;
-    }
-}
-
 /// Serve one websocket client of `session`: `tx`/`rx` are the two halves of the socket (or
 /// channels in tests).
 pub async fn serve<W, R, E>(
@@ -210,17 +154,12 @@ pub async fn serve<W, R, E>(
             }
         }
     });
-    let writer = Writer {
-        tx,
-        seq: 0,
-        dropped: 0,
-        format,
-    };
+    let writer = Writer::new(tx, format);
     let signals = Signals {
         shutdown: registry.shutdown_signal(),
         closed: session.closed_signal(),
     };
-    let conn = hz::Connection {
+    let conn = Connection {
         writer,
         replies: reply_rx,
         reader,

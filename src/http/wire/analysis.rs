@@ -3,8 +3,10 @@
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
+use super::bounds::gains_schema;
+use super::controller::ControllerSpec;
+use super::reference::ReferenceSpec;
 use super::session::InertiaSpec;
-use super::{ControllerSpec, ReferenceSpec, gains_schema};
 use crate::analysis::{EquilibriumKind, EquilibriumReport};
 
 /// Body of `POST /v1/analysis/equilibria`.

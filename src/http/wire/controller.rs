@@ -6,7 +6,8 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use super::{ApiError, MAX_GAIN, bounded, bounded2, gains_schema};
+use super::bounds::{MAX_GAIN, bounded, bounded2, gains_schema};
+use super::problem::ApiError;
 use crate::control::{
     AugmentedPd, ComputedTorque, ConstantTorque, Controller, DerivativeMode, GeometricPd,
     GeometricPdFlat, NoControl, Pid, Pointing,

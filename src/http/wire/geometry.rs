@@ -3,8 +3,9 @@
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
+use super::pair::Pair;
+use super::problem::ApiError;
 use super::session::InertiaSpec;
-use super::{ApiError, Pair};
 
 /// Most points of a sampled path.
 pub const MAX_PATH_POINTS: usize = 10_000;

@@ -5,7 +5,7 @@
 //! Ranges: every number a request carries has a documented range, stated in the OpenAPI
 //! schema (`minimum`, `maximum`, `exclusiveMinimum`, item counts) and enforced when parsing, so
 //! a schema-valid request is accepted and no result overflows to a non-finite number:
-//! - inertia parameters in [[`MIN_INERTIA`], [`MAX_INERTIA`]] kg m^2 (from a millimetre-scale
+//! - inertia parameters in [`MIN_INERTIA`, `MAX_INERTIA`] kg m^2 (from a millimetre-scale
 //!   mirror to a large radio-telescope mount; outside it products such as a(phi) theta_dot^2
 //!   or the curvature's 1/(a^2 jy) overflow or lose every significant digit);
 //! - angles |x| <= [`MAX_ANGLE`] rad (unwrapped angles keep their winding; beyond it an f64
@@ -14,11 +14,13 @@
 //!   [`MAX_GAIN`] in their SI units; frequencies <= [`MAX_FREQUENCY_HZ`].
 
 pub mod analysis;
+pub mod bounds;
 pub mod controller;
 pub mod geometry;
 pub mod pair;
 pub mod plant;
 pub mod problem;
+pub mod rate;
 pub mod reference;
 pub mod session;
 pub mod state;
@@ -29,102 +31,8 @@ pub use plant::PlantSpec;
 pub use problem::{ApiError, Problem, ProblemType};
 pub use reference::ReferenceSpec;
 
-use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, SchemaFormat, Type};
-use utoipa::openapi::{Array, KnownFormat};
-
-/// Smallest inertia parameter, kg m^2.
-pub const MIN_INERTIA: f64 = 1e-6;
-/// Largest inertia parameter, kg m^2.
-pub const MAX_INERTIA: f64 = 1e6;
-/// Largest |angle|, rad.
-pub const MAX_ANGLE: f64 = 1e6;
-/// Largest |rate|, rad/s.
-pub const MAX_RATE: f64 = 1e6;
-/// Largest |gain|, |torque| or disturbance amplitude, in SI units.
-pub const MAX_GAIN: f64 = 1e9;
-/// Largest frequency, Hz.
-pub const MAX_FREQUENCY_HZ: f64 = 1e6;
-
-/// Check `min <= x <= max` (finite), naming the field in the error.
-pub fn bounded(field: &str, x: f64, min: f64, max: f64) -> Result<f64, ApiError> {
-    if x.is_finite() && (min..=max).contains(&x) {
-        Ok(x)
-    } else {
-        Err(ApiError::invalid(format!(
-            "{field} must be finite and in [{min:e}, {max:e}], got {x}"
-        )))
-    }
-}
-
-/// Check both components of a per-axis value.
-pub fn bounded2(field: &str, x: [f64; 2], min: f64, max: f64) -> Result<[f64; 2], ApiError> {
-    bounded(&format!("{field}[0]"), x[0], min, max)?;
-    bounded(&format!("{field}[1]"), x[1], min, max)?;
-    Ok(x)
-}
-
-/// The schema of a per-axis `[theta, phi]` array with items in [min, max].
-pub fn axis_array(min: f64, max: f64) -> Array {
-    ArrayBuilder::new()
-        .items(
-            ObjectBuilder::new()
-                .schema_type(Type::Number)
-                .format(Some(SchemaFormat::KnownFormat(KnownFormat::Double)))
-                .minimum(Some(min))
-                .maximum(Some(max)),
-        )
-        .min_items(Some(2))
-        .max_items(Some(2))
-        .build()
-}
-
-/// `[theta, phi]` gains in [0, MAX_GAIN].
-pub fn gains_schema() -> Array {
-    axis_array(0.0, MAX_GAIN)
-}
-
-/// The schema of a [`Pair`] with both components in [min, max].
-pub fn pair_in(min: f64, max: f64, description: &str) -> utoipa::openapi::Object {
-    let number = || {
-        ObjectBuilder::new()
-            .schema_type(Type::Number)
-            .format(Some(SchemaFormat::KnownFormat(KnownFormat::Double)))
-            .minimum(Some(min))
-            .maximum(Some(max))
-    };
-    ObjectBuilder::new()
-        .title(Some("Pair"))
-        .description(Some(description))
-        .property("theta", number())
-        .property("phi", number())
-        .required("theta")
-        .required("phi")
-        .additional_properties(Some(
-            utoipa::openapi::schema::AdditionalProperties::FreeForm(false),
-        ))
-        .build()
-}
-
-/// A configuration pair: angles in [-MAX_ANGLE, MAX_ANGLE] rad.
-pub fn angles_schema() -> utoipa::openapi::Object {
-    pair_in(-MAX_ANGLE, MAX_ANGLE, "Angles (theta, phi), rad.")
-}
-
-/// A non-negative per-axis pair (amplitudes, frequencies, deviations) up to MAX_GAIN.
-pub fn nonneg_pair_schema() -> utoipa::openapi::Object {
-    pair_in(0.0, MAX_GAIN, "Per-axis values (theta, phi), >= 0.")
-}
-
-/// A per-axis phase, rad.
-pub fn phase_schema() -> utoipa::openapi::Object {
-    pair_in(-MAX_ANGLE, MAX_ANGLE, "Per-axis phases (theta, phi), rad.")
-}
-
-/// Per-axis frequencies, Hz, in [0, MAX_FREQUENCY_HZ].
-pub fn frequency_schema() -> utoipa::openapi::Object {
-    pair_in(
-        0.0,
-        MAX_FREQUENCY_HZ,
-        "Per-axis frequencies (theta, phi), Hz, >= 0.",
-    )
-}
+pub use bounds::{
+    MAX_ANGLE, MAX_FREQUENCY_HZ, MAX_GAIN, MAX_INERTIA, MAX_RATE, MIN_INERTIA, angles_schema,
+    axis_array, bounded, bounded2, frequency_schema, gains_schema, nonneg_pair_schema, pair_in,
+    phase_schema,
+};

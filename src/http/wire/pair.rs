@@ -3,7 +3,8 @@
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use super::{ApiError, MAX_ANGLE, bounded};
+use super::bounds::{MAX_ANGLE, bounded};
+use super::problem::ApiError;
 use crate::torus::Config;
 
 /// A pair of values, one per axis: `theta` for the outer axis, `phi` for the inner one.

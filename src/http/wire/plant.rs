@@ -4,10 +4,12 @@
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use super::{
-    ApiError, MAX_ANGLE, MAX_FREQUENCY_HZ, MAX_GAIN, Pair, bounded, bounded2, gains_schema,
-    nonneg_pair_schema, phase_schema,
+use super::bounds::{
+    MAX_ANGLE, MAX_FREQUENCY_HZ, MAX_GAIN, bounded, bounded2, gains_schema, nonneg_pair_schema,
+    phase_schema,
 };
+use super::pair::Pair;
+use super::problem::ApiError;
 use crate::plant::{BandLimitedNoise, Disturbance, Friction, Plant, Sensor, TorqueLimit};
 
 /// Viscous + Coulomb friction with stiction.
@@ -49,7 +51,7 @@ pub enum DisturbanceSpec {
         #[schema(schema_with = nonneg_pair_schema)]
         amplitude: Pair,
         /// Hz (>= 0).
-        #[schema(schema_with = super::frequency_schema)]
+        #[schema(schema_with = super::bounds::frequency_schema)]
         frequency_hz: Pair,
         /// rad (default 0).
         #[serde(default)]
@@ -109,7 +111,7 @@ pub struct PlantSpec {
 
 /// Torque limits: each > 0 (a small positive floor stands in for the exclusive minimum).
 fn torque_limit_schema() -> utoipa::openapi::Array {
-    super::axis_array(1e-9, MAX_GAIN)
+    super::bounds::axis_array(1e-9, MAX_GAIN)
 }
 
 /// Stream ids that derive independent seeds from the session seed.

@@ -9,7 +9,9 @@ use std::f64::consts::FRAC_PI_2;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use super::{ApiError, MAX_ANGLE, MAX_FREQUENCY_HZ, Pair, angles_schema, bounded, phase_schema};
+use super::bounds::{MAX_ANGLE, MAX_FREQUENCY_HZ, angles_schema, bounded, phase_schema};
+use super::pair::Pair;
+use super::problem::ApiError;
 use crate::reference::{
     Direction, MAX_REFERENCE_POINTS, Reference, Samples, Setpoint, Sinusoid, Waypoint, Waypoints,
 };
@@ -54,7 +56,7 @@ pub enum ReferenceSpec {
         #[schema(schema_with = amplitude_schema)]
         amplitude: Pair,
         /// Hz (>= 0).
-        #[schema(schema_with = super::frequency_schema)]
+        #[schema(schema_with = super::bounds::frequency_schema)]
         frequency_hz: Pair,
         /// rad (default 0).
         #[serde(default)]
@@ -97,7 +99,7 @@ pub enum ReferenceSpec {
 
 /// Sinusoid amplitudes, rad, in [0, MAX_ANGLE].
 fn amplitude_schema() -> utoipa::openapi::Object {
-    super::pair_in(
+    super::bounds::pair_in(
         0.0,
         MAX_ANGLE,
         "Per-axis amplitudes (theta, phi), rad, >= 0.",

@@ -5,8 +5,10 @@
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use super::session::RateSpec;
-use super::{ApiError, MAX_ANGLE, MAX_RATE, Pair, bounded};
+use super::bounds::{MAX_ANGLE, MAX_RATE, bounded};
+use super::pair::Pair;
+use super::problem::ApiError;
+use super::rate::RateSpec;
 use crate::control::{RefSample, TrackingError, tracking_error};
 use crate::model::{
     FreeMotion, Inertia, State, clairaut_momentum, classify, kinetic_energy, line_of_sight,
@@ -449,7 +451,7 @@ pub struct StateView {
     /// Rate of the current or last run: a number (x wall clock) or "max" (absent before the
     /// first run).
     #[serde(skip_serializing_if = "Option::is_none")]
-    #[schema(schema_with = super::session::rate_schema)]
+    #[schema(schema_with = super::rate::rate_schema)]
     pub rate: Option<RateSpec>,
     /// Simulated seconds the run trails wall clock x rate.
     pub lag: f64,

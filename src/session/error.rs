@@ -1,0 +1,71 @@
+//! Why a session operation failed.
+
+use uuid::Uuid;
+
+use super::run::{MAX_RATE, MIN_RATE};
+use crate::sim::SimError;
+
+/// A request for more work than one call may do.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum WorkLimit {
+    /// More output intervals than `MAX_STEPS_PER_REQUEST`.
+    #[error(
+        "{requested} steps requested; at most {max} per request (split the run into several requests)"
+    )]
+    Steps { requested: f64, max: u64 },
+    /// More internal adaptive steps than `MAX_INTERNAL_STEPS_PER_REQUEST`.
+    #[error(
+        "more than {max} internal integrator steps in one request (at t = {t}); loosen rtol/atol \
+         or step less at a time; session unchanged"
+    )]
+    InternalSteps { max: u64, t: f64 },
+}
+
+/// Why a session operation failed.
+#[derive(Debug, thiserror::Error)]
+pub enum SessionError {
+    /// No session with that id.
+    #[error("no session with id {0}")]
+    NotFound(Uuid),
+    /// The registry is full.
+    #[error("session limit reached ({max} live sessions); delete one first")]
+    Capacity { max: usize },
+    /// A step request asked for more work than allowed.
+    #[error(transparent)]
+    TooMuchWork(#[from] WorkLimit),
+    /// The configuration does not make a simulation (the request's fault).
+    #[error("{0}")]
+    Setup(#[source] SimError),
+    /// The simulation failed while stepping; nothing was committed.
+    #[error("simulation failed, session unchanged: {0}")]
+    Sim(#[source] SimError),
+    /// A step, run or change request has an invalid value.
+    #[error("{0}")]
+    Invalid(#[from] RequestError),
+    /// A worker task failed (a bug, never the client's fault).
+    #[error("internal error: step task failed: {0}")]
+    Worker(#[from] tokio::task::JoinError),
+    /// The session is running; pause it first.
+    #[error("session is running; pause it before stepping it by hand")]
+    Running,
+}
+
+/// An invalid value in a step or run request.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RequestError {
+    /// A step duration that is not finite and > 0.
+    #[error("duration must be finite and > 0, got {0}")]
+    Duration(f64),
+    /// Zero steps.
+    #[error("steps must be >= 1")]
+    ZeroSteps,
+    /// A run rate outside [MIN_RATE, MAX_RATE].
+    #[error("rate must be in [{MIN_RATE}, {MAX_RATE}] or \"max\", got {0}")]
+    Rate(f64),
+    /// `until` not after the current time.
+    #[error("until must be finite and after the current time {t}, got {until}")]
+    Until { t: f64, until: f64 },
+    /// A max-rate run without an end.
+    #[error("a \"max\" run needs `until`")]
+    MaxNeedsUntil,
+}
