@@ -126,7 +126,7 @@ fn closed_loop_10s(c: &mut Criterion) {
     for (name, spec, reference, inertia) in cases() {
         let control = ControlLoop {
             controller: spec.build(&inertia).unwrap(),
-            reference: Some(Arc::new(reference.build().unwrap())),
+            reference: Some(Arc::new(reference.build(&mut Vec::new()).unwrap())),
             control_rate_hz: None,
         };
         let sim = Simulation::with_control(

@@ -97,6 +97,13 @@ pub fn geodesic_rhs(inertia: &Inertia, y: &[f64; 4]) -> [f64; 4] {
 }
 
 fn integrate(inertia: &Inertia, y0: [f64; 4], t: f64) -> Result<[f64; 4]> {
+    // Geodesics are affinely parametrized: the one with velocity v followed for t is the one
+    // with velocity t v followed for 1. A very short time is integrated that way, so the
+    // step size never falls below what the time axis resolves.
+    if t != 0.0 && t.abs() < 1e-6 {
+        let y = integrate(inertia, [y0[0], y0[1], y0[2] * t, y0[3] * t], 1.0)?;
+        return Ok([y[0], y[1], y[2] / t, y[3] / t]);
+    }
     let speed = (inertia.a(y0[1]) * y0[2] * y0[2] + inertia.jy() * y0[3] * y0[3]).sqrt();
     let steps = 10_000 + (2000.0 * speed * t.abs()).min(1e8) as usize;
     dopri5(

@@ -72,7 +72,12 @@ pub(crate) fn minimal_geodesics_hinted(
         let a = inertia.a(0.0);
         for (dt, dp, kt, kp) in flat_minimal_lifts(inertia, p, r, f64::INFINITY) {
             let l = (a * dt * dt + inertia.jy() * dp * dp).sqrt();
-            let v = [dt / l, dp / l];
+            // The unit direction from the displacement scaled to order one first, so a
+            // displacement whose square underflows still has its direction.
+            let m = dt.abs().max(dp.abs());
+            let (ut, up) = (dt / m, dp / m);
+            let n = (a * ut * ut + inertia.jy() * up * up).sqrt();
+            let v = [ut / n, up / n];
             all.push(Geodesic {
                 initial_velocity: v,
                 final_velocity: v,

@@ -28,7 +28,7 @@ pub async fn equilibria(
 ) -> Result<ApiJson<EquilibriaResponse>, ApiError> {
     let inertia = body.inertia.parse()?;
     let controller = body.controller.spec().build(&inertia)?;
-    let reference = body.reference.build()?;
+    let reference = body.reference.build(&mut Vec::new())?;
     let (r, _) = reference.sample_with_preimage(0.0, [0.0, 0.0]);
     let report = tokio::task::spawn_blocking(move || {
         controller_equilibria(controller.as_ref(), &r, &AnalysisOptions::default())

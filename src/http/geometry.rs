@@ -58,7 +58,7 @@ pub async fn distance(
     AxState(_s): AxState<AppState>,
     ApiJson(b): ApiJson<DistanceRequest>,
 ) -> Result<ApiJson<DistanceResponse>, ApiError> {
-    let inertia = b.inertia.parse()?;
+    let inertia = b.inertia.parse_geometry()?;
     let (p, r) = (b.from.config("from")?, b.to.config("to")?);
     let n = path_points(b.path_points)?;
     blocking(move || {
@@ -108,7 +108,7 @@ pub async fn log(
     AxState(_s): AxState<AppState>,
     ApiJson(b): ApiJson<LogRequest>,
 ) -> Result<ApiJson<LogResponse>, ApiError> {
-    let inertia = b.inertia.parse()?;
+    let inertia = b.inertia.parse_geometry()?;
     let (q, r) = (b.from.config("from")?, b.to.config("to")?);
     blocking(move || {
         let l = geometry::log::log(&inertia, q, r)?;
@@ -139,20 +139,23 @@ pub async fn geodesic(
     AxState(_s): AxState<AppState>,
     ApiJson(b): ApiJson<GeodesicRequest>,
 ) -> Result<ApiJson<GeodesicResponse>, ApiError> {
-    let inertia = b.inertia.parse()?;
+    let inertia = b.inertia.parse_geometry()?;
     let q = b.from.config("from")?;
     let v = b.velocity.parse("velocity")?;
     let n = path_points(b.path_points)?;
-    if !(b.duration.is_finite() && b.duration >= 0.0) {
-        return Err(ApiError::invalid("duration must be finite and >= 0"));
-    }
-    let speed = (inertia.a(q.phi) * v[0] * v[0] + inertia.jy() * v[1] * v[1]).sqrt();
-    if speed * b.duration > MAX_GEODESIC_LENGTH {
-        return Err(ApiError::invalid(format!(
-            "duration x speed = {} exceeds {MAX_GEODESIC_LENGTH:e}",
-            speed * b.duration
-        )));
-    }
+    bounded(
+        "velocity.theta_dot",
+        v[0],
+        -MAX_GEODESIC_RATE,
+        MAX_GEODESIC_RATE,
+    )?;
+    bounded(
+        "velocity.phi_dot",
+        v[1],
+        -MAX_GEODESIC_RATE,
+        MAX_GEODESIC_RATE,
+    )?;
+    bounded("duration", b.duration, 0.0, MAX_GEODESIC_DURATION)?;
     let t = b.duration;
     blocking(move || {
         let e = geometry::exp::exp(&inertia, q, v, t)?;
@@ -206,7 +209,7 @@ pub async fn parallel_transport(
     AxState(_s): AxState<AppState>,
     ApiJson(b): ApiJson<TransportRequest>,
 ) -> Result<ApiJson<TransportResponse>, ApiError> {
-    let inertia = b.inertia.parse()?;
+    let inertia = b.inertia.parse_geometry()?;
     let v = b.vector.parse("vector")?;
     if b.path.len() < 2 || b.path.len() > MAX_TRANSPORT_VERTICES {
         return Err(ApiError::invalid(format!(
@@ -216,7 +219,16 @@ pub async fn parallel_transport(
     let path: Vec<Config> = b
         .path
         .iter()
-        .map(|p| p.config("path"))
+        .map(|p| {
+            bounded(
+                "path.theta",
+                p.theta,
+                -MAX_TRANSPORT_ANGLE,
+                MAX_TRANSPORT_ANGLE,
+            )?;
+            bounded("path.phi", p.phi, -MAX_TRANSPORT_ANGLE, MAX_TRANSPORT_ANGLE)?;
+            p.config("path")
+        })
         .collect::<Result<_, _>>()?;
     if b.along == Along::Geodesic && path.len() != 2 {
         return Err(ApiError::invalid(
@@ -256,7 +268,7 @@ pub async fn cut_locus(
     AxState(_s): AxState<AppState>,
     ApiJson(b): ApiJson<CutLocusRequest>,
 ) -> Result<ApiJson<CutLocusResponse>, ApiError> {
-    let inertia = b.inertia.parse()?;
+    let inertia = b.inertia.parse_geometry()?;
     let p = b.point.config("point")?;
     let n = b.points_per_branch.unwrap_or(64);
     if !(2..=MAX_POINTS_PER_BRANCH).contains(&n) {
@@ -317,7 +329,7 @@ pub async fn injectivity_radius(
     AxState(_s): AxState<AppState>,
     ApiJson(b): ApiJson<InjectivityRequest>,
 ) -> Result<ApiJson<InjectivityResponse>, ApiError> {
-    let inertia = b.inertia.parse()?;
+    let inertia = b.inertia.parse_geometry()?;
     blocking(move || {
         let r = geometry::injectivity::injectivity_radius(&inertia)?;
         Ok(ApiJson(InjectivityResponse {

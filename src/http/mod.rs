@@ -5,8 +5,10 @@
 //! ([`openapi`]); `api/openapi.json` is that document, checked by a test.
 
 pub mod analysis;
+pub mod contract;
 pub mod extract;
 pub mod geometry;
+pub mod openapi;
 pub mod sessions;
 pub mod state;
 pub mod stream;
@@ -28,7 +30,7 @@ pub use state::AppState;
 pub use wire::{ApiError, Problem, ProblemType};
 
 /// Largest accepted request body, bytes.
-pub const MAX_BODY_BYTES: usize = 256 * 1024;
+pub const MAX_BODY_BYTES: usize = 2 * 1024 * 1024;
 
 #[derive(OpenApi)]
 #[openapi(
@@ -78,11 +80,14 @@ pub fn openapi() -> utoipa::openapi::OpenApi {
     api
 }
 
+/// The finished OpenAPI document ([`openapi::finish`] of the generated one).
+pub fn openapi_value() -> serde_json::Value {
+    openapi::finish(serde_json::to_value(openapi()).expect("the OpenAPI document serializes"))
+}
+
 /// The OpenAPI document as committed in `api/openapi.json` (pretty JSON, trailing newline).
 pub fn openapi_json() -> String {
-    let mut s = openapi()
-        .to_pretty_json()
-        .expect("the OpenAPI document serializes");
+    let mut s = serde_json::to_string_pretty(&openapi_value()).expect("JSON serializes");
     s.push('\n');
     s
 }
@@ -100,6 +105,7 @@ async fn method_not_allowed() -> ApiError {
 
 /// The application router (kept apart from serving, so tests can drive it directly).
 pub fn app(registry: Arc<Registry>) -> Router {
+    contract::install(openapi_value);
     let (router, _) = api_router().split_for_parts();
     router
         .with_state(AppState { registry })

@@ -160,6 +160,7 @@ pub async fn step_session(
         (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
         (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "Conflicts with the session's state (e.g. a feedback controller without a reference, or `until` already past); session unchanged", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid controller; session unchanged", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn put_controller(
@@ -187,6 +188,7 @@ pub async fn put_controller(
         (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
         (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "Conflicts with the session's state (e.g. a feedback controller without a reference, or `until` already past); session unchanged", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid reference; session unchanged", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn put_reference(
@@ -204,9 +206,20 @@ pub(super) async fn set_controller(
     session: &Arc<Session>,
     spec: &ControllerSpec,
 ) -> Result<(), ApiError> {
-    let controller = spec.build(&session.config.inertia)?;
+    let inertia = &session.config.inertia;
+    if matches!(spec, ControllerSpec::GeometricPd { .. }) {
+        // The session's inertia is fixed: outside the range this controller takes, the change
+        // conflicts with the session rather than being a bad value.
+        crate::http::wire::controller::check_geometry_range(inertia)
+            .map_err(|e| ApiError::new(ProblemType::SessionConflict, e.problem().detail))?;
+    }
+    let controller = spec.build(inertia)?;
     session
-        .change(Change::Controller(controller), Some(spec.echo()))
+        .change(
+            Change::Controller(controller),
+            Some(spec.echo()),
+            Vec::new(),
+        )
         .await?;
     Ok(())
 }
@@ -216,11 +229,13 @@ pub(super) async fn set_reference(
     session: &Arc<Session>,
     spec: Option<&ReferenceSpec>,
 ) -> Result<(), ApiError> {
-    let reference = spec.map(ReferenceSpec::build).transpose()?;
+    let mut notes = Vec::new();
+    let reference = spec.map(|s| s.build(&mut notes)).transpose()?;
     session
         .change(
             Change::Reference(reference.map(Arc::new)),
             spec.map(ReferenceSpec::echo),
+            notes,
         )
         .await?;
     Ok(())
@@ -239,6 +254,7 @@ pub(super) async fn set_reference(
         (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
         (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "Conflicts with the session's state (e.g. a feedback controller without a reference, or `until` already past); session unchanged", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid rate or until", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn run_session(

@@ -110,6 +110,8 @@ pub struct Event {
     pub kind: ChangeKind,
     /// The new value in the caller's form (`None`: a reference removed).
     pub echo: Option<serde_json::Value>,
+    /// Warnings found while parsing the change.
+    pub notes: Vec<String>,
 }
 
 /// Which part of the control configuration a live change replaced.

@@ -36,6 +36,10 @@ pub enum SessionError {
     /// The configuration does not make a simulation (the request's fault).
     #[error("{0}")]
     Setup(#[source] SimError),
+    /// A live change the session's current state cannot take (e.g. a feedback controller on a
+    /// session without a reference); nothing was committed.
+    #[error("{0}; session unchanged")]
+    Conflict(#[source] SimError),
     /// The simulation failed while stepping; nothing was committed.
     #[error("simulation failed, session unchanged: {0}")]
     Sim(#[source] SimError),

@@ -13,6 +13,12 @@ use std::time::{Duration, Instant};
 pub const RUN_TICK: Duration = Duration::from_millis(10);
 /// Output intervals per blocking chunk (max rate or catch-up).
 pub const CHUNK_STEPS: u64 = 20_000;
+/// A runner batch on the async worker that takes longer than this sends the session's later
+/// batches to the blocking pool.
+pub const INLINE_BUDGET: Duration = Duration::from_millis(1);
+/// A runner batch stops after this much wall time and commits what it did (the next tick goes
+/// on), so a slow controller cannot hold a thread, a pause or a delete for long.
+pub const BATCH_BUDGET: Duration = Duration::from_millis(50);
 /// Slowest and fastest real-time rates.
 pub const MIN_RATE: f64 = 0.01;
 /// Fastest real-time rate.

@@ -11,7 +11,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use super::error::{RequestError, SessionError};
-use super::run::{CHUNK_STEPS, MAX_RATE, MIN_RATE, RUN_TICK, RunInfo, RunRate};
+use super::run::{CHUNK_STEPS, INLINE_BUDGET, MAX_RATE, MIN_RATE, RUN_TICK, RunInfo, RunRate};
 use super::session::Session;
 
 async fn signalled(rx: &mut tokio::sync::watch::Receiver<bool>) {
@@ -100,6 +100,9 @@ impl Session {
         let deleted = signalled(&mut closed);
         let stopping = signalled(&mut shutdown);
         tokio::pin!(deleted, stopping);
+        // Batches run inline on the async worker while they are cheap; once one takes longer
+        // than INLINE_BUDGET the runner moves to the blocking pool for good.
+        let mut inline = true;
         loop {
             tokio::select! {
                 _ = tick.tick() => {}
@@ -133,7 +136,11 @@ impl Session {
             if n > 0 {
                 // Catch-up is bounded per tick so one session cannot hog the runtime.
                 let n = n.min(4 * CHUNK_STEPS);
-                let result = self.advance(n).await;
+                let started = Instant::now();
+                let result = self.advance(n, inline).await;
+                if started.elapsed() > INLINE_BUDGET {
+                    inline = false;
+                }
                 if let Err(e) = result {
                     self.stop_with(generation, Some(format!("simulation failed: {e}")));
                     return;

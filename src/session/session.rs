@@ -13,7 +13,7 @@ use super::config::{
 use super::error::{RequestError, SessionError, WorkLimit};
 use super::history::History;
 use super::publish::Published;
-use super::run::{RunControl, RunInfo};
+use super::run::{BATCH_BUDGET, RunControl, RunInfo};
 use crate::sim::{Sample, SimError, Simulation, StepStats};
 
 /// Batches up to this many intervals run inline on the async worker; larger ones on the
@@ -103,12 +103,23 @@ struct Draft {
 }
 
 impl Draft {
-    /// Advance `n` output intervals, keeping the last `capacity` samples.
-    fn advance(&mut self, n: u64) -> Result<StepStats, SessionError> {
+    /// Advance `n` output intervals, keeping the last `capacity` samples; with a `deadline`,
+    /// stop early once it has passed (checked every 16 intervals).
+    fn advance(
+        &mut self,
+        n: u64,
+        deadline: Option<std::time::Instant>,
+    ) -> Result<StepStats, SessionError> {
         let before = self.sim.stats();
         self.samples
             .reserve(self.capacity.min(n as usize).min(1 << 16));
-        for _ in 0..n {
+        for i in 0..n {
+            if let Some(d) = deadline
+                && i % 16 == 15
+                && std::time::Instant::now() > d
+            {
+                break;
+            }
             let s = self.sim.step().map_err(SessionError::Sim)?;
             let now = self.sim.stats();
             if now.steps + now.rejected - before.steps - before.rejected
@@ -140,6 +151,7 @@ impl Draft {
         config: &SessionConfig,
         change: Change,
         echo: Option<serde_json::Value>,
+        notes: Vec<String>,
     ) -> Result<(), SessionError> {
         let t = self.sim.time();
         let kind = change.kind();
@@ -156,19 +168,33 @@ impl Draft {
                     .set_reference(r.map(|r| (*r).clone()))
                     .map(|_| true),
             }
-            .map_err(SessionError::Setup)?;
+            .map_err(change_error)?;
         if !in_place {
             self.sim = control
                 .simulation(config.inertia, *self.sim.method(), t, *self.sim.state())
-                .map_err(setup_error)?;
+                .map_err(change_error)?;
         }
         match kind {
             ChangeKind::Controller => self.echo.controller = echo.clone().unwrap_or_default(),
             ChangeKind::Reference => self.echo.reference = echo.clone(),
         }
         self.control = control;
-        self.event = Some(Event { t, kind, echo });
+        self.event = Some(Event {
+            t,
+            kind,
+            echo,
+            notes,
+        });
         Ok(())
+    }
+}
+
+/// A live change that needs what the session does not have (a reference) conflicts with its
+/// state; any other refusal is the request's fault.
+fn change_error(e: SimError) -> SessionError {
+    match e {
+        SimError::Loop(crate::sim::LoopError::NeedsReference { .. }) => SessionError::Conflict(e),
+        other => SessionError::Setup(other),
     }
 }
 
@@ -311,11 +337,16 @@ impl Session {
         Ok((out, evicted))
     }
 
-    /// Advance `n` intervals for a runner batch; commits only on success.
-    pub(super) async fn advance(&self, n: u64) -> Result<(), SessionError> {
-        self.mutate(n > INLINE_LIMIT, move |d| d.advance(n).map(|_| ()))
-            .await
-            .map(|_| ())
+    /// Advance up to `n` intervals for a runner batch (inline on the async worker when
+    /// `inline` and small), stopping after [`BATCH_BUDGET`] of wall time; commits what it did.
+    pub(super) async fn advance(&self, n: u64, inline: bool) -> Result<(), SessionError> {
+        let blocking = !inline || n > INLINE_LIMIT;
+        self.mutate(blocking, move |d| {
+            let deadline = std::time::Instant::now() + BATCH_BUDGET;
+            d.advance(n, Some(deadline)).map(|_| ())
+        })
+        .await
+        .map(|_| ())
     }
 
     /// Replace the controller or reference of a live session; stamped as an event. `echo` is
@@ -324,9 +355,10 @@ impl Session {
         self: &Arc<Self>,
         change: Change,
         echo: Option<serde_json::Value>,
+        notes: Vec<String>,
     ) -> Result<Snapshot, SessionError> {
         let this = self.clone();
-        self.mutate(false, move |d| d.change(&this.config, change, echo))
+        self.mutate(false, move |d| d.change(&this.config, change, echo, notes))
             .await?;
         Ok(self.snapshot())
     }
@@ -344,7 +376,7 @@ impl Session {
                 if this.run_info().running {
                     return Err(SessionError::Running);
                 }
-                d.advance(n)
+                d.advance(n, None)
             })
             .await?;
         Ok(StepOutcome {

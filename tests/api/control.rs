@@ -38,7 +38,8 @@ async fn every_controller_and_reference_is_creatable_and_steppable() {
         json!({"type": "sinusoid", "center": {"theta": 0, "phi": 0}, "amplitude": {"theta": 0.5, "phi": 0.2},
                "frequency_hz": {"theta": 0.2, "phi": 0.1}, "phase": {"theta": 0, "phi": 1}}),
         json!({"type": "waypoints", "points": [{"theta": 1, "phi": 0, "hold": 0.5}, {"theta": 0, "phi": 1, "hold": 1}]}),
-        json!({"type": "samples", "t": [0, 1, 2], "theta": [0, 0.5, 1], "phi": [0, 0.2, 0]}),
+        json!({"type": "samples", "points": [{"t": 0, "theta": 0, "phi": 0},
+                {"t": 1, "theta": 0.5, "phi": 0.2}, {"t": 2, "theta": 1, "phi": 0}]}),
         json!({"type": "direction", "azimuth": 0.5, "elevation": 0.3}),
     ];
     for ctl in &controllers {
@@ -135,7 +136,8 @@ async fn live_controller_and_reference_changes_are_stamped() {
     // An open-loop session takes a controller once it has a reference.
     let pid = json!({"type": "pid", "kp": [4, 4], "kd": [4, 4]});
     let r = app.put_controller(&id, &pid).await;
-    let v = assert_invalid(&r);
+    // The session has no reference: a conflict with its state, not a bad request.
+    let v = assert_problem(&r, StatusCode::CONFLICT, "session-conflict");
     assert!(v["detail"].as_str().unwrap().contains("reference"));
     let r = app
         .put_reference(&id, &json!({"type": "setpoint", "theta": 1, "phi": 0.5}))
@@ -180,14 +182,14 @@ async fn bad_controller_reference_and_plant_settings_are_4xx() {
         ),
         (
             base(json!({"type": "pid", "kp": [4], "kd": [4, 4]}), sp.clone()),
-            body,
+            params,
         ),
         (
             base(
                 json!({"type": "pid", "kp": [4, 4, 4], "kd": [4, 4]}),
                 sp.clone(),
             ),
-            body,
+            params,
         ),
         (
             base(
@@ -235,7 +237,7 @@ async fn bad_controller_reference_and_plant_settings_are_4xx() {
         (
             base(
                 pid.clone(),
-                json!({"type": "samples", "t": [1, 0], "theta": [0, 0], "phi": [0, 0]}),
+                json!({"type": "samples", "points": [{"t": 0, "theta": 2e6, "phi": 0}]}),
             ),
             params,
         ),
@@ -268,14 +270,82 @@ async fn bad_controller_reference_and_plant_settings_are_4xx() {
     );
     let mut sensor_without_rate = base(pid.clone(), sp.clone());
     sensor_without_rate["plant"] = json!({"sensor": {"angle_noise_std": 1e-3}});
-    let mut rate_not_multiple = base(pid.clone(), sp.clone());
-    rate_not_multiple["control_rate_hz"] = json!(300);
     let mut bad_limit = base(pid.clone(), sp.clone());
     bad_limit["plant"] = json!({"torque_limit": [0, 1]});
-    for body in [sensor_without_rate, rate_not_multiple, bad_limit] {
+    for body in [sensor_without_rate, bad_limit] {
         let r = app.create_session(&body).await;
         assert_invalid(&r);
     }
+}
+
+/// Values that are each valid but do not fit together exactly are taken to the nearest valid
+/// setting, said in the warnings, and run exactly as that setting given outright.
+#[tokio::test]
+async fn near_valid_settings_are_normalized_with_a_warning() {
+    let app = TestApp::spawn().await;
+    let pid = json!({"type": "pid", "kp": [4, 4], "kd": [4, 4]});
+    let sp = json!({"type": "setpoint", "theta": 1.0, "phi": 0.5});
+    let trajectory_of = |body: Value| {
+        let app = &app;
+        async move {
+            let r = app.create_session(&body).await;
+            assert_eq!(r.status, StatusCode::CREATED, "{}", r.text);
+            let id = r.body["id"].as_str().unwrap().to_string();
+            let warnings = r.body["warnings"].clone();
+            let rate = r.body["control_rate_hz"].clone();
+            assert_eq!(
+                app.step(&id, &json!({"steps": 300})).await.status,
+                StatusCode::OK
+            );
+            let samples = app.trajectory(&id, "").await.body["samples"].clone();
+            (warnings, rate, samples)
+        }
+    };
+    // 300 Hz at dt = 1 ms is 3.33 steps: it runs every 3 steps, at 333.33 Hz.
+    let mut asked = base(pid.clone(), sp.clone());
+    asked["control_rate_hz"] = json!(300);
+    let (w, rate, a) = trajectory_of(asked).await;
+    assert!(w.to_string().contains("every 3 steps"), "{w}");
+    assert!((f(&rate) - 1.0 / 0.003).abs() < 1e-9, "{rate}");
+    let mut exact = base(pid.clone(), sp.clone());
+    exact["control_rate_hz"] = json!(1.0 / 0.003);
+    let (w, _, b) = trajectory_of(exact).await;
+    assert!(
+        !w.to_string().contains("control_rate_hz"),
+        "an exact rate has no warning: {w}"
+    );
+    assert_eq!(a, b);
+    // Breakaway below Coulomb friction is raised to it.
+    let mut low = base(pid.clone(), sp.clone());
+    low["plant"] = json!({"friction": {"coulomb": [0.05, 0.05], "breakaway": [0.01, 0.08]}});
+    let (w, _, a) = trajectory_of(low).await;
+    assert!(w.to_string().contains("breakaway[0]"), "{w}");
+    let mut raised = base(pid.clone(), sp.clone());
+    raised["plant"] = json!({"friction": {"coulomb": [0.05, 0.05], "breakaway": [0.05, 0.08]}});
+    let (_, _, b) = trajectory_of(raised).await;
+    assert_eq!(a, b);
+    // Samples out of time order (with a repeated time: the last one given counts) are sorted.
+    let mut shuffled = base(
+        pid.clone(),
+        json!({"type": "samples", "points": [
+        {"t": 2, "theta": 1, "phi": 0}, {"t": 0, "theta": 9, "phi": 9},
+        {"t": 1, "theta": 0.5, "phi": 0.2}, {"t": 0, "theta": 0, "phi": 0}]}),
+    );
+    shuffled["initial"] = json!({});
+    let (w, _, a) = trajectory_of(shuffled).await;
+    assert!(
+        w.to_string().contains("sorted") && w.to_string().contains("dropped"),
+        "{w}"
+    );
+    let mut ordered = base(
+        pid.clone(),
+        json!({"type": "samples", "points": [
+        {"t": 0, "theta": 0, "phi": 0}, {"t": 1, "theta": 0.5, "phi": 0.2},
+        {"t": 2, "theta": 1, "phi": 0}]}),
+    );
+    ordered["initial"] = json!({});
+    let (_, _, b) = trajectory_of(ordered).await;
+    assert_eq!(a, b);
 }
 
 #[tokio::test]

@@ -283,3 +283,48 @@ async fn geometry_requests_are_validated() {
         assert_problem(&r, StatusCode::UNPROCESSABLE_ENTITY, slug);
     }
 }
+
+/// Regression: a displacement whose square underflows (1e-168 rad) still has a unit direction
+/// (it came back as `null` components), and a geodesic followed for 2e-16 s lands where the
+/// first-order Taylor step says (the integrator's step size used to underflow).
+#[tokio::test]
+async fn tiny_displacements_and_durations_have_finite_answers() {
+    let app = TestApp::spawn().await;
+    let flat = json!({"iz": 0.01, "jx": 0.01, "jy": 0.01, "jz": 0.01});
+    let (s, v) = app
+        .distance(&json!({"inertia": flat, "from": {"theta": 0.0, "phi": 0.0},
+                          "to": {"theta": 1e-168, "phi": 0.0}}))
+        .await
+        .parts();
+    assert_eq!(s, StatusCode::OK, "{v}");
+    // Unit speed in the metric a = iz + jz = 0.02 along theta: theta_dot = 1/sqrt(0.02).
+    let g = &v["geodesics"][0];
+    assert!(
+        (f(&g["initial_velocity"]["theta_dot"]) - 1.0 / 0.02f64.sqrt()).abs() < 1e-12,
+        "{v}"
+    );
+    assert_eq!(f(&g["initial_velocity"]["phi_dot"]), 0.0);
+
+    let (t, w) = (2.220446049250313e-16, [-43.57770648069054, 0.25]);
+    let (s, v) = app
+        .geodesic(
+            &json!({"inertia": fig10(), "from": {"theta": -2.9, "phi": 0.4},
+                          "velocity": {"theta_dot": w[0], "phi_dot": w[1]}, "duration": t}),
+        )
+        .await
+        .parts();
+    assert_eq!(s, StatusCode::OK, "{v}");
+    // Over 2e-16 s the second-order term is ~1e-29 rad: the end is q + v t to rounding.
+    assert!(
+        (f(&v["end"]["theta"]) - (-2.9 + w[0] * t)).abs() < 1e-15,
+        "{v}"
+    );
+    assert!(
+        (f(&v["end"]["phi"]) - (0.4 + w[1] * t)).abs() < 1e-15,
+        "{v}"
+    );
+    assert!(
+        (f(&v["end_velocity"]["theta_dot"]) - w[0]).abs() < 1e-9,
+        "{v}"
+    );
+}

@@ -202,8 +202,8 @@ async fn error_cases_use_the_problem_format() {
         (M::POST, "/v1/sessions".into(), json_ct, r#"{"inertia": {"iz": 1, "jx": 1, "jy": 1, "jz": 1}, "input": {"type": "laser"}}"#.into(), invalid, "invalid-body"),
         // Not JSON at all.
         (M::POST, "/v1/sessions".into(), Some("text/plain"), "hello".into(), S::UNSUPPORTED_MEDIA_TYPE, "unsupported-media-type"),
-        // Oversized body (300 KiB > 256 KiB limit).
-        (M::POST, "/v1/sessions".into(), json_ct, format!("{{\"name\": \"{}\"}}", "x".repeat(300 * 1024)), S::PAYLOAD_TOO_LARGE, "payload-too-large"),
+        // Oversized body (3 MiB > 2 MiB limit).
+        (M::POST, "/v1/sessions".into(), json_ct, format!("{{\"name\": \"{}\"}}", "x".repeat(3 * 1024 * 1024)), S::PAYLOAD_TOO_LARGE, "payload-too-large"),
         // Unknown sessions (well-formed and malformed ids).
         (M::GET, "/v1/sessions/00000000-0000-4000-8000-000000000000".into(), None, String::new(), S::NOT_FOUND, "not-found"),
         (M::GET, "/v1/sessions/not-a-uuid/state".into(), None, String::new(), S::NOT_FOUND, "not-found"),
@@ -213,8 +213,9 @@ async fn error_cases_use_the_problem_format() {
         (M::POST, step.clone(), json_ct, "{}".into(), invalid, "invalid-body"),
         (M::POST, step.clone(), json_ct, r#"{"steps": 1, "duration": 1}"#.into(), invalid, "invalid-body"),
         (M::POST, step.clone(), json_ct, r#"{"steps": 0}"#.into(), invalid, "invalid-parameters"),
-        (M::POST, step.clone(), json_ct, r#"{"steps": -5}"#.into(), invalid, "invalid-body"),
-        (M::POST, step.clone(), json_ct, r#"{"steps": 1000000000}"#.into(), invalid, "work-limit"),
+        (M::POST, step.clone(), json_ct, r#"{"steps": -5}"#.into(), invalid, "invalid-parameters"),
+        (M::POST, step.clone(), json_ct, r#"{"steps": 1000000000}"#.into(), invalid, "invalid-parameters"),
+        (M::POST, step.clone(), json_ct, r#"{"steps": 1.5}"#.into(), invalid, "invalid-body"),
         (M::POST, step.clone(), json_ct, r#"{"duration": 1e9}"#.into(), invalid, "work-limit"),
         (M::POST, step.clone(), json_ct, r#"{"duration": -1}"#.into(), invalid, "invalid-parameters"),
         // Bad query, unknown route, wrong method.
@@ -361,11 +362,10 @@ async fn overflowing_inputs_are_refused_and_nothing_is_null() {
             .request(M::POST, path, Some("application/json"), body.to_string())
             .await;
         assert_problem(&r, StatusCode::UNPROCESSABLE_ENTITY, "invalid-parameters");
+        // The detail names the field and the range it left.
+        let detail = r.body["detail"].as_str().unwrap();
         assert!(
-            r.body["detail"]
-                .as_str()
-                .unwrap()
-                .contains("must be finite and in"),
+            detail.contains("maximum") || detail.contains("minimum"),
             "{}",
             r.text
         );

@@ -287,22 +287,23 @@ async fn a_max_rate_run_keeps_the_server_responsive() {
     assert_eq!(r.status, StatusCode::NO_CONTENT);
     // Bad run requests.
     let id = session(&app).await;
+    let invalid = StatusCode::UNPROCESSABLE_ENTITY;
     let (params, body) = ("invalid-parameters", "invalid-body");
-    for (req, slug) in [
-        (json!({"rate": 0}), params),
-        (json!({"rate": 5000}), params),
-        (json!({"rate": "max"}), params),
-        (json!({"rate": "fast"}), body),
-        (json!({"rate": 1, "until": -1}), params),
+    for (req, status, slug) in [
+        (json!({"rate": 0}), invalid, params),
+        (json!({"rate": 5000}), invalid, params),
+        (json!({"rate": "max"}), invalid, params),
+        (json!({"rate": "fast"}), invalid, body),
+        // A time already past conflicts with the session's state.
+        (
+            json!({"rate": 1, "until": -1}),
+            StatusCode::CONFLICT,
+            "session-conflict",
+        ),
     ] {
         let r = app.run(&id, &req).await;
-        assert_eq!(
-            r.status,
-            StatusCode::UNPROCESSABLE_ENTITY,
-            "{req}: {}",
-            r.text
-        );
-        assert_problem(&r, StatusCode::UNPROCESSABLE_ENTITY, slug);
+        assert_eq!(r.status, status, "{req}: {}", r.text);
+        assert_problem(&r, status, slug);
     }
 }
 

@@ -56,6 +56,21 @@ pub fn gains_schema() -> Array {
     axis_array(0.0, MAX_GAIN)
 }
 
+/// An optional `[theta, phi]` array (null or absent: none) with items in [min, max].
+pub fn opt_axis_array(min: f64, max: f64) -> Array {
+    let mut a = axis_array(min, max);
+    a.schema_type = utoipa::openapi::schema::SchemaType::from_iter([
+        utoipa::openapi::schema::Type::Array,
+        utoipa::openapi::schema::Type::Null,
+    ]);
+    a
+}
+
+/// Optional `[theta, phi]` gains in [0, MAX_GAIN].
+pub fn opt_gains_schema() -> Array {
+    opt_axis_array(0.0, MAX_GAIN)
+}
+
 /// The schema of a [`Pair`] with both components in [min, max].
 pub fn pair_in(min: f64, max: f64, description: &str) -> utoipa::openapi::Object {
     let number = || {
@@ -100,4 +115,38 @@ pub fn frequency_schema() -> utoipa::openapi::Object {
         MAX_FREQUENCY_HZ,
         "Per-axis frequencies (theta, phi), Hz, >= 0.",
     )
+}
+
+/// Smallest inertia parameter of a geometry request, kg m^2.
+pub const MIN_GEOMETRY_INERTIA: f64 = 1e-2;
+/// Largest inertia parameter of a geometry request, kg m^2.
+pub const MAX_GEOMETRY_INERTIA: f64 = 1e2;
+
+/// The schema of a geometry request's inertia: each parameter in [1e-2, 1e2].
+pub fn geometry_inertia_schema() -> utoipa::openapi::Object {
+    use utoipa::openapi::schema::{ObjectBuilder, SchemaFormat, Type};
+    let mut b = ObjectBuilder::new()
+        .title(Some("GeometryInertia"))
+        .description(Some(
+            "Inertia parameters, kg m^2, each in [1e-2, 1e2] for the exact geometry (anisotropy \
+             at most 1e4).",
+        ))
+        .additional_properties(Some(
+            utoipa::openapi::schema::AdditionalProperties::FreeForm(false),
+        ));
+    for name in ["iz", "jx", "jy", "jz"] {
+        b = b
+            .property(
+                name,
+                ObjectBuilder::new()
+                    .schema_type(Type::Number)
+                    .format(Some(SchemaFormat::KnownFormat(
+                        utoipa::openapi::KnownFormat::Double,
+                    )))
+                    .minimum(Some(MIN_GEOMETRY_INERTIA))
+                    .maximum(Some(MAX_GEOMETRY_INERTIA)),
+            )
+            .required(name);
+    }
+    b.build()
 }

@@ -66,7 +66,7 @@ pub enum ControllerSpec {
         derivative: DerivativeOn,
         /// Anti-windup clamp on |int e| per axis, rad s (default: none).
         #[serde(default, skip_serializing_if = "Option::is_none")]
-        #[schema(schema_with = gains_schema)]
+        #[schema(schema_with = super::bounds::opt_gains_schema)]
         integral_limit: Option<[f64; 2]>,
     },
     /// Computed torque: u = M(q)(rddot - kp e - kd edot) + C(q, qdot) qdot.
@@ -154,10 +154,15 @@ impl ControllerSpec {
                 Arc::new(AugmentedPd::new(s("k", *k)?, g("kd", *kd)?)?)
             }
             // Flat: the closed form (exact, cheapest); curved: the exact log map.
-            ControllerSpec::GeometricPd { beta, alpha } if inertia.is_flat() => Arc::new(
-                GeometricPdFlat::new(s("beta", *beta)?, s("alpha", *alpha)?)?,
-            ),
+            ControllerSpec::GeometricPd { beta, alpha } if inertia.is_flat() => {
+                check_geometry_range(inertia)?;
+                Arc::new(GeometricPdFlat::new(
+                    s("beta", *beta)?,
+                    s("alpha", *alpha)?,
+                )?)
+            }
             ControllerSpec::GeometricPd { beta, alpha } => {
+                check_geometry_range(inertia)?;
                 Arc::new(GeometricPd::new(s("beta", *beta)?, s("alpha", *alpha)?)?)
             }
         })
@@ -171,5 +176,24 @@ impl ControllerSpec {
     /// Read an echo back (it was written by [`ControllerSpec::echo`]).
     pub fn from_echo(v: &serde_json::Value) -> Self {
         serde_json::from_value(v.clone()).unwrap_or(ControllerSpec::None)
+    }
+}
+
+/// The geometric PD (on a curved inertia) evaluates the exact log map in every integrator
+/// stage, so it takes the geometry endpoints' inertia range (each parameter in [1e-2, 1e2]), where a log map
+/// costs microseconds to milliseconds rather than seconds.
+pub fn check_geometry_range(inertia: &Inertia) -> Result<(), ApiError> {
+    use super::bounds::{MAX_GEOMETRY_INERTIA, MIN_GEOMETRY_INERTIA};
+    let range = MIN_GEOMETRY_INERTIA..=MAX_GEOMETRY_INERTIA;
+    if [inertia.iz(), inertia.jx(), inertia.jy(), inertia.jz()]
+        .iter()
+        .all(|x| range.contains(x))
+    {
+        Ok(())
+    } else {
+        Err(ApiError::invalid(format!(
+            "controller.geometric_pd needs every inertia parameter in \
+             [{MIN_GEOMETRY_INERTIA:e}, {MAX_GEOMETRY_INERTIA:e}] kg m^2"
+        )))
     }
 }

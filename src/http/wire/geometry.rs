@@ -14,20 +14,21 @@ pub const MAX_PATH_POINTS: usize = 10_000;
 pub const MAX_POINTS_PER_BRANCH: usize = 2_048;
 
 /// Most vertices of a transport path.
-pub const MAX_TRANSPORT_VERTICES: usize = 10_000;
-
-/// Largest duration x speed of a geodesic request (metric length), to bound the ODE work.
-pub const MAX_GEODESIC_LENGTH: f64 = 1.0e4;
+pub const MAX_TRANSPORT_VERTICES: usize = 1_000;
+/// Largest |angle| of a transport vertex, rad (bounds the length transported along).
+pub const MAX_TRANSPORT_ANGLE: f64 = 100.0;
+/// Largest |velocity component| of a geodesic request, rad/s.
+pub const MAX_GEODESIC_RATE: f64 = 100.0;
+/// Longest geodesic request, s.
+pub const MAX_GEODESIC_DURATION: f64 = 100.0;
 
 /// A tangent vector (theta_dot, phi_dot).
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Vector {
     /// rad/s.
-    #[schema(minimum = -1e9, maximum = 1e9)]
     pub theta_dot: f64,
     /// rad/s.
-    #[schema(minimum = -1e9, maximum = 1e9)]
     pub phi_dot: f64,
 }
 
@@ -68,6 +69,7 @@ pub struct Winding {
 #[schema(example = json!({"inertia": {"iz": 2, "jx": 1, "jy": 4, "jz": 2}, "from": {"theta": 0, "phi": 0}, "to": {"theta": 0, "phi": 3.0}}))]
 pub struct DistanceRequest {
     /// Inertia (any: flat or not).
+    #[schema(schema_with = super::bounds::geometry_inertia_schema)]
     pub inertia: InertiaSpec,
     /// Start point.
     #[schema(schema_with = super::angles_schema)]
@@ -76,7 +78,7 @@ pub struct DistanceRequest {
     #[schema(schema_with = super::angles_schema)]
     pub to: Pair,
     /// Sample each minimal geodesic at this many points (0 or absent: no paths).
-    #[serde(default)]
+    #[serde(default, deserialize_with = "super::integer::opt_usize")]
     #[schema(minimum = 2, maximum = 10000)]
     pub path_points: Option<usize>,
 }
@@ -114,6 +116,7 @@ pub struct DistanceResponse {
 #[schema(example = json!({"inertia": {"iz": 2, "jx": 1, "jy": 4, "jz": 2}, "from": {"theta": 0.0, "phi": 0.0}, "to": {"theta": 1.0, "phi": 2.0}}))]
 pub struct LogRequest {
     /// Inertia.
+    #[schema(schema_with = super::bounds::geometry_inertia_schema)]
     pub inertia: InertiaSpec,
     /// Base point q.
     #[schema(schema_with = super::angles_schema)]
@@ -143,17 +146,19 @@ pub struct LogResponse {
 #[schema(example = json!({"inertia": {"iz": 2, "jx": 1, "jy": 4, "jz": 2}, "from": {"theta": 0.0, "phi": 0.0}, "velocity": {"theta_dot": 0.6123, "phi_dot": 0.3535}, "duration": 10.0, "path_points": 50}))]
 pub struct GeodesicRequest {
     /// Inertia.
+    #[schema(schema_with = super::bounds::geometry_inertia_schema)]
     pub inertia: InertiaSpec,
     /// Start point.
     #[schema(schema_with = super::angles_schema)]
     pub from: Pair,
-    /// Initial velocity.
+    /// Initial velocity, each component in [-100, 100] rad/s.
+    #[schema(schema_with = geodesic_velocity_schema)]
     pub velocity: Vector,
-    /// Time to follow the geodesic, s (>= 0; duration x speed at most 1e4).
-    #[schema(minimum = 0.0, maximum = 1e4)]
+    /// Time to follow the geodesic, s, in [0, 100].
+    #[schema(minimum = 0.0, maximum = 100.0)]
     pub duration: f64,
     /// Sample the path at this many points (0 or absent: none).
-    #[serde(default)]
+    #[serde(default, deserialize_with = "super::integer::opt_usize")]
     #[schema(minimum = 2, maximum = 10000)]
     pub path_points: Option<usize>,
 }
@@ -196,12 +201,14 @@ pub enum Along {
 #[schema(example = json!({"inertia": {"iz": 2, "jx": 1, "jy": 4, "jz": 2}, "path": [{"theta": 0, "phi": 0.7}, {"theta": 3.0, "phi": 0.7}], "vector": {"theta_dot": 0, "phi_dot": 1}}))]
 pub struct TransportRequest {
     /// Inertia.
+    #[schema(schema_with = super::bounds::geometry_inertia_schema)]
     pub inertia: InertiaSpec,
     /// Vertices (unwrapped angles allowed; each segment is a straight line in coordinates), or
     /// exactly two points with `along: "geodesic"`.
     #[schema(schema_with = transport_path_schema)]
     pub path: Vec<Pair>,
     /// The vector at the first point.
+    #[schema(schema_with = transport_vector_schema)]
     pub vector: Vector,
     /// `path` (default) or `geodesic`.
     #[serde(default)]
@@ -226,12 +233,13 @@ pub struct TransportResponse {
 #[schema(example = json!({"inertia": {"iz": 0.3, "jx": 0.2, "jy": 1.5, "jz": 5.0}, "point": {"theta": 0.4, "phi": 0.3}, "points_per_branch": 32}))]
 pub struct CutLocusRequest {
     /// Inertia.
+    #[schema(schema_with = super::bounds::geometry_inertia_schema)]
     pub inertia: InertiaSpec,
     /// The point p.
     #[schema(schema_with = super::angles_schema)]
     pub point: Pair,
     /// Points per branch (default 64, at most 2048).
-    #[serde(default)]
+    #[serde(default, deserialize_with = "super::integer::opt_usize")]
     #[schema(minimum = 2, maximum = 2048)]
     pub points_per_branch: Option<usize>,
 }
@@ -277,6 +285,7 @@ pub struct CutLocusResponse {
 #[schema(example = json!({"inertia": {"iz": 2, "jx": 1, "jy": 4, "jz": 2}}))]
 pub struct InjectivityRequest {
     /// Inertia.
+    #[schema(schema_with = super::bounds::geometry_inertia_schema)]
     pub inertia: InertiaSpec,
 }
 
@@ -356,8 +365,47 @@ pub enum FamilyView {
 /// A transport path: 2 to 10,000 vertices.
 fn transport_path_schema() -> utoipa::openapi::Array {
     utoipa::openapi::schema::ArrayBuilder::new()
-        .items(super::angles_schema())
+        .items(super::bounds::pair_in(
+            -MAX_TRANSPORT_ANGLE,
+            MAX_TRANSPORT_ANGLE,
+            "A vertex (theta, phi), rad.",
+        ))
         .min_items(Some(2))
         .max_items(Some(MAX_TRANSPORT_VERTICES))
+        .build()
+}
+
+/// A geodesic request's velocity: components in [-MAX_GEODESIC_RATE, MAX_GEODESIC_RATE].
+fn geodesic_velocity_schema() -> utoipa::openapi::Object {
+    vector_in(
+        MAX_GEODESIC_RATE,
+        "Initial velocity (theta_dot, phi_dot), rad/s.",
+    )
+}
+
+/// A transported vector: components in [-1e9, 1e9].
+fn transport_vector_schema() -> utoipa::openapi::Object {
+    vector_in(1e9, "The vector at the first point (theta_dot, phi_dot).")
+}
+
+/// A tangent vector with both components in [-max, max].
+fn vector_in(max: f64, description: &str) -> utoipa::openapi::Object {
+    use utoipa::openapi::schema::{ObjectBuilder, SchemaFormat, Type};
+    let number = || {
+        ObjectBuilder::new()
+            .schema_type(Type::Number)
+            .format(Some(SchemaFormat::KnownFormat(
+                utoipa::openapi::KnownFormat::Double,
+            )))
+            .minimum(Some(-max))
+            .maximum(Some(max))
+    };
+    ObjectBuilder::new()
+        .title(Some("Vector"))
+        .description(Some(description))
+        .property("theta_dot", number())
+        .property("phi_dot", number())
+        .required("theta_dot")
+        .required("phi_dot")
         .build()
 }

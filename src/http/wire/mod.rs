@@ -17,6 +17,7 @@ pub mod analysis;
 pub mod bounds;
 pub mod controller;
 pub mod geometry;
+pub mod integer;
 pub mod pair;
 pub mod plant;
 pub mod problem;

@@ -24,9 +24,10 @@ pub struct FrictionSpec {
     #[serde(default)]
     #[schema(schema_with = gains_schema)]
     pub coulomb: [f64; 2],
-    /// Breakaway (static) torque, N m, >= coulomb on each axis (default: equal to coulomb).
+    /// Breakaway (static) torque, N m (default, and at least: equal to coulomb; a smaller value
+    /// is raised to coulomb with a warning).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(schema_with = gains_schema)]
+    #[schema(schema_with = super::bounds::opt_gains_schema)]
     pub breakaway: Option<[f64; 2]>,
 }
 
@@ -84,7 +85,11 @@ pub struct SensorSpec {
     #[schema(minimum = 0.0, maximum = 1e6)]
     pub rate_noise_std: f64,
     /// Encoder counts per revolution (quantization), if any.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "super::integer::opt_u64"
+    )]
     #[schema(minimum = 1, maximum = 1_000_000_000_000_u64)]
     pub counts_per_rev: Option<u64>,
 }
@@ -111,7 +116,7 @@ pub struct PlantSpec {
 
 /// Torque limits: each > 0 (a small positive floor stands in for the exclusive minimum).
 fn torque_limit_schema() -> utoipa::openapi::Array {
-    super::bounds::axis_array(1e-9, MAX_GAIN)
+    super::bounds::opt_axis_array(1e-9, MAX_GAIN)
 }
 
 /// Stream ids that derive independent seeds from the session seed.
@@ -120,7 +125,7 @@ const NOISE_SEED_STREAM: u64 = 0xd157_0000_0000_0002;
 
 impl PlantSpec {
     /// Build the core plant; its random streams derive from `seed`.
-    pub fn build(&self, seed: u64) -> Result<Plant, ApiError> {
+    pub fn build(&self, seed: u64, notes: &mut Vec<String>) -> Result<Plant, ApiError> {
         let g = |name: &str, v: [f64; 2]| bounded2(&format!("plant.{name}"), v, 0.0, MAX_GAIN);
         let mut p = Plant::default();
         if let Some(l) = self.torque_limit {
@@ -128,7 +133,16 @@ impl PlantSpec {
             p.torque_limit = Some(TorqueLimit::new(l)?);
         }
         if let Some(f) = self.friction {
-            let breakaway = f.breakaway.unwrap_or(f.coulomb);
+            let mut breakaway = f.breakaway.unwrap_or(f.coulomb);
+            for (i, (b, c)) in breakaway.iter_mut().zip(f.coulomb).enumerate() {
+                if *b < c {
+                    notes.push(format!(
+                        "plant.friction.breakaway[{i}] = {b} is below coulomb[{i}] = {c}; static \
+                         friction cannot be below sliding friction, so it is taken equal to it"
+                    ));
+                    *b = c;
+                }
+            }
             p.friction = Some(Friction::new(
                 g("friction.viscous", f.viscous)?,
                 g("friction.coulomb", f.coulomb)?,
@@ -166,6 +180,13 @@ impl PlantSpec {
             };
         }
         if let Some(s) = self.sensor {
+            if let Some(c) = s.counts_per_rev
+                && !(1..=1_000_000_000_000).contains(&c)
+            {
+                return Err(ApiError::invalid(format!(
+                    "plant.sensor.counts_per_rev must be in [1, 1e12], got {c}"
+                )));
+            }
             p.sensor = Some(Sensor::new(
                 bounded("plant.sensor.angle_noise_std", s.angle_noise_std, 0.0, 1e6)?,
                 bounded("plant.sensor.rate_noise_std", s.rate_noise_std, 0.0, 1e6)?,

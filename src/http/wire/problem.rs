@@ -14,8 +14,7 @@ use crate::geometry::GeometryError;
 use crate::model::InertiaError;
 use crate::plant::PlantError;
 use crate::reference::ReferenceError;
-use crate::session::SessionError;
-use crate::sim::SimError;
+use crate::session::{RequestError, SessionError};
 
 macro_rules! problem_types {
     ($($(#[$doc:meta])* $variant:ident = ($slug:literal, $status:ident, $title:literal),)*) => {
@@ -64,6 +63,9 @@ problem_types! {
     MethodNotAllowed = ("method-not-allowed", METHOD_NOT_ALLOWED, "Method not allowed"),
     /// The session cap is reached.
     SessionCapacity = ("session-capacity", CONFLICT, "Session limit reached"),
+    /// The request conflicts with the session's current state (e.g. a feedback controller on a
+    /// session without a reference, or a run `until` a time already past).
+    SessionConflict = ("session-conflict", CONFLICT, "Conflicts with the session's state"),
     /// The session is running and the operation needs it paused.
     SessionRunning = ("session-running", CONFLICT, "Session is running"),
     /// The body is larger than the limit.
@@ -246,7 +248,9 @@ impl From<SessionError> for ApiError {
             SessionError::Capacity { .. } => ProblemType::SessionCapacity,
             SessionError::TooMuchWork(_) => ProblemType::WorkLimit,
             SessionError::Sim(_) => ProblemType::SimulationFailed,
-            SessionError::Setup(SimError::Ode(_)) => ProblemType::InvalidParameters,
+            SessionError::Conflict(_) | SessionError::Invalid(RequestError::Until { .. }) => {
+                ProblemType::SessionConflict
+            }
             SessionError::Setup(_) | SessionError::Invalid(_) => ProblemType::InvalidParameters,
             SessionError::Worker(_) => ProblemType::Internal,
             SessionError::Running => ProblemType::SessionRunning,

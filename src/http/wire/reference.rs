@@ -31,6 +31,21 @@ pub struct WaypointSpec {
     pub hold: f64,
 }
 
+/// One sample of a samples reference.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SamplePoint {
+    /// Time, s.
+    #[schema(minimum = -1e9, maximum = 1e9)]
+    pub t: f64,
+    /// rad.
+    #[schema(minimum = -1e6, maximum = 1e6)]
+    pub theta: f64,
+    /// rad.
+    #[schema(minimum = -1e6, maximum = 1e6)]
+    pub phi: f64,
+}
+
 /// A reference (desired motion).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
@@ -70,19 +85,14 @@ pub enum ReferenceSpec {
         #[schema(min_items = 1, max_items = 10000)]
         points: Vec<WaypointSpec>,
     },
-    /// Time-stamped angles, interpolated by cubic Hermite (continuous first derivative).
-    /// `t`, `theta` and `phi` have the same length; `t` increases strictly.
+    /// Time-stamped angles, interpolated by cubic Hermite (continuous first derivative). The
+    /// points are taken in order of time (a warning says when they had to be sorted); of
+    /// points with equal times the last one given counts; a single distinct point is held.
     #[schema(title = "SamplesReference")]
     Samples {
-        /// Strictly increasing times, s.
-        #[schema(min_items = 2, max_items = 10000)]
-        t: Vec<f64>,
-        /// rad.
-        #[schema(min_items = 2, max_items = 10000)]
-        theta: Vec<f64>,
-        /// rad.
-        #[schema(min_items = 2, max_items = 10000)]
-        phi: Vec<f64>,
+        /// The samples.
+        #[schema(min_items = 1, max_items = 10000)]
+        points: Vec<SamplePoint>,
     },
     /// A LOS target on S2: azimuth alpha and elevation psi, rad. The pointing controller uses
     /// it directly; the others get the preimage configuration nearest to the current one.
@@ -108,7 +118,7 @@ fn amplitude_schema() -> utoipa::openapi::Object {
 
 impl ReferenceSpec {
     /// Build the core reference.
-    pub fn build(&self) -> Result<Reference, ApiError> {
+    pub fn build(&self, notes: &mut Vec<String>) -> Result<Reference, ApiError> {
         let angle =
             |name: &str, x: f64| bounded(&format!("reference.{name}"), x, -MAX_ANGLE, MAX_ANGLE);
         Ok(match self {
@@ -136,14 +146,7 @@ impl ReferenceSpec {
                 }
                 Reference::Waypoints(Waypoints::new(pts)?)
             }
-            ReferenceSpec::Samples { t, theta, phi } => {
-                for (name, v) in [("theta", theta), ("phi", phi)] {
-                    for x in v.iter().take(MAX_REFERENCE_POINTS) {
-                        angle(name, *x)?;
-                    }
-                }
-                Reference::Samples(Samples::new(t.clone(), theta.clone(), phi.clone())?)
-            }
+            ReferenceSpec::Samples { points } => samples(points, notes)?,
             ReferenceSpec::Direction { azimuth, elevation } => {
                 Reference::Direction(Direction::new(
                     angle("azimuth", *azimuth)?,
@@ -162,4 +165,45 @@ impl ReferenceSpec {
     pub fn from_echo(v: &serde_json::Value) -> Option<Self> {
         serde_json::from_value(v.clone()).ok()
     }
+}
+
+/// A samples reference from points in any order: sorted by time (stable, so of equal times the
+/// last given is last), equal times collapsed to the last, a single distinct point held.
+fn samples(points: &[SamplePoint], notes: &mut Vec<String>) -> Result<Reference, ApiError> {
+    if points.is_empty() || points.len() > MAX_REFERENCE_POINTS {
+        return Err(ApiError::invalid(format!(
+            "reference.points: 1 to {MAX_REFERENCE_POINTS} points"
+        )));
+    }
+    for p in points {
+        bounded("reference.points.t", p.t, -1e9, 1e9)?;
+        bounded("reference.points.theta", p.theta, -MAX_ANGLE, MAX_ANGLE)?;
+        bounded("reference.points.phi", p.phi, -MAX_ANGLE, MAX_ANGLE)?;
+    }
+    let mut sorted = points.to_vec();
+    sorted.sort_by(|a, b| a.t.total_cmp(&b.t));
+    if sorted != points {
+        notes.push("reference.points: the samples were not in time order; sorted by t".into());
+    }
+    let mut kept: Vec<SamplePoint> = Vec::with_capacity(sorted.len());
+    for p in sorted {
+        match kept.last_mut() {
+            Some(last) if last.t == p.t => *last = p,
+            _ => kept.push(p),
+        }
+    }
+    if kept.len() < points.len() {
+        notes.push(format!(
+            "reference.points: {} samples share a time with a later one and were dropped",
+            points.len() - kept.len()
+        ));
+    }
+    if let [only] = kept.as_slice() {
+        return Ok(Reference::Setpoint(Setpoint::new(only.theta, only.phi)?));
+    }
+    Ok(Reference::Samples(Samples::new(
+        kept.iter().map(|p| p.t).collect(),
+        kept.iter().map(|p| p.theta).collect(),
+        kept.iter().map(|p| p.phi).collect(),
+    )?))
 }

@@ -5,7 +5,9 @@ use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 use uuid::Uuid;
 
-use super::bounds::{MAX_INERTIA, MIN_INERTIA, bounded};
+use super::bounds::{
+    MAX_GEOMETRY_INERTIA, MAX_INERTIA, MIN_GEOMETRY_INERTIA, MIN_INERTIA, bounded,
+};
 use super::controller::ControllerSpec;
 use super::plant::PlantSpec;
 use super::problem::ApiError;
@@ -50,6 +52,26 @@ impl InertiaSpec {
             bounded(&format!("inertia.{name}"), v, MIN_INERTIA, MAX_INERTIA)?;
         }
         Ok(Inertia::new(self.iz, self.jx, self.jy, self.jz)?)
+    }
+
+    /// Validate for a geometry request: each parameter in [MIN_GEOMETRY_INERTIA,
+    /// MAX_GEOMETRY_INERTIA] (anisotropy at most 1e4, where the exact solvers answer within
+    /// seconds; see the README's "Ranges").
+    pub fn parse_geometry(&self) -> Result<Inertia, ApiError> {
+        for (name, v) in [
+            ("iz", self.iz),
+            ("jx", self.jx),
+            ("jy", self.jy),
+            ("jz", self.jz),
+        ] {
+            bounded(
+                &format!("inertia.{name}"),
+                v,
+                MIN_GEOMETRY_INERTIA,
+                MAX_GEOMETRY_INERTIA,
+            )?;
+        }
+        self.parse()
     }
 
     /// The wire form of a core inertia.
@@ -221,11 +243,11 @@ pub struct CreateSession {
     pub control_rate_hz: Option<f64>,
     /// Seed of every random stream (default: drawn at creation and reported, so any session
     /// can be replayed bit-for-bit).
-    #[serde(default)]
-    #[schema(minimum = 0)]
+    #[serde(default, deserialize_with = "super::integer::opt_u64")]
+    #[schema(minimum = 0, maximum = 9223372036854775807_u64)]
     pub seed: Option<u64>,
     /// Samples kept in the history ring buffer (default 10000).
-    #[serde(default)]
+    #[serde(default, deserialize_with = "super::integer::opt_usize")]
     #[schema(minimum = 1, maximum = 200000)]
     pub history_capacity: Option<usize>,
 }
@@ -262,9 +284,12 @@ impl CreateSession {
                 "history_capacity must be in [1, {MAX_HISTORY_CAPACITY}], got {history_capacity}"
             )));
         }
-        if let Some(hz) = self.control_rate_hz {
-            bounded("control_rate_hz", hz, f64::MIN_POSITIVE, 1e9)?;
-        }
+        let method = self.integrator.parse()?;
+        let mut notes = self.integrator.warnings();
+        let control_rate_hz = self
+            .control_rate_hz
+            .map(|hz| sampling_rate(hz, method.dt(), &mut notes))
+            .transpose()?;
         let inertia = self.inertia.parse()?;
         let seed = self
             .seed
@@ -275,16 +300,16 @@ impl CreateSession {
             reference: self
                 .reference
                 .as_ref()
-                .map(|r| r.build())
+                .map(|r| r.build(&mut notes))
                 .transpose()?
                 .map(Into::into),
-            plant: self.plant.build(seed)?,
-            control_rate_hz: self.control_rate_hz,
+            plant: self.plant.build(seed, &mut notes)?,
+            control_rate_hz,
         };
         Ok(SessionConfig {
             name: self.name.clone(),
             inertia,
-            method: self.integrator.parse()?,
+            method,
             control,
             echo: ControlEcho {
                 controller: controller.echo(),
@@ -294,9 +319,32 @@ impl CreateSession {
             seed,
             initial: self.initial.parse("initial")?,
             history_capacity,
-            notes: self.integrator.warnings(),
+            notes,
         })
     }
+}
+
+/// Most integrator steps in one control period.
+const MAX_PERIOD_STEPS: f64 = 1e9;
+
+/// The sampled-control rate a session runs at: the control period 1/hz rounded to a whole
+/// number n of integrator steps (1 <= n <= 1e9), so the rate is 1/(n dt); a note says so when
+/// that differs from the rate asked for by more than 1e-9 relative.
+fn sampling_rate(hz: f64, dt: f64, notes: &mut Vec<String>) -> Result<f64, ApiError> {
+    if !(hz.is_finite() && hz > 0.0 && hz <= 1e9) {
+        return Err(ApiError::invalid(format!(
+            "control_rate_hz must be finite and in (0, 1e9], got {hz}"
+        )));
+    }
+    let n = (1.0 / (hz * dt)).round().clamp(1.0, MAX_PERIOD_STEPS);
+    let effective = 1.0 / (n * dt);
+    if ((effective - hz) / hz).abs() > 1e-9 {
+        notes.push(format!(
+            "control_rate_hz: {hz} Hz is not a whole number of integrator steps of dt = {dt} s; \
+             the controller runs every {n} steps, at {effective} Hz"
+        ));
+    }
+    Ok(effective)
 }
 
 /// A session.
@@ -395,6 +443,7 @@ pub struct StepDuration {
 #[serde(deny_unknown_fields)]
 pub struct StepCount {
     /// Output intervals, >= 1.
+    #[serde(deserialize_with = "super::integer::u64")]
     #[schema(minimum = 1, maximum = 1000000)]
     pub steps: u64,
 }
@@ -503,6 +552,9 @@ pub struct EventView {
     /// The new reference (kind = reference; absent when it was removed).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub reference: Option<ReferenceSpec>,
+    /// Warnings about the change (e.g. samples that had to be sorted).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
 }
 
 impl From<&Event> for EventView {
@@ -513,12 +565,14 @@ impl From<&Event> for EventView {
                 kind: EventKind::Controller,
                 controller: e.echo.as_ref().map(ControllerSpec::from_echo),
                 reference: None,
+                warnings: e.notes.clone(),
             },
             ChangeKind::Reference => Self {
                 t: e.t,
                 kind: EventKind::Reference,
                 controller: None,
                 reference: e.echo.as_ref().and_then(ReferenceSpec::from_echo),
+                warnings: e.notes.clone(),
             },
         }
     }

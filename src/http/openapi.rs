@@ -1,0 +1,189 @@
+//! The OpenAPI document: generated from the handlers' annotations, then finished here with what
+//! the annotations cannot say:
+//! - every request body is required;
+//! - every request schema is closed (`additionalProperties: false`), as the parsers deny
+//!   unknown fields;
+//! - the cross-field rules JSON Schema can state (`if`/`then`, `not`): a feedback controller
+//!   needs a reference, a sensor model needs `control_rate_hz`, `input` and `controller`
+//!   exclude each other, a `"max"` run needs `until`, transport `along: "geodesic"` takes two
+//!   points;
+//! - links from `POST /v1/sessions` to every `/v1/sessions/{id}` operation, so clients and
+//!   stateful testers follow the id a create returns.
+
+use serde_json::{Value, json};
+
+/// Controller types that track a reference.
+const FEEDBACK: [&str; 5] = [
+    "pid",
+    "computed_torque",
+    "pointing",
+    "augmented_pd",
+    "geometric_pd",
+];
+
+/// Finish the generated document.
+pub fn finish(mut doc: Value) -> Value {
+    require_bodies(&mut doc);
+    close_request_schemas(&mut doc);
+    cross_field_rules(&mut doc);
+    links(&mut doc);
+    doc
+}
+
+/// Every operation that takes a body requires one (an absent body is a 415, not a default).
+fn require_bodies(doc: &mut Value) {
+    if let Some(paths) = doc["paths"].as_object_mut() {
+        for item in paths.values_mut() {
+            for op in item
+                .as_object_mut()
+                .into_iter()
+                .flat_map(|o| o.values_mut())
+            {
+                if let Some(body) = op.get_mut("requestBody").and_then(Value::as_object_mut) {
+                    body.insert("required".into(), Value::Bool(true));
+                }
+            }
+        }
+    }
+}
+
+/// The component names a schema refers to (transitively through `$ref`).
+fn referenced(doc: &Value, v: &Value, out: &mut Vec<String>) {
+    match v {
+        Value::Object(m) => {
+            if let Some(Value::String(r)) = m.get("$ref")
+                && let Some(name) = r.strip_prefix("#/components/schemas/")
+                && !out.iter().any(|n| n == name)
+            {
+                out.push(name.to_string());
+                referenced(doc, &doc["components"]["schemas"][name], out);
+            }
+            m.values().for_each(|x| referenced(doc, x, out));
+        }
+        Value::Array(a) => a.iter().for_each(|x| referenced(doc, x, out)),
+        _ => {}
+    }
+}
+
+/// `additionalProperties: false` on every object schema that has properties.
+fn close(v: &mut Value) {
+    match v {
+        Value::Object(m) => {
+            if m.contains_key("properties") && !m.contains_key("additionalProperties") {
+                m.insert("additionalProperties".into(), Value::Bool(false));
+            }
+            m.values_mut().for_each(close);
+        }
+        Value::Array(a) => a.iter_mut().for_each(close),
+        _ => {}
+    }
+}
+
+fn close_request_schemas(doc: &mut Value) {
+    let mut names = Vec::new();
+    if let Some(paths) = doc["paths"].as_object() {
+        for item in paths.values() {
+            for op in item.as_object().into_iter().flat_map(|o| o.values()) {
+                referenced(doc, &op["requestBody"], &mut names);
+            }
+        }
+    }
+    for name in names {
+        close(&mut doc["components"]["schemas"][&name]);
+    }
+}
+
+/// Add `rule` to the `allOf` of a component schema.
+fn add_rule(doc: &mut Value, schema: &str, rule: Value) {
+    let s = &mut doc["components"]["schemas"][schema];
+    match s.get_mut("allOf").and_then(Value::as_array_mut) {
+        Some(all) => all.push(rule),
+        None => s["allOf"] = json!([rule]),
+    }
+}
+
+/// A property present and not null.
+fn present(name: &str, schema: Value) -> Value {
+    json!({"required": [name], "properties": {name: {"allOf": [{"not": {"type": "null"}}, schema]}}})
+}
+
+fn cross_field_rules(doc: &mut Value) {
+    add_rule(
+        doc,
+        "CreateSession",
+        json!({
+            "if": present("controller", json!({"required": ["type"], "properties": {"type": {"enum": FEEDBACK}}})),
+            "then": present("reference", json!({})),
+            "description": "A feedback controller needs a reference."
+        }),
+    );
+    let geometric = json!({"minimum": 1e-2, "maximum": 1e2});
+    add_rule(
+        doc,
+        "CreateSession",
+        json!({
+            "if": present("controller", json!({"required": ["type"], "properties": {"type": {"const": "geometric_pd"}}})),
+            "then": {"properties": {"inertia": {"properties": {
+                "iz": geometric, "jx": geometric, "jy": geometric, "jz": geometric}}}},
+            "description": "The geometric PD takes the geometry endpoints' inertia range, each parameter in [1e-2, 1e2] (it evaluates the exact log map in every stage)."
+        }),
+    );
+    add_rule(
+        doc,
+        "CreateSession",
+        json!({
+            "if": present("plant", present("sensor", json!({}))),
+            "then": present("control_rate_hz", json!({})),
+            "description": "A sensor model needs sampled control (`control_rate_hz`)."
+        }),
+    );
+    add_rule(
+        doc,
+        "CreateSession",
+        json!({
+            "not": {"allOf": [present("input", json!({})), present("controller", json!({}))]},
+            "description": "Give `input` or `controller`, not both."
+        }),
+    );
+    add_rule(
+        doc,
+        "RunRequest",
+        json!({
+            "if": {"required": ["rate"], "properties": {"rate": {"const": "max"}}},
+            "then": present("until", json!({})),
+            "description": "A \"max\" run needs `until`."
+        }),
+    );
+    add_rule(
+        doc,
+        "TransportRequest",
+        json!({
+            "if": {"required": ["along"], "properties": {"along": {"const": "geodesic"}}},
+            "then": {"properties": {"path": {"maxItems": 2}}},
+            "description": "Transport along a geodesic takes exactly two points."
+        }),
+    );
+}
+
+fn links(doc: &mut Value) {
+    let id = json!({"id": "$response.body#/id"});
+    let mut links = serde_json::Map::new();
+    if let Some(paths) = doc["paths"].as_object() {
+        for (path, item) in paths {
+            if !path.starts_with("/v1/sessions/{id}") {
+                continue;
+            }
+            for (method, op) in item.as_object().into_iter().flatten() {
+                let Some(op_id) = op["operationId"].as_str() else {
+                    continue;
+                };
+                links.insert(
+                    op_id.to_string(),
+                    json!({"operationId": op_id, "parameters": id.clone(),
+                           "description": format!("{} {path} on the created session", method.to_uppercase())}),
+                );
+            }
+        }
+    }
+    doc["paths"]["/v1/sessions"]["post"]["responses"]["201"]["links"] = Value::Object(links);
+}
