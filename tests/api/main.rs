@@ -5,5 +5,6 @@ mod docs;
 mod geometry;
 mod helpers;
 mod openapi;
+mod problems;
 mod sessions;
 mod stream;
