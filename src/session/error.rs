@@ -46,6 +46,13 @@ pub enum SessionError {
     /// A step, run or change request has an invalid value.
     #[error("{0}")]
     Invalid(#[from] RequestError),
+    /// The state grew beyond the range where its energy is a finite number (an unstable loop);
+    /// nothing was committed.
+    #[error(
+        "simulation failed, session unchanged: the state grew beyond |rate| = 1e150 rad/s at t = {t} \
+         (an unstable loop or integrator step)"
+    )]
+    Overflow { t: f64 },
     /// A worker task failed (a bug, never the client's fault).
     #[error("internal error: step task failed: {0}")]
     Worker(#[from] tokio::task::JoinError),

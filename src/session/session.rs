@@ -16,6 +16,10 @@ use super::publish::Published;
 use super::run::{BATCH_BUDGET, RunControl, RunInfo};
 use crate::sim::{Sample, SimError, Simulation, StepStats};
 
+/// Largest |rate| a session may reach, rad/s: beyond it the kinetic energy a(phi) qdot^2
+/// (a up to 1e6 kg m^2) would no longer be a finite f64, so a step that gets there fails.
+const MAX_RATE: f64 = 1e150;
+
 /// Batches up to this many intervals run inline on the async worker; larger ones on the
 /// blocking pool.
 const INLINE_LIMIT: u64 = 2_000;
@@ -121,6 +125,9 @@ impl Draft {
                 break;
             }
             let s = self.sim.step().map_err(SessionError::Sim)?;
+            if s.state.theta_dot.abs() > MAX_RATE || s.state.phi_dot.abs() > MAX_RATE {
+                return Err(SessionError::Overflow { t: s.t });
+            }
             let now = self.sim.stats();
             if now.steps + now.rejected - before.steps - before.rejected
                 > MAX_INTERNAL_STEPS_PER_REQUEST

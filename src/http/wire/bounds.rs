@@ -71,6 +71,25 @@ pub fn opt_gains_schema() -> Array {
     opt_axis_array(0.0, MAX_GAIN)
 }
 
+/// Optional `[theta, phi]` limits in (0, MAX_GAIN].
+pub fn opt_positive_schema() -> Array {
+    ArrayBuilder::new()
+        .schema_type(utoipa::openapi::schema::SchemaType::from_iter([
+            Type::Array,
+            Type::Null,
+        ]))
+        .items(
+            ObjectBuilder::new()
+                .schema_type(Type::Number)
+                .format(Some(SchemaFormat::KnownFormat(KnownFormat::Double)))
+                .exclusive_minimum(Some(0.0))
+                .maximum(Some(MAX_GAIN)),
+        )
+        .min_items(Some(2))
+        .max_items(Some(2))
+        .build()
+}
+
 /// The schema of a [`Pair`] with both components in [min, max].
 pub fn pair_in(min: f64, max: f64, description: &str) -> utoipa::openapi::Object {
     let number = || {

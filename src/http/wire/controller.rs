@@ -64,9 +64,9 @@ pub enum ControllerSpec {
         /// Derivative on `error` (default) or `measurement`.
         #[serde(default)]
         derivative: DerivativeOn,
-        /// Anti-windup clamp on |int e| per axis, rad s (default: none).
+        /// Anti-windup clamp on |int e| per axis, rad s, > 0 (default: none).
         #[serde(default, skip_serializing_if = "Option::is_none")]
-        #[schema(schema_with = super::bounds::opt_gains_schema)]
+        #[schema(schema_with = super::bounds::opt_positive_schema)]
         integral_limit: Option<[f64; 2]>,
     },
     /// Computed torque: u = M(q)(rddot - kp e - kd edot) + C(q, qdot) qdot.

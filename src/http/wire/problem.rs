@@ -247,7 +247,7 @@ impl From<SessionError> for ApiError {
             SessionError::NotFound(_) => ProblemType::NotFound,
             SessionError::Capacity { .. } => ProblemType::SessionCapacity,
             SessionError::TooMuchWork(_) => ProblemType::WorkLimit,
-            SessionError::Sim(_) => ProblemType::SimulationFailed,
+            SessionError::Sim(_) | SessionError::Overflow { .. } => ProblemType::SimulationFailed,
             SessionError::Conflict(_) | SessionError::Invalid(RequestError::Until { .. }) => {
                 ProblemType::SessionConflict
             }
