@@ -23,11 +23,67 @@ const FEEDBACK: [&str; 5] = [
 
 /// Finish the generated document.
 pub fn finish(mut doc: Value) -> Value {
+    hoist_titled(&mut doc);
     require_bodies(&mut doc);
     close_request_schemas(&mut doc);
     cross_field_rules(&mut doc);
     links(&mut doc);
     doc
+}
+
+/// Inline object schemas with a title (the range-specific pairs and vectors of the wire layer,
+/// [`crate::http::wire::bounds::pair_in`]) become components of that name referred to by
+/// `$ref`, so generated clients get one class per kind instead of one per use.
+fn hoist_titled(doc: &mut Value) {
+    fn walk(v: &mut Value, found: &mut Vec<(String, Value)>, top: bool) {
+        match v {
+            Value::Object(m) => {
+                let titled_object = !top
+                    && m.get("type") == Some(&Value::String("object".into()))
+                    && m.contains_key("properties")
+                    && m.get("title").and_then(Value::as_str).is_some();
+                if titled_object {
+                    let name = m["title"].as_str().unwrap_or_default().to_string();
+                    let schema = Value::Object(std::mem::take(m));
+                    found.push((name.clone(), schema));
+                    m.insert(
+                        "$ref".into(),
+                        Value::String(format!("#/components/schemas/{name}")),
+                    );
+                    return;
+                }
+                m.values_mut().for_each(|x| walk(x, found, false));
+            }
+            Value::Array(a) => a.iter_mut().for_each(|x| walk(x, found, false)),
+            _ => {}
+        }
+    }
+    let mut found = Vec::new();
+    if let Some(schemas) = doc["components"]["schemas"].as_object_mut() {
+        for s in schemas.values_mut() {
+            // A component's own title names it already; its members may be hoisted.
+            if let Value::Object(m) = s {
+                for (k, x) in m.iter_mut() {
+                    if k == "oneOf" || k == "allOf" || k == "anyOf" {
+                        // Union members keep their titles: they are the variant classes.
+                        if let Value::Array(items) = x {
+                            for item in items {
+                                if let Value::Object(im) = item {
+                                    im.values_mut().for_each(|y| walk(y, &mut found, false));
+                                }
+                            }
+                        }
+                    } else {
+                        walk(x, &mut found, false);
+                    }
+                }
+            }
+        }
+    }
+    walk(&mut doc["paths"], &mut found, false);
+    for (name, schema) in found {
+        doc["components"]["schemas"][name] = schema;
+    }
 }
 
 /// Every operation that takes a body requires one (an absent body is a 415, not a default).

@@ -19,6 +19,12 @@ pub enum WorkLimit {
          or step less at a time; session unchanged"
     )]
     InternalSteps { max: u64, t: f64 },
+    /// More wall time than one hand step may take.
+    #[error(
+        "the step took more than {seconds} s of computation (at t = {t}); step less at a time; \
+         session unchanged"
+    )]
+    WallTime { seconds: u64, t: f64 },
 }
 
 /// Why a session operation failed.

@@ -30,8 +30,8 @@ mod session;
 
 pub use config::{
     Change, ChangeKind, Control, ControlEcho, DEFAULT_HISTORY_CAPACITY, DEFAULT_MAX_SESSIONS,
-    Event, MAX_EVENTS, MAX_HISTORY_CAPACITY, MAX_INTERNAL_STEPS_PER_REQUEST, MAX_STEPS_PER_REQUEST,
-    SessionConfig,
+    Event, MAX_EVENTS, MAX_HISTORY_CAPACITY, MAX_INTERNAL_STEPS_PER_REQUEST, MAX_STEP_WALL_TIME,
+    MAX_STEPS_PER_REQUEST, SessionConfig,
 };
 pub use error::{RequestError, SessionError, WorkLimit};
 pub use history::History;

@@ -8,7 +8,7 @@ use uuid::Uuid;
 
 use super::config::{
     Change, ChangeKind, Control, ControlEcho, Event, MAX_EVENTS, MAX_INTERNAL_STEPS_PER_REQUEST,
-    MAX_STEPS_PER_REQUEST, SessionConfig,
+    MAX_STEP_WALL_TIME, MAX_STEPS_PER_REQUEST, SessionConfig,
 };
 use super::error::{RequestError, SessionError, WorkLimit};
 use super::history::History;
@@ -93,6 +93,15 @@ pub enum StepAmount {
     Duration(f64),
 }
 
+/// What a batch does when its wall-time budget runs out.
+#[derive(Debug, Clone, Copy)]
+enum Budget {
+    /// Stop and keep what was done.
+    Partial,
+    /// Fail the whole batch.
+    Refuse,
+}
+
 /// A private copy of what a mutation may change; committed whole or not at all.
 #[derive(Debug)]
 struct Draft {
@@ -107,22 +116,32 @@ struct Draft {
 }
 
 impl Draft {
-    /// Advance `n` output intervals, keeping the last `capacity` samples; with a `deadline`,
-    /// stop early once it has passed (checked every 16 intervals).
+    /// Advance `n` output intervals, keeping the last `capacity` samples. A `deadline`
+    /// (checked every 16 intervals) ends the batch early: `Partial` keeps what was done (runner
+    /// batches), `Refuse` fails the whole request (hand steps).
     fn advance(
         &mut self,
         n: u64,
-        deadline: Option<std::time::Instant>,
+        deadline: Option<(std::time::Instant, Budget)>,
     ) -> Result<StepStats, SessionError> {
         let before = self.sim.stats();
         self.samples
             .reserve(self.capacity.min(n as usize).min(1 << 16));
         for i in 0..n {
-            if let Some(d) = deadline
+            if let Some((d, budget)) = deadline
                 && i % 16 == 15
                 && std::time::Instant::now() > d
             {
-                break;
+                match budget {
+                    Budget::Partial => break,
+                    Budget::Refuse => {
+                        return Err(WorkLimit::WallTime {
+                            seconds: MAX_STEP_WALL_TIME.as_secs(),
+                            t: self.sim.time(),
+                        }
+                        .into());
+                    }
+                }
             }
             let s = self.sim.step().map_err(SessionError::Sim)?;
             if s.state.theta_dot.abs() > MAX_RATE || s.state.phi_dot.abs() > MAX_RATE {
@@ -350,7 +369,7 @@ impl Session {
         let blocking = !inline || n > INLINE_LIMIT;
         self.mutate(blocking, move |d| {
             let deadline = std::time::Instant::now() + BATCH_BUDGET;
-            d.advance(n, Some(deadline)).map(|_| ())
+            d.advance(n, Some((deadline, Budget::Partial))).map(|_| ())
         })
         .await
         .map(|_| ())
@@ -383,7 +402,8 @@ impl Session {
                 if this.run_info().running {
                     return Err(SessionError::Running);
                 }
-                d.advance(n, None)
+                let deadline = std::time::Instant::now() + MAX_STEP_WALL_TIME;
+                d.advance(n, Some((deadline, Budget::Refuse)))
             })
             .await?;
         Ok(StepOutcome {

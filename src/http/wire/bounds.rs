@@ -91,7 +91,7 @@ pub fn opt_positive_schema() -> Array {
 }
 
 /// The schema of a [`Pair`] with both components in [min, max].
-pub fn pair_in(min: f64, max: f64, description: &str) -> utoipa::openapi::Object {
+pub fn pair_in(name: &str, min: f64, max: f64, description: &str) -> utoipa::openapi::Object {
     let number = || {
         ObjectBuilder::new()
             .schema_type(Type::Number)
@@ -100,7 +100,7 @@ pub fn pair_in(min: f64, max: f64, description: &str) -> utoipa::openapi::Object
             .maximum(Some(max))
     };
     ObjectBuilder::new()
-        .title(Some("Pair"))
+        .title(Some(name))
         .description(Some(description))
         .property("theta", number())
         .property("phi", number())
@@ -114,22 +114,33 @@ pub fn pair_in(min: f64, max: f64, description: &str) -> utoipa::openapi::Object
 
 /// A configuration pair: angles in [-MAX_ANGLE, MAX_ANGLE] rad.
 pub fn angles_schema() -> utoipa::openapi::Object {
-    pair_in(-MAX_ANGLE, MAX_ANGLE, "Angles (theta, phi), rad.")
+    pair_in("Angles", -MAX_ANGLE, MAX_ANGLE, "Angles (theta, phi), rad.")
 }
 
 /// A non-negative per-axis pair (amplitudes, frequencies, deviations) up to MAX_GAIN.
 pub fn nonneg_pair_schema() -> utoipa::openapi::Object {
-    pair_in(0.0, MAX_GAIN, "Per-axis values (theta, phi), >= 0.")
+    pair_in(
+        "NonNegativePair",
+        0.0,
+        MAX_GAIN,
+        "Per-axis values (theta, phi), >= 0.",
+    )
 }
 
 /// A per-axis phase, rad.
 pub fn phase_schema() -> utoipa::openapi::Object {
-    pair_in(-MAX_ANGLE, MAX_ANGLE, "Per-axis phases (theta, phi), rad.")
+    pair_in(
+        "Phases",
+        -MAX_ANGLE,
+        MAX_ANGLE,
+        "Per-axis phases (theta, phi), rad.",
+    )
 }
 
 /// Per-axis frequencies, Hz, in [0, MAX_FREQUENCY_HZ].
 pub fn frequency_schema() -> utoipa::openapi::Object {
     pair_in(
+        "Frequencies",
         0.0,
         MAX_FREQUENCY_HZ,
         "Per-axis frequencies (theta, phi), Hz, >= 0.",

@@ -366,6 +366,7 @@ pub enum FamilyView {
 fn transport_path_schema() -> utoipa::openapi::Array {
     utoipa::openapi::schema::ArrayBuilder::new()
         .items(super::bounds::pair_in(
+            "TransportVertex",
             -MAX_TRANSPORT_ANGLE,
             MAX_TRANSPORT_ANGLE,
             "A vertex (theta, phi), rad.",
@@ -378,6 +379,7 @@ fn transport_path_schema() -> utoipa::openapi::Array {
 /// A geodesic request's velocity: components in [-MAX_GEODESIC_RATE, MAX_GEODESIC_RATE].
 fn geodesic_velocity_schema() -> utoipa::openapi::Object {
     vector_in(
+        "GeodesicVelocity",
         MAX_GEODESIC_RATE,
         "Initial velocity (theta_dot, phi_dot), rad/s.",
     )
@@ -385,11 +387,15 @@ fn geodesic_velocity_schema() -> utoipa::openapi::Object {
 
 /// A transported vector: components in [-1e9, 1e9].
 fn transport_vector_schema() -> utoipa::openapi::Object {
-    vector_in(1e9, "The vector at the first point (theta_dot, phi_dot).")
+    vector_in(
+        "TransportVector",
+        1e9,
+        "The vector at the first point (theta_dot, phi_dot).",
+    )
 }
 
 /// A tangent vector with both components in [-max, max].
-fn vector_in(max: f64, description: &str) -> utoipa::openapi::Object {
+fn vector_in(name: &str, max: f64, description: &str) -> utoipa::openapi::Object {
     use utoipa::openapi::schema::{ObjectBuilder, SchemaFormat, Type};
     let number = || {
         ObjectBuilder::new()
@@ -401,7 +407,7 @@ fn vector_in(max: f64, description: &str) -> utoipa::openapi::Object {
             .maximum(Some(max))
     };
     ObjectBuilder::new()
-        .title(Some("Vector"))
+        .title(Some(name))
         .description(Some(description))
         .property("theta_dot", number())
         .property("phi_dot", number())

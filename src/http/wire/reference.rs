@@ -87,7 +87,8 @@ pub enum ReferenceSpec {
     },
     /// Time-stamped angles, interpolated by cubic Hermite (continuous first derivative). The
     /// points are taken in order of time (a warning says when they had to be sorted); of
-    /// points with equal times the last one given counts; a single distinct point is held.
+    /// points within 1e-9 s of each other the last one given counts; a single distinct point
+    /// is held.
     #[schema(title = "SamplesReference")]
     Samples {
         /// The samples.
@@ -110,6 +111,7 @@ pub enum ReferenceSpec {
 /// Sinusoid amplitudes, rad, in [0, MAX_ANGLE].
 fn amplitude_schema() -> utoipa::openapi::Object {
     super::bounds::pair_in(
+        "Amplitudes",
         0.0,
         MAX_ANGLE,
         "Per-axis amplitudes (theta, phi), rad, >= 0.",
@@ -167,6 +169,10 @@ impl ReferenceSpec {
     }
 }
 
+/// Closest two samples of a samples reference may be, s: closer ones are merged (the later
+/// counts), so the interpolant's slopes stay finite (angles differ by at most 2e6 rad).
+const MIN_SAMPLE_SPACING: f64 = 1e-9;
+
 /// A samples reference from points in any order: sorted by time (stable, so of equal times the
 /// last given is last), equal times collapsed to the last, a single distinct point held.
 fn samples(points: &[SamplePoint], notes: &mut Vec<String>) -> Result<Reference, ApiError> {
@@ -188,13 +194,14 @@ fn samples(points: &[SamplePoint], notes: &mut Vec<String>) -> Result<Reference,
     let mut kept: Vec<SamplePoint> = Vec::with_capacity(sorted.len());
     for p in sorted {
         match kept.last_mut() {
-            Some(last) if last.t == p.t => *last = p,
+            Some(last) if p.t - last.t < MIN_SAMPLE_SPACING => *last = p,
             _ => kept.push(p),
         }
     }
     if kept.len() < points.len() {
         notes.push(format!(
-            "reference.points: {} samples share a time with a later one and were dropped",
+            "reference.points: {} samples lie within {MIN_SAMPLE_SPACING:e} s of a later one \
+             and were dropped",
             points.len() - kept.len()
         ));
     }

@@ -217,6 +217,7 @@ pub struct CreateSession {
     pub inertia: InertiaSpec,
     /// Initial state at t = 0 (default: at rest at the origin).
     #[serde(default)]
+    #[schema(schema_with = super::state::initial_state_schema)]
     pub initial: StateSpec,
     /// Integrator (default: dopri5, dt 0.01, rtol 1e-9, atol 1e-12).
     #[serde(default)]

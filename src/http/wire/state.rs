@@ -18,22 +18,19 @@ use crate::session::Snapshot;
 use crate::sim::{ControlReport, Sample, StepStats};
 use crate::torus::wrap_2pi;
 
-/// A state of the mechanism: angles (rad, unwrapped allowed) and rates (rad/s).
+/// A state of the mechanism: angles (rad, unwrapped allowed) and rates (rad/s). As a request
+/// (a session's `initial`) each component is within 1e6 ([`initial_state_schema`]).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields, default)]
 #[schema(example = json!({"theta": 0.0, "phi": 0.0, "theta_dot": 0.6123, "phi_dot": 0.3535}))]
 pub struct StateSpec {
     /// Outer angle, rad.
-    #[schema(minimum = -1e6, maximum = 1e6)]
     pub theta: f64,
     /// Inner angle, rad.
-    #[schema(minimum = -1e6, maximum = 1e6)]
     pub phi: f64,
     /// Outer rate, rad/s.
-    #[schema(minimum = -1e6, maximum = 1e6)]
     pub theta_dot: f64,
     /// Inner rate, rad/s.
-    #[schema(minimum = -1e6, maximum = 1e6)]
     pub phi_dot: f64,
 }
 
@@ -493,4 +490,29 @@ impl StateView {
         }
         Ok(v)
     }
+}
+
+/// The schema of a create request's `initial` state: each component in [-1e6, 1e6].
+pub fn initial_state_schema() -> utoipa::openapi::Object {
+    use utoipa::openapi::schema::{ObjectBuilder, SchemaFormat, Type};
+    let mut b = ObjectBuilder::new()
+        .title(Some("InitialState"))
+        .schema_type(Type::Object)
+        .description(Some(
+            "Initial state at t = 0; omitted fields are 0. Angles rad, rates rad/s, each in \
+             [-1e6, 1e6].",
+        ));
+    for name in ["theta", "phi", "theta_dot", "phi_dot"] {
+        b = b.property(
+            name,
+            ObjectBuilder::new()
+                .schema_type(Type::Number)
+                .format(Some(SchemaFormat::KnownFormat(
+                    utoipa::openapi::KnownFormat::Double,
+                )))
+                .minimum(Some(-MAX_ANGLE.min(MAX_RATE)))
+                .maximum(Some(MAX_ANGLE.min(MAX_RATE))),
+        );
+    }
+    b.build()
 }

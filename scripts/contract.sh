@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# The contract run: start the release binary on a free loopback port, run schemathesis 4 with
+# every check and a fixed seed against its OpenAPI document (settings in schemathesis.toml),
+# then generate a Python client from api/openapi.json and drive the server with it.
+# Usage: scripts/contract.sh [EXAMPLES_PER_OPERATION]   (default 100; ~5,000 cases in all)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+N="${1:-100}"
+BIN=target/release/gimbald
+VENV="${TMPDIR:-/tmp}/gimbald-contract-venv"
+[ -x "$BIN" ] || cargo build --release --locked --bin gimbald
+if [ ! -x "$VENV/bin/schemathesis" ] || [ ! -x "$VENV/bin/openapi-python-client" ]; then
+  python3 -m venv "$VENV"
+  "$VENV/bin/pip" install -q schemathesis openapi-python-client
+fi
+PORT=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+"$BIN" --listen "127.0.0.1:$PORT" --max-sessions 100000 >"${TMPDIR:-/tmp}/gimbald-contract.log" 2>&1 &
+SERVER=$!
+trap 'kill "$SERVER" 2>/dev/null || true' EXIT
+for _ in $(seq 50); do curl -sf "http://127.0.0.1:$PORT/healthz" >/dev/null && break; sleep 0.1; done
+
+"$VENV/bin/schemathesis" run "http://127.0.0.1:$PORT/openapi.json" --checks all -n "$N" --seed 1 \
+  --request-timeout 30 --no-color
+
+OUT=$(mktemp -d)
+"$VENV/bin/openapi-python-client" generate --path api/openapi.json --output-path "$OUT/client" \
+  --meta none >/dev/null
+PYTHONPATH="$OUT" "$VENV/bin/python" scripts/generated_client.py "http://127.0.0.1:$PORT" \
+  "$OUT/client"
