@@ -17,7 +17,17 @@ PORT=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); p
 "$BIN" --listen "127.0.0.1:$PORT" --max-sessions 100000 >"${TMPDIR:-/tmp}/gimbald-contract.log" 2>&1 &
 SERVER=$!
 trap 'kill "$SERVER" 2>/dev/null || true' EXIT
-for _ in $(seq 50); do curl -sf "http://127.0.0.1:$PORT/healthz" >/dev/null && break; sleep 0.1; done
+python3 - "$PORT" <<'PY'
+import sys, time, urllib.request
+for _ in range(100):
+    try:
+        urllib.request.urlopen(f"http://127.0.0.1:{sys.argv[1]}/healthz", timeout=1)
+        break
+    except OSError:
+        time.sleep(0.1)
+else:
+    sys.exit("gimbald did not start")
+PY
 
 "$VENV/bin/schemathesis" run "http://127.0.0.1:$PORT/openapi.json" --checks all -n "$N" --seed 1 \
   --request-timeout 30 --no-color

@@ -105,7 +105,10 @@ fn integrate(inertia: &Inertia, y0: [f64; 4], t: f64) -> Result<[f64; 4]> {
         return Ok([y[0], y[1], y[2] / t, y[3] / t]);
     }
     let speed = (inertia.a(y0[1]) * y0[2] * y0[2] + inertia.jy() * y0[3] * y0[3]).sqrt();
-    let steps = 10_000 + (2000.0 * speed * t.abs()).min(1e8) as usize;
+    // Steps scale with the length and, through the phi oscillation's frequency, with the
+    // anisotropy sqrt(a_max / min(a_min, jy)) of the metric.
+    let anisotropy = (inertia.a_max() / inertia.a_min().min(inertia.jy())).sqrt();
+    let steps = 10_000 + (2000.0 * speed * t.abs() * anisotropy).min(1e8) as usize;
     dopri5(
         |_, y| geodesic_rhs(inertia, y),
         0.0,

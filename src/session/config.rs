@@ -21,7 +21,7 @@ pub const MAX_INTERNAL_STEPS_PER_REQUEST: u64 = 2_000_000;
 pub const DEFAULT_MAX_SESSIONS: usize = 256;
 /// Longest wall time one hand step request may compute before it is refused (422
 /// `work-limit`, session unchanged).
-pub const MAX_STEP_WALL_TIME: std::time::Duration = std::time::Duration::from_secs(10);
+pub const MAX_STEP_WALL_TIME: std::time::Duration = std::time::Duration::from_secs(5);
 /// Most events kept per session (oldest dropped first).
 pub const MAX_EVENTS: usize = 1000;
 

@@ -127,19 +127,25 @@ impl Draft {
         let before = self.sim.stats();
         self.samples
             .reserve(self.capacity.min(n as usize).min(1 << 16));
+        // The clock is read every 16 intervals, or sooner when the adaptive method has taken
+        // many internal steps since the last reading (one interval can hold many).
+        let mut internal = before.steps + before.rejected;
+        let mut internal_at_check = internal;
         for i in 0..n {
             if let Some((d, budget)) = deadline
-                && i % 16 == 15
-                && std::time::Instant::now() > d
+                && (i % 16 == 15 || internal - internal_at_check > 1024)
             {
-                match budget {
-                    Budget::Partial => break,
-                    Budget::Refuse => {
-                        return Err(WorkLimit::WallTime {
-                            seconds: MAX_STEP_WALL_TIME.as_secs(),
-                            t: self.sim.time(),
+                internal_at_check = internal;
+                if std::time::Instant::now() > d {
+                    match budget {
+                        Budget::Partial => break,
+                        Budget::Refuse => {
+                            return Err(WorkLimit::WallTime {
+                                seconds: MAX_STEP_WALL_TIME.as_secs(),
+                                t: self.sim.time(),
+                            }
+                            .into());
                         }
-                        .into());
                     }
                 }
             }
@@ -148,9 +154,8 @@ impl Draft {
                 return Err(SessionError::Overflow { t: s.t });
             }
             let now = self.sim.stats();
-            if now.steps + now.rejected - before.steps - before.rejected
-                > MAX_INTERNAL_STEPS_PER_REQUEST
-            {
+            internal = now.steps + now.rejected;
+            if internal - before.steps - before.rejected > MAX_INTERNAL_STEPS_PER_REQUEST {
                 return Err(WorkLimit::InternalSteps {
                     max: MAX_INTERNAL_STEPS_PER_REQUEST,
                     t: s.t,
