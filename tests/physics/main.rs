@@ -3,3 +3,4 @@
 
 mod control;
 mod figure10;
+mod reference_loop;
