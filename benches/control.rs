@@ -1,8 +1,9 @@
 //! Controller and closed-loop benchmarks (issue 9), all on this machine's core library:
 //!
 //! * `torque/<controller>`: one torque evaluation through `dyn Controller`;
-//! * `closed_loop_rk4/<controller>/<reference>/{library,library_with_sample,inlined}`: ns per
-//!   RK4 step (dt = 1e-3) of the closed loop: `Simulation::advance` (the step alone),
+//! * `closed_loop_rk4/<controller>/<reference>/{library,library_with_sample,inlined}`: 1,000
+//!   RK4 steps (dt = 1e-3; 20 for the curved geometric PD on a sinusoid) of the closed loop from
+//!   its initial state (criterion's throughput line gives steps/s; time / 1,000 is ns/step): `Simulation::advance` (the step alone),
 //!   `Simulation::step` (the step and its recorded sample), and a hand-inlined RK4 loop of the
 //!   same law, reference and dynamics written out in this file (the target is library <= 1.2x
 //!   inlined). The inlined loop follows the library's formulas operation by operation, so the
@@ -27,7 +28,7 @@ use std::hint::black_box;
 use std::sync::Arc;
 use std::time::Duration;
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use gimbald::control::{
     AugmentedPd, ComputedTorque, ConstantTorque, ControlContext, Controller, GeometricPd,
     GeometricPdFlat, NoControl, Pid, Pointing, RefSample,
@@ -584,23 +585,47 @@ fn bench_pair<L: InlineLaw, R: InlineRef>(
     eprintln!(
         "{name}/{rname}: inlined vs library over {check_steps} steps: max rel diff {worst:e}"
     );
-    let mut sim = library(law, r, inertia, s0);
+    // Batches of `batch` steps from the initial state, so every law is timed on its transient
+    // (a loop left running settles on its target, where velocities decay into subnormals).
+    let batch: u64 = match (law, rname) {
+        (Law::GeometricCurved { .. }, "sinusoid") => 20,
+        _ => 1_000,
+    };
+    g.throughput(Throughput::Elements(batch));
+    let proto = library(law, r, inertia, s0);
     g.bench_function(format!("{name}/{rname}/library"), |b| {
-        b.iter(|| {
-            sim.advance().unwrap();
-            black_box(sim.state().theta)
-        })
+        b.iter_batched_ref(
+            || proto.clone(),
+            |sim| {
+                for _ in 0..batch {
+                    sim.advance().unwrap();
+                }
+                black_box(sim.state().theta)
+            },
+            BatchSize::SmallInput,
+        )
     });
-    let mut sim = library(law, r, inertia, s0);
     g.bench_function(format!("{name}/{rname}/library_with_sample"), |b| {
-        b.iter(|| black_box(sim.step().unwrap()))
+        b.iter_batched_ref(
+            || proto.clone(),
+            |sim| {
+                for _ in 0..batch {
+                    black_box(sim.step().unwrap());
+                }
+                black_box(sim.state().theta)
+            },
+            BatchSize::SmallInput,
+        )
     });
-    let mut inl = Inlined::new(inline_law, inline_r, inertia, s0);
     g.bench_function(format!("{name}/{rname}/inlined"), |b| {
-        b.iter(|| {
-            black_box(&mut inl).run(1);
-            black_box(inl.x[0])
-        })
+        b.iter_batched_ref(
+            || Inlined::new(inline_law, inline_r, inertia, s0),
+            |inl| {
+                inl.run(batch);
+                black_box(inl.x[0])
+            },
+            BatchSize::SmallInput,
+        )
     });
 }
 

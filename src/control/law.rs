@@ -40,7 +40,10 @@ pub struct Potential {
 }
 
 /// A feedback law u = u(t, measured state, reference, integral states).
-pub trait Controller: Send + Sync + std::fmt::Debug {
+///
+/// `Any` lets the simulator recover the concrete type once per loop and dispatch statically
+/// in its hot path ([`crate::control::Law`]).
+pub trait Controller: std::any::Any + Send + Sync + std::fmt::Debug {
     /// Torque (u_theta, u_phi). Pure given ctx, so it can be evaluated in every integrator stage.
     fn torque(&self, ctx: &ControlContext) -> Result<[f64; 2], ControlError>;
     /// d/dt of the internal integral states (PID: the error, with anti-windup clamping). Default zero.

@@ -12,6 +12,7 @@
 mod augmented_pd;
 mod computed_torque;
 mod constant_torque;
+mod dispatch;
 mod geometric_pd;
 mod geometric_pd_flat;
 mod law;
@@ -24,6 +25,7 @@ pub(crate) mod testing;
 pub use augmented_pd::AugmentedPd;
 pub use computed_torque::ComputedTorque;
 pub use constant_torque::ConstantTorque;
+pub use dispatch::{Law, StageLaw};
 pub use geometric_pd::GeometricPd;
 pub use geometric_pd_flat::GeometricPdFlat;
 pub use law::{

@@ -118,6 +118,35 @@ impl Pid {
             wrapped_error(q, r)
         }
     }
+
+    /// [`Controller::torque`] and [`Controller::integral_rate`] in one evaluation (the error
+    /// computed once): exactly their bits.
+    #[inline]
+    pub fn torque_and_rate(
+        &self,
+        ctx: &ControlContext,
+    ) -> Result<([f64; 2], [f64; 2]), ControlError> {
+        check_inputs(NAME, ctx)?;
+        let (q, qdot) = q_qdot(ctx.measured);
+        let e = self.error(q, ctx.reference.q);
+        let (mut u, mut rate) = ([0.0; 2], [0.0; 2]);
+        for i in 0..2 {
+            let edot = match self.derivative {
+                DerivativeMode::OnError => qdot[i] - ctx.reference.qdot[i],
+                DerivativeMode::OnMeasurement => qdot[i],
+            };
+            let lim = self.integral_limit[i];
+            let z = ctx.integral[i];
+            u[i] = -self.kp[i] * e[i] - self.ki[i] * z.clamp(-lim, lim) - self.kd[i] * edot;
+            let winding_up = (z >= lim && e[i] > 0.0) || (z <= -lim && e[i] < 0.0);
+            rate[i] = if winding_up || !e[i].is_finite() {
+                0.0
+            } else {
+                e[i]
+            };
+        }
+        Ok((u, rate))
+    }
 }
 
 impl Controller for Pid {

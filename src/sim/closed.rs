@@ -12,17 +12,28 @@
 //! [`crate::plant`]); an adaptive integrator restarts whenever the right-hand side jumps (control
 //! update, stick/slip transition, controller or reference change).
 
+//!
+//! The hot path ([`Closed::step`]) is compiled per controller type ([`Law`], [`StageLaw`]): no
+//! virtual call per stage, the torque and the integral rate from one evaluation. Per interval it
+//! hoists what the stages share (the plant's options, whether the reference depends on time
+//! alone, so that stages at the same time share one reference sample), and in continuous
+//! control it evaluates the loop once at the new instant: that evaluation gives the sample's
+//! torque and reference and is the next interval's first stage (RK4's k1, the implicit
+//! midpoint's predictor), so nothing is evaluated twice. Nothing is allocated or cloned per
+//! step; a failed step commits nothing.
+
 use std::sync::Arc;
 
 use super::error::{LoopError, SimError};
-use super::method::{MAX_INTERNAL_STEPS_PER_INTERVAL, Method};
+use super::method::Method;
+use super::stepper::{Flow, Stepper};
 use crate::control::{
-    ControlContext, ControlError, Controller, RefSample, Scratch, TrackingError,
+    ControlContext, ControlError, Controller, Law, RefSample, Scratch, StageLaw, TrackingError,
     pointing_error_angle, tracking_error,
 };
-use crate::model::{Inertia, State};
-use crate::ode::{Dopri5, StepStats, implicit_midpoint_step, rk4_step};
-use crate::plant::{Plant, StickSlip};
+use crate::model::{Inertia, State, state_derivative};
+use crate::ode::{OdeError, StepStats};
+use crate::plant::{Disturbance, Plant, StickSlip};
 use crate::reference::{Preimage, Reference};
 
 /// Controller, reference and execution rate of a closed loop.
@@ -62,8 +73,8 @@ pub struct ControlReport {
     pub on_cut_locus: Option<bool>,
 }
 
-/// The mutable part of the loop (copied per step so a failed step changes nothing).
-#[derive(Debug, Clone)]
+/// The mutable part of the loop besides the integrator.
+#[derive(Debug, Clone, Copy)]
 struct LoopState {
     integral: [f64; 2],
     stick: StickSlip,
@@ -72,8 +83,37 @@ struct LoopState {
     measured: State,
     measurements: u64,
     next_update: u64,
-    dopri: Option<Dopri5<6>>,
     scratch: Scratch,
+}
+
+/// The continuous loop evaluated at the current instant (t_n, x_n): the controller's torque,
+/// the reference, the right-hand side there, and the scratch after that evaluation.
+#[derive(Debug, Clone, Copy)]
+struct Here {
+    u: [f64; 2],
+    k: [f64; 6],
+    /// For laws with scratch ([`StageLaw::USES_SCRATCH`]).
+    scratch: Option<Scratch>,
+}
+
+/// What a sample records of the loop at the end of an interval.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Recorded {
+    /// The actuator torque (saturated), N m.
+    pub(super) torque: [f64; 2],
+    /// The reference the controller used, if the loop has one.
+    pub(super) reference: Option<RefSample>,
+    /// The measured state, when it differs from the true one.
+    pub(super) measured: Option<State>,
+}
+
+/// Everything that changes as the loop runs.
+#[derive(Debug, Clone)]
+struct Run {
+    ls: LoopState,
+    stepper: Stepper<6>,
+    /// The loop at the current instant, when known (continuous control).
+    here: Option<Here>,
 }
 
 /// The closed-loop machinery owned by a [`super::Simulation`].
@@ -81,181 +121,32 @@ struct LoopState {
 pub(super) struct Closed {
     pub(super) control: ControlLoop,
     pub(super) plant: Plant,
+    /// The controller by concrete type (the hot path's dispatch).
+    law: Law,
     /// Output intervals per control period (sampled mode).
     period_steps: Option<u64>,
     period: f64,
-    ls: LoopState,
+    run: Run,
 }
 
-const MIDPOINT_TOL: f64 = 1e-15;
-const MIDPOINT_MAX_ITER: u32 = 100;
-
-fn needs_reference(c: &dyn Controller) -> bool {
-    c.needs_reference()
+/// The loop's configuration, borrowed for one operation.
+struct Cfg<'a> {
+    control: &'a ControlLoop,
+    plant: &'a Plant,
+    period_steps: Option<u64>,
+    period: f64,
 }
 
-impl Closed {
-    pub(super) fn new(
-        _inertia: &Inertia,
-        method: &Method,
-        control: ControlLoop,
-        plant: Plant,
-        t0: f64,
-        state: &State,
-    ) -> Result<Self, SimError> {
-        if control.reference.is_none() && needs_reference(control.controller.as_ref()) {
-            return Err(LoopError::NeedsReference {
-                controller: control.controller.name(),
-            }
-            .into());
-        }
-        let dt = method.dt();
-        let (period_steps, period) = match control.control_rate_hz {
-            None => {
-                if plant.sensor.is_some() {
-                    return Err(LoopError::SensorNeedsSampling.into());
-                }
-                (None, 0.0)
-            }
-            Some(f) => {
-                if !f.is_finite() || f <= 0.0 {
-                    return Err(LoopError::InvalidRate { hz: f }.into());
-                }
-                let period = 1.0 / f;
-                let m = period / dt;
-                let mr = m.round();
-                if mr < 1.0 || (m - mr).abs() > 1e-9 * m.max(1.0) || mr > 1e9 {
-                    return Err(LoopError::PeriodNotMultiple { period, dt }.into());
-                }
-                (Some(mr as u64), period)
-            }
-        };
-        let dopri = match *method {
-            Method::Dopri5 { rtol, atol, .. } => {
-                Some(Dopri5::new(t0, x6(state, [0.0; 2]), rtol, atol))
-            }
-            _ => None,
-        };
-        let ls = LoopState {
-            integral: [0.0; 2],
-            stick: StickSlip::default(),
-            held: [0.0; 2],
-            held_ref: (RefSample::default(), None),
-            measured: *state,
-            measurements: 0,
-            next_update: 0,
-            dopri,
-            scratch: Scratch::default(),
-        };
-        Ok(Self {
-            control,
-            plant,
-            period_steps,
-            period,
-            ls,
-        })
-    }
+/// One output interval [t, t1] (index n -> n + 1) and whether its sample is wanted.
+struct Interval<'a> {
+    inertia: &'a Inertia,
+    n: u64,
+    t: f64,
+    t1: f64,
+    record: bool,
+}
 
-    /// Before the first step: the friction mode of the initial state and, when sampled, the
-    /// first control update.
-    pub(super) fn init(
-        &mut self,
-        inertia: &Inertia,
-        t0: f64,
-        state: &mut State,
-    ) -> Result<(), SimError> {
-        if self.period_steps.is_some() {
-            let mut ls = self.ls.clone();
-            self.control_update(inertia, &mut ls, 0, t0, state)?;
-            self.ls = ls;
-        }
-        if self.plant.friction.is_some() {
-            let u = self.actuator_now(inertia, &self.ls, t0, state)?;
-            let applied = self.plant.applied_torque(t0, u);
-            self.ls.stick =
-                self.plant
-                    .update_stick(inertia, None, state, applied, &StickSlip::default());
-        }
-        self.restart_adaptive(t0, state);
-        Ok(())
-    }
-
-    pub(super) fn stats(&self, fixed: &StepStats) -> StepStats {
-        self.ls.dopri.as_ref().map_or(*fixed, |d| d.stats())
-    }
-
-    pub(super) fn restart_adaptive(&mut self, t: f64, state: &State) {
-        let x = x6(state, self.ls.integral);
-        if let Some(d) = &mut self.ls.dopri {
-            d.restart(t, x);
-        }
-    }
-
-    pub(super) fn set_controller(
-        &mut self,
-        inertia: &Inertia,
-        controller: Arc<dyn Controller>,
-        t: f64,
-        state: &mut State,
-    ) -> Result<(), SimError> {
-        if self.control.reference.is_none() && needs_reference(controller.as_ref()) {
-            return Err(LoopError::NeedsReference {
-                controller: controller.name(),
-            }
-            .into());
-        }
-        let old = std::mem::replace(&mut self.control.controller, controller);
-        let saved = self.ls.clone();
-        self.ls.integral = [0.0; 2];
-        if let Err(e) = self.resync(inertia, t, state) {
-            self.control.controller = old;
-            self.ls = saved;
-            return Err(e);
-        }
-        Ok(())
-    }
-
-    pub(super) fn set_reference(
-        &mut self,
-        inertia: &Inertia,
-        reference: Option<Reference>,
-        t: f64,
-        state: &mut State,
-    ) -> Result<(), SimError> {
-        if reference.is_none() && needs_reference(self.control.controller.as_ref()) {
-            return Err(LoopError::NeedsReference {
-                controller: self.control.controller.name(),
-            }
-            .into());
-        }
-        let old = std::mem::replace(&mut self.control.reference, reference.map(Arc::new));
-        let saved = self.ls.clone();
-        if let Err(e) = self.resync(inertia, t, state) {
-            self.control.reference = old;
-            self.ls = saved;
-            return Err(e);
-        }
-        Ok(())
-    }
-
-    /// After a change: a sampled loop takes a fresh control update now (its sampling clock keeps
-    /// its phase: the next regular update stays where it was).
-    fn resync(&mut self, inertia: &Inertia, t: f64, state: &mut State) -> Result<(), SimError> {
-        if self.period_steps.is_some() {
-            let mut ls = self.ls.clone();
-            let n = ls
-                .next_update
-                .saturating_sub(self.period_steps.unwrap_or(1));
-            self.control_update(inertia, &mut ls, n, t, state)?;
-            self.ls = ls;
-        } else {
-            // Evaluate once so a controller that cannot run here is refused now.
-            self.actuator_now(inertia, &self.ls, t, state)?;
-        }
-        self.restart_adaptive(t, state);
-        Ok(())
-    }
-
+impl Cfg<'_> {
     fn sample_reference(&self, t: f64, q: [f64; 2]) -> (RefSample, Option<Preimage>) {
         match &self.control.reference {
             Some(r) => r.sample_with_preimage(t, q),
@@ -295,16 +186,20 @@ impl Closed {
         Ok(())
     }
 
-    /// The controller's (unsaturated) torque at (t, state) in the current mode.
+    /// The controller's (unsaturated) torque at (t, state) in the current mode, on a copy of
+    /// the scratch.
     fn actuator_now(
         &self,
         inertia: &Inertia,
-        ls: &LoopState,
+        run: &Run,
         t: f64,
         s: &State,
     ) -> Result<[f64; 2], ControlError> {
         if self.period_steps.is_some() {
-            return Ok(ls.held);
+            return Ok(run.ls.held);
+        }
+        if let Some(h) = &run.here {
+            return Ok(h.u);
         }
         let (r, _) = self.sample_reference(t, [s.theta, s.phi]);
         let ctx = ControlContext {
@@ -312,135 +207,240 @@ impl Closed {
             measured: s,
             reference: &r,
             inertia,
-            integral: ls.integral,
+            integral: run.ls.integral,
         };
-        let mut scratch = ls.scratch;
+        let mut scratch = run.ls.scratch;
         self.control.controller.torque_with(&ctx, &mut scratch)
+    }
+}
+
+impl Closed {
+    pub(super) fn new(
+        method: &Method,
+        control: ControlLoop,
+        plant: Plant,
+        t0: f64,
+        state: &State,
+    ) -> Result<Self, SimError> {
+        if control.reference.is_none() && control.controller.needs_reference() {
+            return Err(LoopError::NeedsReference {
+                controller: control.controller.name(),
+            }
+            .into());
+        }
+        let dt = method.dt();
+        let (period_steps, period) = match control.control_rate_hz {
+            None => {
+                if plant.sensor.is_some() {
+                    return Err(LoopError::SensorNeedsSampling.into());
+                }
+                (None, 0.0)
+            }
+            Some(f) => {
+                if !f.is_finite() || f <= 0.0 {
+                    return Err(LoopError::InvalidRate { hz: f }.into());
+                }
+                let period = 1.0 / f;
+                let m = period / dt;
+                let mr = m.round();
+                if mr < 1.0 || (m - mr).abs() > 1e-9 * m.max(1.0) || mr > 1e9 {
+                    return Err(LoopError::PeriodNotMultiple { period, dt }.into());
+                }
+                (Some(mr as u64), period)
+            }
+        };
+        let ls = LoopState {
+            integral: [0.0; 2],
+            stick: StickSlip::default(),
+            held: [0.0; 2],
+            held_ref: (RefSample::default(), None),
+            measured: *state,
+            measurements: 0,
+            next_update: 0,
+            scratch: Scratch::default(),
+        };
+        Ok(Self {
+            law: Law::of(&control.controller),
+            control,
+            plant,
+            period_steps,
+            period,
+            run: Run {
+                ls,
+                stepper: Stepper::new(method, t0, x6(state, [0.0; 2])),
+                here: None,
+            },
+        })
+    }
+
+    fn cfg(&self) -> Cfg<'_> {
+        Cfg {
+            control: &self.control,
+            plant: &self.plant,
+            period_steps: self.period_steps,
+            period: self.period,
+        }
+    }
+
+    /// Before the first step: the friction mode of the initial state and, when sampled, the
+    /// first control update.
+    pub(super) fn init(
+        &mut self,
+        inertia: &Inertia,
+        t0: f64,
+        state: &mut State,
+    ) -> Result<(), SimError> {
+        if self.period_steps.is_some() {
+            let mut ls = self.run.ls;
+            self.cfg().control_update(inertia, &mut ls, 0, t0, state)?;
+            self.run.ls = ls;
+        }
+        if self.plant.friction.is_some() {
+            let u = self.cfg().actuator_now(inertia, &self.run, t0, state)?;
+            let applied = self.plant.applied_torque(t0, u);
+            self.run.ls.stick =
+                self.plant
+                    .update_stick(inertia, None, state, applied, &StickSlip::default());
+        }
+        self.restart_adaptive(t0, state);
+        Ok(())
+    }
+
+    pub(super) fn stats(&self) -> StepStats {
+        self.run.stepper.stats()
+    }
+
+    fn restart_adaptive(&mut self, t: f64, state: &State) {
+        self.run.stepper.restart(t, x6(state, self.run.ls.integral));
+    }
+
+    pub(super) fn set_controller(
+        &mut self,
+        inertia: &Inertia,
+        controller: Arc<dyn Controller>,
+        t: f64,
+        state: &mut State,
+    ) -> Result<(), SimError> {
+        if self.control.reference.is_none() && controller.needs_reference() {
+            return Err(LoopError::NeedsReference {
+                controller: controller.name(),
+            }
+            .into());
+        }
+        let law = std::mem::replace(&mut self.law, Law::of(&controller));
+        let old = std::mem::replace(&mut self.control.controller, controller);
+        let saved = (self.run.ls, self.run.here.take());
+        self.run.ls.integral = [0.0; 2];
+        if let Err(e) = self.resync(inertia, t, state) {
+            self.control.controller = old;
+            self.law = law;
+            (self.run.ls, self.run.here) = saved;
+            return Err(e);
+        }
+        Ok(())
+    }
+
+    pub(super) fn set_reference(
+        &mut self,
+        inertia: &Inertia,
+        reference: Option<Reference>,
+        t: f64,
+        state: &mut State,
+    ) -> Result<(), SimError> {
+        if reference.is_none() && self.control.controller.needs_reference() {
+            return Err(LoopError::NeedsReference {
+                controller: self.control.controller.name(),
+            }
+            .into());
+        }
+        let old = std::mem::replace(&mut self.control.reference, reference.map(Arc::new));
+        let saved = (self.run.ls, self.run.here.take());
+        if let Err(e) = self.resync(inertia, t, state) {
+            self.control.reference = old;
+            (self.run.ls, self.run.here) = saved;
+            return Err(e);
+        }
+        Ok(())
+    }
+
+    /// After a change: a sampled loop takes a fresh control update now (its sampling clock keeps
+    /// its phase: the next regular update stays where it was).
+    fn resync(&mut self, inertia: &Inertia, t: f64, state: &mut State) -> Result<(), SimError> {
+        if let Some(m) = self.period_steps {
+            let mut ls = self.run.ls;
+            let n = ls.next_update.saturating_sub(m);
+            self.cfg().control_update(inertia, &mut ls, n, t, state)?;
+            self.run.ls = ls;
+        } else {
+            // Evaluate once so a controller that cannot run here is refused now.
+            self.cfg().actuator_now(inertia, &self.run, t, state)?;
+        }
+        self.restart_adaptive(t, state);
+        Ok(())
     }
 
     /// Advance one output interval [t, t1] (output index n -> n + 1); commits only on success.
-    #[allow(clippy::too_many_arguments)]
+    /// With `record`, also returns what the sample at t1 records.
     pub(super) fn step(
         &mut self,
         inertia: &Inertia,
-        method: &Method,
-        n: u64,
-        t: f64,
-        t1: f64,
+        (n, t, t1): (u64, f64, f64),
         state: &mut State,
-        fixed_stats: &mut StepStats,
-    ) -> Result<(), SimError> {
-        let mut ls = self.ls.clone();
-        let mut restart = false;
-        if self.period_steps.is_some() && n >= ls.next_update {
-            self.control_update(inertia, &mut ls, n, t, state)?;
-            restart = true;
-        }
-        if restart && let Some(d) = &mut ls.dopri {
-            d.restart(t, x6(state, ls.integral));
-        }
-        let sampled = self.period_steps.is_some();
-        let mut failure: Option<ControlError> = None;
-        let (held, stick, integral0) = (ls.held, ls.stick, ls.integral);
-        let mut scratch = ls.scratch;
-        let controller = self.control.controller.as_ref();
-        let plant = &self.plant;
-        let this = &*self;
-        let mut f = |tt: f64, x: &[f64; 6]| -> [f64; 6] {
-            let s = State::new(x[0], x[1], x[2], x[3]);
-            let (u_c, dz) = if sampled {
-                (held, [0.0; 2])
-            } else {
-                let (r, _) = this.sample_reference(tt, [s.theta, s.phi]);
-                let ctx = ControlContext {
-                    t: tt,
-                    measured: &s,
-                    reference: &r,
-                    inertia,
-                    integral: [x[4], x[5]],
-                };
-                match controller.torque_with(&ctx, &mut scratch) {
-                    Ok(u) => (u, controller.integral_rate(&ctx)),
-                    Err(e) => {
-                        failure.get_or_insert(e);
-                        ([0.0; 2], [0.0; 2])
-                    }
-                }
-            };
-            let u = plant.applied_torque(tt, u_c);
-            let d = plant.derivative(inertia, &s, u, &stick);
-            [d.theta, d.phi, d.theta_dot, d.phi_dot, dz[0], dz[1]]
+        record: bool,
+    ) -> Result<Option<Recorded>, SimError> {
+        let Self {
+            control,
+            plant,
+            law,
+            period_steps,
+            period,
+            run,
+        } = self;
+        let cfg = Cfg {
+            control,
+            plant,
+            period_steps: *period_steps,
+            period: *period,
         };
-        let x0 = x6(state, integral0);
-        let dt = t1 - t;
-        let x1 = match *method {
-            Method::Rk4 { .. } => {
-                fixed_stats.steps += 1;
-                fixed_stats.evaluations += 4;
-                rk4_step(&mut f, t, &x0, dt)
-            }
-            Method::ImplicitMidpoint { .. } => {
-                let (x, it) =
-                    implicit_midpoint_step(&mut f, t, &x0, dt, MIDPOINT_TOL, MIDPOINT_MAX_ITER)?;
-                fixed_stats.steps += 1;
-                fixed_stats.evaluations += u64::from(it) + 1;
-                x
-            }
-            Method::Dopri5 { .. } => {
-                let d = ls.dopri.as_mut().expect("dopri5 loops own a Dopri5");
-                d.advance_to(&mut f, t1, MAX_INTERNAL_STEPS_PER_INTERVAL)?
-            }
+        let i = Interval {
+            inertia,
+            n,
+            t,
+            t1,
+            record,
         };
-        if let Some(e) = failure {
-            return Err(SimError::Control(e));
+        match law {
+            Law::None(l) => step_with(l, &cfg, run, &i, state),
+            Law::ConstantTorque(l) => step_with(l, &cfg, run, &i, state),
+            Law::Pid(l) => step_with(l, &cfg, run, &i, state),
+            Law::ComputedTorque(l) => step_with(l, &cfg, run, &i, state),
+            Law::Pointing(l) => step_with(l, &cfg, run, &i, state),
+            Law::AugmentedPd(l) => step_with(l, &cfg, run, &i, state),
+            Law::GeometricPdFlat(l) => step_with(l, &cfg, run, &i, state),
+            Law::GeometricPd(l) => step_with(l, &cfg, run, &i, state),
+            Law::Other(l) => step_with(l.as_ref(), &cfg, run, &i, state),
         }
-        if !sampled {
-            ls.scratch = scratch;
-        }
-        let mut next = State::new(x1[0], x1[1], x1[2], x1[3]);
-        if !next.is_finite() || !x1[4].is_finite() || !x1[5].is_finite() {
-            return Err(crate::ode::OdeError::NonFinite { t: t1 }.into());
-        }
-        if !sampled {
-            ls.integral = [x1[4], x1[5]];
-        }
-        if self.plant.friction.is_some() {
-            let u = self.actuator_now(inertia, &ls, t1, &next)?;
-            let applied = self.plant.applied_torque(t1, u);
-            let before = (ls.stick, next);
-            ls.stick = self
-                .plant
-                .update_stick(inertia, Some(state), &mut next, applied, &ls.stick);
-            if (ls.stick, next) != before
-                && let Some(d) = &mut ls.dopri
-            {
-                d.restart(t1, x6(&next, ls.integral));
-            }
-        }
-        *state = next;
-        self.ls = ls;
-        Ok(())
+    }
+
+    /// The actuator torque that applies now (saturated).
+    pub(super) fn current_torque(&self, inertia: &Inertia, t: f64, state: &State) -> [f64; 2] {
+        let u = self
+            .cfg()
+            .actuator_now(inertia, &self.run, t, state)
+            .unwrap_or([0.0; 2]);
+        self.plant.saturate(u)
     }
 
     /// The loop's report at (t, state).
     pub(super) fn report(&self, inertia: &Inertia, t: f64, state: &State) -> ControlReport {
-        let ls = &self.ls;
+        let ls = &self.run.ls;
+        let cfg = self.cfg();
         let (measured, (r, pre), u) = if self.period_steps.is_some() {
             (ls.measured, ls.held_ref, ls.held)
         } else {
-            let rp = self.sample_reference(t, [state.theta, state.phi]);
-            let ctx = ControlContext {
-                t,
-                measured: state,
-                reference: &rp.0,
-                inertia,
-                integral: ls.integral,
-            };
-            let mut scratch = ls.scratch;
-            let u = self
-                .control
-                .controller
-                .torque_with(&ctx, &mut scratch)
+            let rp = cfg.sample_reference(t, [state.theta, state.phi]);
+            let u = cfg
+                .actuator_now(inertia, &self.run, t, state)
                 .unwrap_or([0.0; 2]);
             (*state, rp, u)
         };
@@ -466,6 +466,278 @@ impl Closed {
             integral: ls.integral,
             on_cut_locus: (self.control.controller.name() == "geometric_pd")
                 .then_some(ls.scratch.on_cut_locus),
+        }
+    }
+}
+
+/// One output interval of the loop with law `L`: compiled per controller type. The loop state
+/// is updated in place once nothing can fail any more; a law without scratch never copies it.
+#[inline(always)]
+fn step_with<L: StageLaw + ?Sized>(
+    law: &L,
+    cfg: &Cfg,
+    run: &mut Run,
+    i: &Interval,
+    state: &mut State,
+) -> Result<Option<Recorded>, SimError> {
+    let (inertia, t, t1) = (i.inertia, i.t, i.t1);
+    let plant = cfg.plant;
+    let sampled = cfg.period_steps.is_some();
+    // A sampled update at the start of the interval works on a copy, committed on success.
+    let mut update = None;
+    if sampled && i.n >= run.ls.next_update {
+        let mut ls = run.ls;
+        cfg.control_update(inertia, &mut ls, i.n, t, state)?;
+        run.stepper.restart(t, x6(state, ls.integral));
+        update = Some(ls);
+    }
+    let (integral, stick, held) = match &update {
+        Some(ls) => (ls.integral, ls.stick, ls.held),
+        None => (run.ls.integral, run.ls.stick, run.ls.held),
+    };
+    let fsal = run.stepper.starts_with_f_at_start();
+    let here = if sampled { None } else { run.here.as_ref() };
+    let first = here.filter(|_| fsal).map(|h| h.k);
+    // The scratch the stages carry: the one after the evaluation at the start of the interval
+    // when that is known, else the committed one.
+    let mut scratch = if L::USES_SCRATCH {
+        here.and_then(|h| h.scratch).unwrap_or(run.ls.scratch)
+    } else {
+        Scratch::default()
+    };
+    let reference = cfg.control.reference.as_deref();
+    let mut flow = LoopFlow {
+        at: At {
+            law,
+            reference,
+            inertia,
+            cache: RefCache::new(reference),
+        },
+        plant,
+        ideal: plant.torque_limit.is_none()
+            && matches!(plant.disturbance, Disturbance::None)
+            && plant.friction.is_none(),
+        stick,
+        held: sampled.then_some(held),
+        scratch: &mut scratch,
+        failure: None,
+        first,
+    };
+    // Friction decides after the interval, where the controller may still fail: keep the
+    // integrator to put back (friction is not the fast path).
+    let backup = plant.friction.is_some().then(|| run.stepper.clone());
+    let x0 = x6(state, integral);
+    let x1 = run.stepper.advance(&mut flow, t, &x0, t1)?;
+    let mut next = State::new(x1[0], x1[1], x1[2], x1[3]);
+    let integral = if sampled { integral } else { [x1[4], x1[5]] };
+    let mut stick = stick;
+    if plant.friction.is_some() {
+        // The friction mode from the applied torque at the new state (on a copy of the
+        // scratch).
+        let u = if sampled {
+            Ok(held)
+        } else {
+            let mut probe = *flow.scratch;
+            flow.at
+                .eval(t1, &next, integral, &mut probe)
+                .map(|(u, _, _)| u)
+        };
+        let u = match u {
+            Ok(u) => u,
+            Err(e) => {
+                if let Some(b) = backup {
+                    run.stepper = b;
+                }
+                return Err(e.into());
+            }
+        };
+        let applied = plant.applied_torque(t1, u);
+        let before = (stick, next);
+        stick = plant.update_stick(inertia, Some(state), &mut next, applied, &stick);
+        if (stick, next) != before {
+            run.stepper.restart(t1, x6(&next, integral));
+        }
+        flow.stick = stick;
+    }
+    // Committed from here on: nothing below fails.
+    *state = next;
+    if let Some(ls) = update {
+        run.ls = ls;
+    }
+    run.ls.integral = integral;
+    run.ls.stick = stick;
+    run.here = None;
+    if sampled {
+        let ls = &run.ls;
+        return Ok(i.record.then(|| Recorded {
+            torque: plant.saturate(ls.held),
+            reference: reference.is_some().then_some(ls.held_ref.0),
+            measured: (ls.measured != next).then_some(ls.measured),
+        }));
+    }
+    if L::USES_SCRATCH {
+        run.ls.scratch = *flow.scratch;
+    }
+    // The loop at the new instant: the sample's torque and reference and, for the one-step
+    // methods, the next interval's first stage.
+    if !i.record && !fsal {
+        return Ok(None);
+    }
+    let evaluated = flow.at.eval(t1, &next, integral, flow.scratch);
+    let (u, r) = match evaluated {
+        Ok((u, dz, r)) => {
+            if fsal {
+                let k = flow.derivative(t1, &next, u, dz);
+                run.here = Some(Here {
+                    u,
+                    k,
+                    scratch: L::USES_SCRATCH.then_some(*flow.scratch),
+                });
+            }
+            (u, r)
+        }
+        // As the report does: a controller that fails here records zero torque (and the next
+        // interval fails at its first stage).
+        Err(_) => ([0.0; 2], flow.at.reference_at(t1, [next.theta, next.phi])),
+    };
+    Ok(i.record.then(|| Recorded {
+        torque: plant.saturate(u),
+        reference: reference.is_some().then_some(r),
+        measured: None,
+    }))
+}
+
+/// The last reference sample of a time-only reference, by time (stages at the same time share
+/// it: RK4's two midpoint stages, DOPRI5's last two, the end of one interval and the start of
+/// the next).
+#[derive(Clone, Copy)]
+struct RefCache {
+    /// The reference depends on time alone (every kind but `direction`).
+    time_only: bool,
+    valid: bool,
+    t: f64,
+    r: RefSample,
+}
+
+impl RefCache {
+    fn new(reference: Option<&Reference>) -> Self {
+        Self {
+            time_only: reference.is_some_and(|r| r.direction().is_none()),
+            valid: false,
+            t: 0.0,
+            r: RefSample::default(),
+        }
+    }
+}
+
+/// The controller side of one evaluation: law, reference and the model inertia.
+struct At<'a, L: StageLaw + ?Sized> {
+    law: &'a L,
+    reference: Option<&'a Reference>,
+    inertia: &'a Inertia,
+    cache: RefCache,
+}
+
+impl<L: StageLaw + ?Sized> At<'_, L> {
+    #[inline(always)]
+    fn reference_at(&mut self, t: f64, q: [f64; 2]) -> RefSample {
+        let Some(reference) = self.reference else {
+            return RefSample::default();
+        };
+        if !self.cache.time_only {
+            return reference.sample(t, q);
+        }
+        if self.cache.valid && self.cache.t.to_bits() == t.to_bits() {
+            return self.cache.r;
+        }
+        let r = reference.sample(t, q);
+        self.cache.valid = true;
+        self.cache.t = t;
+        self.cache.r = r;
+        r
+    }
+
+    /// The controller at (t, s, z) with `scratch`: torque, integral rate and reference.
+    #[inline(always)]
+    fn eval(
+        &mut self,
+        t: f64,
+        s: &State,
+        integral: [f64; 2],
+        scratch: &mut Scratch,
+    ) -> Result<([f64; 2], [f64; 2], RefSample), ControlError> {
+        let r = self.reference_at(t, [s.theta, s.phi]);
+        let ctx = ControlContext {
+            t,
+            measured: s,
+            reference: &r,
+            inertia: self.inertia,
+            integral,
+        };
+        let (u, dz) = self.law.stage(&ctx, scratch)?;
+        Ok((u, dz, r))
+    }
+}
+
+/// The closed-loop right-hand side of one interval.
+struct LoopFlow<'a, 's, L: StageLaw + ?Sized> {
+    at: At<'a, L>,
+    plant: &'a Plant,
+    /// No saturation, disturbance or friction: the torque goes straight to the dynamics.
+    ideal: bool,
+    stick: StickSlip,
+    /// The held torque (sampled control).
+    held: Option<[f64; 2]>,
+    scratch: &'s mut Scratch,
+    failure: Option<ControlError>,
+    /// f(t, x) at the start of the interval, when already known.
+    first: Option<[f64; 6]>,
+}
+
+impl<L: StageLaw + ?Sized> LoopFlow<'_, '_, L> {
+    /// The derivative of (q, qdot, z) under controller torque `u_c` and integral rate `dz`.
+    #[inline(always)]
+    fn derivative(&self, t: f64, s: &State, u_c: [f64; 2], dz: [f64; 2]) -> [f64; 6] {
+        let d = if self.ideal {
+            // `applied_torque` adds the zero disturbance; so does this (it turns -0 into +0).
+            state_derivative(self.at.inertia, s, [u_c[0] + 0.0, u_c[1] + 0.0])
+        } else {
+            let u = self.plant.applied_torque(t, u_c);
+            self.plant.derivative(self.at.inertia, s, u, &self.stick)
+        };
+        [d.theta, d.phi, d.theta_dot, d.phi_dot, dz[0], dz[1]]
+    }
+}
+
+impl<L: StageLaw + ?Sized> Flow<6> for LoopFlow<'_, '_, L> {
+    #[inline(always)]
+    fn rhs(&mut self, t: f64, x: &[f64; 6]) -> [f64; 6] {
+        if let Some(k) = self.first.take() {
+            return k;
+        }
+        let s = State::new(x[0], x[1], x[2], x[3]);
+        let (u_c, dz) = match self.held {
+            Some(u) => (u, [0.0; 2]),
+            None => match self.at.eval(t, &s, [x[4], x[5]], self.scratch) {
+                Ok((u, dz, _)) => (u, dz),
+                Err(e) => {
+                    self.failure.get_or_insert(e);
+                    ([0.0; 2], [0.0; 2])
+                }
+            },
+        };
+        self.derivative(t, &s, u_c, dz)
+    }
+
+    #[inline(always)]
+    fn check(&mut self, t1: f64, x1: &[f64; 6]) -> Result<(), SimError> {
+        if let Some(e) = self.failure.take() {
+            return Err(SimError::Control(e));
+        }
+        if x1.iter().all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err(OdeError::NonFinite { t: t1 }.into())
         }
     }
 }

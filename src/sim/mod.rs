@@ -16,6 +16,7 @@ mod error;
 mod method;
 mod sample;
 mod simulation;
+mod stepper;
 
 pub use crate::ode::{Dopri5, OdeError, StepStats, implicit_midpoint_step, rk4_step};
 pub use closed::{ControlLoop, ControlReport};

@@ -1,14 +1,15 @@
-//! [`Simulation`]: the open-loop fast path and the closed loop behind one stepper.
+//! [`Simulation`]: the open-loop fast path and the closed loop, both on one [`Stepper`].
 
 use std::sync::Arc;
 
-use super::closed::{Closed, ControlLoop, ControlReport};
+use super::closed::{Closed, ControlLoop, ControlReport, Recorded};
 use super::error::{LoopError, SimError};
-use super::method::{MAX_INTERNAL_STEPS_PER_INTERVAL, Method};
+use super::method::Method;
 use super::sample::{Sample, SampleControl};
+use super::stepper::{Flow, Stepper};
 use crate::control::Controller;
 use crate::model::{Inertia, State, state_derivative};
-use crate::ode::{Dopri5, OdeError, StepStats, implicit_midpoint_step, rk4_step};
+use crate::ode::{OdeError, StepStats};
 use crate::plant::Plant;
 use crate::reference::Reference;
 
@@ -43,15 +44,17 @@ pub struct Simulation {
     /// Output intervals completed since `t0` (time is t0 + n dt, without accumulation drift).
     n: u64,
     state: State,
-    dopri: Option<Dopri5<4>>,
-    stats: StepStats,
-    /// The closed-loop machinery; `None` for open-loop inputs on the ideal plant (the fast path).
-    closed: Option<Box<Closed>>,
+    engine: Engine,
 }
 
-/// Fixed-point tolerance of the implicit midpoint solve (relative, per component).
-const MIDPOINT_TOL: f64 = 1e-15;
-const MIDPOINT_MAX_ITER: u32 = 100;
+/// What advances the state: the open loop's own stepper, or the closed loop.
+#[derive(Debug, Clone)]
+enum Engine {
+    /// An open-loop input on the ideal plant (the fast path), state (q, qdot).
+    Open(Stepper<4>),
+    /// The closed-loop machinery, state (q, qdot, z).
+    Closed(Box<Closed>),
+}
 
 impl Simulation {
     /// A simulation at time `t0` in `state` (validated settings, finite state).
@@ -66,12 +69,6 @@ impl Simulation {
         if !state.is_finite() || !t0.is_finite() {
             return Err(OdeError::NonFinite { t: t0 }.into());
         }
-        let dopri = match method {
-            Method::Dopri5 { rtol, atol, .. } => {
-                Some(Dopri5::new(t0, state.to_array(), rtol, atol))
-            }
-            _ => None,
-        };
         Ok(Self {
             inertia,
             method,
@@ -79,9 +76,7 @@ impl Simulation {
             t0,
             n: 0,
             state,
-            dopri,
-            stats: StepStats::default(),
-            closed: None,
+            engine: Engine::Open(Stepper::new(&method, t0, state.to_array())),
         })
     }
 
@@ -95,17 +90,16 @@ impl Simulation {
         state: State,
     ) -> Result<Self, SimError> {
         let mut sim = Self::new(inertia, method, Input::None, t0, state)?;
-        sim.dopri = None;
-        let mut closed = Closed::new(&inertia, &method, control, plant, t0, &state)?;
+        let mut closed = Closed::new(&method, control, plant, t0, &state)?;
         closed.init(&inertia, t0, &mut sim.state)?;
-        sim.closed = Some(Box::new(closed));
+        sim.engine = Engine::Closed(Box::new(closed));
         Ok(sim)
     }
 
     /// Replace the controller (closed loop only); its integral states restart at zero.
     pub fn set_controller(&mut self, controller: Arc<dyn Controller>) -> Result<(), SimError> {
         let t = self.time();
-        let Some(c) = self.closed.as_mut() else {
+        let Engine::Closed(c) = &mut self.engine else {
             return Err(LoopError::OpenLoop { what: "controller" }.into());
         };
         c.set_controller(&self.inertia, controller, t, &mut self.state)
@@ -114,29 +108,32 @@ impl Simulation {
     /// Replace the reference (closed loop only).
     pub fn set_reference(&mut self, reference: Option<Reference>) -> Result<(), SimError> {
         let t = self.time();
-        let Some(c) = self.closed.as_mut() else {
+        let Engine::Closed(c) = &mut self.engine else {
             return Err(LoopError::OpenLoop { what: "reference" }.into());
         };
         c.set_reference(&self.inertia, reference, t, &mut self.state)
     }
 
+    fn closed(&self) -> Option<&Closed> {
+        match &self.engine {
+            Engine::Closed(c) => Some(c),
+            Engine::Open(_) => None,
+        }
+    }
+
     /// The closed loop, if any.
     pub fn control(&self) -> Option<&ControlLoop> {
-        self.closed.as_ref().map(|c| &c.control)
+        self.closed().map(|c| &c.control)
     }
 
     /// The plant options (the ideal plant in open loop).
     pub fn plant(&self) -> Plant {
-        self.closed
-            .as_ref()
-            .map(|c| c.plant.clone())
-            .unwrap_or_default()
+        self.closed().map(|c| c.plant.clone()).unwrap_or_default()
     }
 
     /// Closed-loop report at the current instant.
     pub fn control_report(&self) -> Option<ControlReport> {
-        self.closed
-            .as_ref()
+        self.closed()
             .map(|c| c.report(&self.inertia, self.time(), &self.state))
     }
 
@@ -162,19 +159,16 @@ impl Simulation {
     }
     /// Accumulated step statistics.
     pub fn stats(&self) -> StepStats {
-        if let Some(c) = &self.closed {
-            return c.stats(&self.stats);
-        }
-        match &self.dopri {
-            Some(d) => d.stats(),
-            None => self.stats,
+        match &self.engine {
+            Engine::Open(s) => s.stats(),
+            Engine::Closed(c) => c.stats(),
         }
     }
     /// The actuator torque that applies now.
     pub fn current_torque(&self) -> [f64; 2] {
-        match &self.closed {
-            Some(c) => c.report(&self.inertia, self.time(), &self.state).torque,
-            None => self.input.torque(self.time(), &self.state),
+        match &self.engine {
+            Engine::Closed(c) => c.current_torque(&self.inertia, self.time(), &self.state),
+            Engine::Open(_) => self.input.torque(self.time(), &self.state),
         }
     }
 
@@ -182,140 +176,103 @@ impl Simulation {
     pub fn set_input(&mut self, input: Input) {
         self.input = input;
         let (t, x) = (self.time(), self.state.to_array());
-        if let Some(d) = &mut self.dopri {
-            d.restart(t, x);
+        if let Engine::Open(s) = &mut self.engine {
+            s.restart(t, x);
         }
     }
 
     /// Advance by one output interval. On error the simulation is unchanged.
     pub fn step(&mut self) -> Result<Sample, SimError> {
-        if self.closed.is_some() {
-            return self.step_closed();
-        }
-        self.advance_open()?;
-        let s = self.state;
-        Ok(Sample {
-            t: self.time(),
-            state: s,
-            torque: self.input.torque(self.time(), &s),
-            control: None,
+        let recorded = self.advance_interval(true)?;
+        let (t, state) = (self.time(), self.state);
+        Ok(match recorded {
+            Some(r) => Sample {
+                t,
+                state,
+                torque: r.torque,
+                control: Some(SampleControl {
+                    reference: r.reference.map(|r| [r.q[0], r.q[1], r.qdot[0], r.qdot[1]]),
+                    measured: r.measured,
+                }),
+            },
+            None => Sample {
+                t,
+                state,
+                torque: self.input.torque(t, &state),
+                control: None,
+            },
         })
     }
 
     /// Advance by one output interval without recording a sample (the integrator step alone).
     /// On error the simulation is unchanged.
     pub fn advance(&mut self) -> Result<(), SimError> {
-        if self.closed.is_some() {
-            return self.step_closed().map(|_| ());
-        }
-        self.advance_open()
+        self.advance_interval(false).map(|_| ())
     }
 
+    /// One output interval; a closed loop also returns what its sample records when `record`.
     #[inline]
-    fn advance_open(&mut self) -> Result<(), SimError> {
+    fn advance_interval(&mut self, record: bool) -> Result<Option<Recorded>, SimError> {
         let dt = self.method.dt();
         let t = self.time();
         let t1 = self.t0 + (self.n + 1) as f64 * dt;
-        let inertia = self.inertia;
-        let input = &self.input;
-        let mut f = |tt: f64, x: &[f64; 4]| {
-            let s = State::from_array(*x);
-            state_derivative(&inertia, &s, input.torque(tt, &s)).to_array()
+        let recorded = match &mut self.engine {
+            Engine::Open(stepper) => {
+                let mut flow = OpenFlow {
+                    inertia: &self.inertia,
+                    input: &self.input,
+                };
+                let x1 = stepper.advance(&mut flow, t, &self.state.to_array(), t1)?;
+                self.state = State::from_array(x1);
+                None
+            }
+            Engine::Closed(c) => c.step(&self.inertia, (self.n, t, t1), &mut self.state, record)?,
         };
-        let next = match self.method {
-            Method::Rk4 { .. } => {
-                let x = rk4_step(&mut f, t, &self.state.to_array(), dt);
-                self.stats.steps += 1;
-                self.stats.evaluations += 4;
-                x
-            }
-            Method::Dopri5 { .. } => {
-                let d = self
-                    .dopri
-                    .as_mut()
-                    .expect("dopri5 simulations own a Dopri5");
-                let backup = d.clone();
-                match d.advance_to(&mut f, t1, MAX_INTERNAL_STEPS_PER_INTERVAL) {
-                    Ok(x) => x,
-                    Err(e) => {
-                        *d = backup;
-                        return Err(e.into());
-                    }
-                }
-            }
-            Method::ImplicitMidpoint { .. } => {
-                let (x, iters) = midpoint_canonical(&inertia, input, t, &self.state, dt)?;
-                self.stats.steps += 1;
-                self.stats.evaluations += u64::from(iters) + 1;
-                x
-            }
-        };
-        let s = State::from_array(next);
-        if !s.is_finite() {
-            return Err(OdeError::NonFinite { t: t1 }.into());
-        }
-        self.state = s;
         self.n += 1;
-        Ok(())
-    }
-
-    fn step_closed(&mut self) -> Result<Sample, SimError> {
-        let dt = self.method.dt();
-        let t = self.time();
-        let t1 = self.t0 + (self.n + 1) as f64 * dt;
-        let closed = self.closed.as_mut().expect("checked by step");
-        let mut state = self.state;
-        let mut stats = self.stats;
-        closed.step(
-            &self.inertia,
-            &self.method,
-            self.n,
-            t,
-            t1,
-            &mut state,
-            &mut stats,
-        )?;
-        let report = closed.report(&self.inertia, t1, &state);
-        self.stats = stats;
-        self.state = state;
-        self.n += 1;
-        Ok(Sample {
-            t: t1,
-            state,
-            torque: report.torque,
-            control: Some(SampleControl::of(&report, &state)),
-        })
+        Ok(recorded)
     }
 }
 
-/// One implicit midpoint step in canonical coordinates y = (theta, phi, p_theta, p_phi):
-/// theta' = p_theta / a, phi' = p_phi / jy, p_theta' = u_theta, p_phi' = p_theta^2 a' / (2 a^2) + u_phi.
-fn midpoint_canonical(
-    inertia: &Inertia,
-    input: &Input,
-    t: f64,
-    s: &State,
-    dt: f64,
-) -> Result<([f64; 4], u32), SimError> {
-    let jy = inertia.jy();
-    let to_state = |y: &[f64; 4]| State::new(y[0], y[1], y[2] / inertia.a(y[1]), y[3] / jy);
-    let mut g = |tt: f64, y: &[f64; 4]| {
-        let a = inertia.a(y[1]);
-        let da = inertia.da(y[1]);
-        let u = input.torque(tt, &to_state(y));
+/// The open loop's right-hand side; the implicit midpoint works in the canonical coordinates
+/// y = (theta, phi, p_theta, p_phi), p = M(q) qdot, with Hamilton's equations
+/// theta' = p_theta / a, phi' = p_phi / jy, p_theta' = u_theta,
+/// p_phi' = p_theta^2 a' / (2 a^2) + u_phi (symplectic there).
+struct OpenFlow<'a> {
+    inertia: &'a Inertia,
+    input: &'a Input,
+}
+
+impl Flow<4> for OpenFlow<'_> {
+    #[inline(always)]
+    fn rhs(&mut self, t: f64, x: &[f64; 4]) -> [f64; 4] {
+        let s = State::from_array(*x);
+        state_derivative(self.inertia, &s, self.input.torque(t, &s)).to_array()
+    }
+
+    #[inline]
+    fn to_midpoint(&self, x: &[f64; 4]) -> [f64; 4] {
+        let i = self.inertia;
+        [x[0], x[1], i.a(x[1]) * x[2], i.jy() * x[3]]
+    }
+
+    #[inline]
+    fn from_midpoint(&self, y: &[f64; 4]) -> [f64; 4] {
+        let i = self.inertia;
+        [y[0], y[1], y[2] / i.a(y[1]), y[3] / i.jy()]
+    }
+
+    #[inline]
+    fn midpoint_rhs(&mut self, t: f64, y: &[f64; 4]) -> [f64; 4] {
+        let i = self.inertia;
+        let (a, da, jy) = (i.a(y[1]), i.da(y[1]), i.jy());
+        let u = self
+            .input
+            .torque(t, &State::from_array(self.from_midpoint(y)));
         [
             y[2] / a,
             y[3] / jy,
             u[0],
             0.5 * y[2] * y[2] * da / (a * a) + u[1],
         ]
-    };
-    let y0 = [
-        s.theta,
-        s.phi,
-        inertia.a(s.phi) * s.theta_dot,
-        jy * s.phi_dot,
-    ];
-    let (y1, it) = implicit_midpoint_step(&mut g, t, &y0, dt, MIDPOINT_TOL, MIDPOINT_MAX_ITER)?;
-    Ok((to_state(&y1).to_array(), it))
+    }
 }
