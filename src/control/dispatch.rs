@@ -136,7 +136,7 @@ impl Law {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::control::RefSample;
+    use crate::control::law::RefSample;
     use crate::model::{Inertia, State};
 
     #[derive(Debug)]
