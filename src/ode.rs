@@ -31,18 +31,28 @@ pub enum OdeError {
     NonFinite { t: f64 },
 }
 
+/// A right-hand side y' = f(t, y) as the integrators call it: any `FnMut(f64, &[f64; N]) ->
+/// [f64; N]` closure, or a type that implements it directly (so that a long right-hand side is
+/// inlined into the integrator's stages instead of called through a closure).
+pub trait Rhs<const N: usize> {
+    /// f(t, y).
+    fn eval(&mut self, t: f64, y: &[f64; N]) -> [f64; N];
+}
+
+impl<const N: usize, F: FnMut(f64, &[f64; N]) -> [f64; N]> Rhs<N> for F {
+    #[inline(always)]
+    fn eval(&mut self, t: f64, y: &[f64; N]) -> [f64; N] {
+        self(t, y)
+    }
+}
+
 /// One classic RK4 step of size `h` from (t, x).
 #[inline(always)]
-pub fn rk4_step<const N: usize>(
-    f: &mut impl FnMut(f64, &[f64; N]) -> [f64; N],
-    t: f64,
-    x: &[f64; N],
-    h: f64,
-) -> [f64; N] {
-    let k1 = f(t, x);
-    let k2 = f(t + 0.5 * h, &axpy(x, 0.5 * h, &k1));
-    let k3 = f(t + 0.5 * h, &axpy(x, 0.5 * h, &k2));
-    let k4 = f(t + h, &axpy(x, h, &k3));
+pub fn rk4_step<const N: usize>(f: &mut impl Rhs<N>, t: f64, x: &[f64; N], h: f64) -> [f64; N] {
+    let k1 = f.eval(t, x);
+    let k2 = f.eval(t + 0.5 * h, &axpy(x, 0.5 * h, &k1));
+    let k3 = f.eval(t + 0.5 * h, &axpy(x, 0.5 * h, &k2));
+    let k4 = f.eval(t + h, &axpy(x, h, &k3));
     let mut out = *x;
     for i in 0..N {
         out[i] += h / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
@@ -63,14 +73,14 @@ fn axpy<const N: usize>(x: &[f64; N], a: f64, k: &[f64; N]) -> [f64; N] {
 /// started from an explicit Euler predictor, until the update is below
 /// `tol * (1 + |y|)` in every component. Returns the new state and the iteration count.
 pub fn implicit_midpoint_step<const N: usize>(
-    f: &mut impl FnMut(f64, &[f64; N]) -> [f64; N],
+    f: &mut impl Rhs<N>,
     t: f64,
     y0: &[f64; N],
     h: f64,
     tol: f64,
     max_iterations: u32,
 ) -> Result<([f64; N], u32), OdeError> {
-    let k0 = f(t, y0);
+    let k0 = f.eval(t, y0);
     let mut y1 = axpy(y0, h, &k0);
     let mut residual = f64::INFINITY;
     let mut previous = f64::INFINITY;
@@ -79,7 +89,7 @@ pub fn implicit_midpoint_step<const N: usize>(
         for i in 0..N {
             mid[i] = 0.5 * (y0[i] + y1[i]);
         }
-        let k = f(t + 0.5 * h, &mid);
+        let k = f.eval(t + 0.5 * h, &mid);
         let next = axpy(y0, h, &k);
         residual = 0.0_f64;
         for i in 0..N {
@@ -253,7 +263,7 @@ impl<const N: usize> Dopri5<N> {
         (s / N as f64).sqrt()
     }
 
-    fn initial_step(&mut self, f: &mut impl FnMut(f64, &[f64; N]) -> [f64; N], span: f64) -> f64 {
+    fn initial_step(&mut self, f: &mut impl Rhs<N>, span: f64) -> f64 {
         // Hairer's HINIT: h from the sizes of x and f(x), then from a second derivative estimate.
         let (mut dnf, mut dny) = (0.0, 0.0);
         for i in 0..N {
@@ -268,7 +278,7 @@ impl<const N: usize> Dopri5<N> {
         };
         h = h.min(span.abs());
         let x1 = axpy(&self.x, h, &self.k1);
-        let f1 = f(self.t + h, &x1);
+        let f1 = f.eval(self.t + h, &x1);
         self.stats.evaluations += 1;
         let mut der2 = 0.0;
         for i in 0..N {
@@ -289,7 +299,7 @@ impl<const N: usize> Dopri5<N> {
     /// with the dense output. `max_steps` bounds the work (accepted + rejected steps) of this call.
     pub fn advance_to(
         &mut self,
-        f: &mut impl FnMut(f64, &[f64; N]) -> [f64; N],
+        f: &mut impl Rhs<N>,
         t_out: f64,
         max_steps: u64,
     ) -> Result<[f64; N], OdeError> {
@@ -300,7 +310,7 @@ impl<const N: usize> Dopri5<N> {
     /// step's solution there, not an interpolation: for a single end point at full accuracy.
     pub fn advance_exactly_to(
         &mut self,
-        f: &mut impl FnMut(f64, &[f64; N]) -> [f64; N],
+        f: &mut impl Rhs<N>,
         t_out: f64,
         max_steps: u64,
     ) -> Result<[f64; N], OdeError> {
@@ -309,7 +319,7 @@ impl<const N: usize> Dopri5<N> {
 
     fn advance(
         &mut self,
-        f: &mut impl FnMut(f64, &[f64; N]) -> [f64; N],
+        f: &mut impl Rhs<N>,
         t_out: f64,
         max_steps: u64,
         exact: bool,
@@ -321,7 +331,7 @@ impl<const N: usize> Dopri5<N> {
             return Ok(self.x);
         }
         if !self.have_k1 {
-            self.k1 = f(self.t, &self.x);
+            self.k1 = f.eval(self.t, &self.x);
             self.stats.evaluations += 1;
             self.have_k1 = true;
         }
@@ -340,13 +350,13 @@ impl<const N: usize> Dopri5<N> {
                 return Err(OdeError::StepSizeUnderflow { t: self.t, h });
             }
             let (t, x, k1) = (self.t, self.x, self.k1);
-            let k2 = f(t + C2 * h, &lin(&x, h, &[(A21, &k1)]));
-            let k3 = f(t + C3 * h, &lin(&x, h, &[(A31, &k1), (A32, &k2)]));
-            let k4 = f(
+            let k2 = f.eval(t + C2 * h, &lin(&x, h, &[(A21, &k1)]));
+            let k3 = f.eval(t + C3 * h, &lin(&x, h, &[(A31, &k1), (A32, &k2)]));
+            let k4 = f.eval(
                 t + C4 * h,
                 &lin(&x, h, &[(A41, &k1), (A42, &k2), (A43, &k3)]),
             );
-            let k5 = f(
+            let k5 = f.eval(
                 t + C5 * h,
                 &lin(&x, h, &[(A51, &k1), (A52, &k2), (A53, &k3), (A54, &k4)]),
             );
@@ -355,13 +365,13 @@ impl<const N: usize> Dopri5<N> {
                 h,
                 &[(A61, &k1), (A62, &k2), (A63, &k3), (A64, &k4), (A65, &k5)],
             );
-            let k6 = f(t + h, &x6);
+            let k6 = f.eval(t + h, &x6);
             let x1 = lin(
                 &x,
                 h,
                 &[(A71, &k1), (A73, &k3), (A74, &k4), (A75, &k5), (A76, &k6)],
             );
-            let k7 = f(t + h, &x1);
+            let k7 = f.eval(t + h, &x1);
             self.stats.evaluations += 6;
             let mut err = [0.0; N];
             for i in 0..N {

@@ -42,6 +42,7 @@ impl AugmentedPd {
 }
 
 impl Controller for AugmentedPd {
+    #[inline]
     fn torque(&self, ctx: &ControlContext) -> Result<[f64; 2], ControlError> {
         check_inputs(NAME, ctx)?;
         let (q, qdot) = q_qdot(ctx.measured);

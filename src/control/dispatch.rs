@@ -32,7 +32,8 @@ pub trait StageLaw {
     ) -> Result<([f64; 2], [f64; 2]), ControlError>;
 }
 
-/// A law without integral states: the torque, and a zero rate.
+/// A law without integral states or scratch: the torque, and a zero rate (none of these
+/// overrides `torque_with`, so `torque` gives its bits).
 macro_rules! stateless {
     ($($t:ty),*) => {$(
         impl StageLaw for $t {
@@ -40,9 +41,9 @@ macro_rules! stateless {
             fn stage(
                 &self,
                 ctx: &ControlContext,
-                scratch: &mut Scratch,
+                _scratch: &mut Scratch,
             ) -> Result<([f64; 2], [f64; 2]), ControlError> {
-                Ok((self.torque_with(ctx, scratch)?, [0.0; 2]))
+                Ok((self.torque(ctx)?, [0.0; 2]))
             }
         }
     )*};

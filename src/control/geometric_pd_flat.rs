@@ -58,6 +58,7 @@ impl GeometricPdFlat {
     }
 
     /// Err unless `inertia` is flat. Call at configuration time to reject early.
+    #[inline]
     pub fn check_inertia(inertia: &Inertia) -> Result<(), ControlError> {
         if inertia.is_flat() {
             Ok(())
@@ -72,6 +73,7 @@ impl GeometricPdFlat {
 }
 
 impl Controller for GeometricPdFlat {
+    #[inline]
     fn torque(&self, ctx: &ControlContext) -> Result<[f64; 2], ControlError> {
         Self::check_inertia(ctx.inertia)?;
         check_inputs(NAME, ctx)?;

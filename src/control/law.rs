@@ -215,6 +215,7 @@ pub(crate) fn check_nonneg(
 }
 
 /// Require a finite measured state and reference.
+#[inline]
 pub(crate) fn check_inputs(
     controller: &'static str,
     ctx: &ControlContext,

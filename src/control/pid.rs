@@ -121,7 +121,7 @@ impl Pid {
 
     /// [`Controller::torque`] and [`Controller::integral_rate`] in one evaluation (the error
     /// computed once): exactly their bits.
-    #[inline]
+    #[inline(always)]
     pub fn torque_and_rate(
         &self,
         ctx: &ControlContext,
@@ -150,6 +150,7 @@ impl Pid {
 }
 
 impl Controller for Pid {
+    #[inline]
     fn torque(&self, ctx: &ControlContext) -> Result<[f64; 2], ControlError> {
         check_inputs(NAME, ctx)?;
         let (q, qdot) = q_qdot(ctx.measured);
@@ -167,6 +168,7 @@ impl Controller for Pid {
         Ok(u)
     }
 
+    #[inline]
     fn integral_rate(&self, ctx: &ControlContext) -> [f64; 2] {
         let (q, _) = q_qdot(ctx.measured);
         let e = self.error(q, ctx.reference.q);

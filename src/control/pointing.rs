@@ -90,6 +90,7 @@ impl Pointing {
 }
 
 impl Controller for Pointing {
+    #[inline]
     fn torque(&self, ctx: &ControlContext) -> Result<[f64; 2], ControlError> {
         check_inputs(NAME, ctx)?;
         let s = ctx.measured;

@@ -125,7 +125,7 @@ pub fn clairaut_momentum(inertia: &Inertia, s: &State) -> f64 {
 
 /// Forward dynamics qddot = M^-1 (u - C(q, qdot) qdot), (13):
 /// thetaddot = (u_theta - a' thetadot phidot) / a, phiddot = (u_phi + a'/2 thetadot^2) / jy.
-#[inline]
+#[inline(always)]
 pub fn forward_dynamics(inertia: &Inertia, s: &State, u: [f64; 2]) -> [f64; 2] {
     let (sp, cp) = s.phi.sin_cos();
     let a = inertia.cap_a() + inertia.cap_d() * cp * cp;
@@ -147,7 +147,7 @@ pub fn inverse_dynamics(inertia: &Inertia, s: &State, qddot: [f64; 2]) -> [f64; 
 }
 
 /// The state derivative d/dt (theta, phi, thetadot, phidot) under torque `u`.
-#[inline]
+#[inline(always)]
 pub fn state_derivative(inertia: &Inertia, s: &State, u: [f64; 2]) -> State {
     let acc = forward_dynamics(inertia, s, u);
     State::new(s.theta_dot, s.phi_dot, acc[0], acc[1])

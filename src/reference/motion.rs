@@ -20,6 +20,7 @@ pub enum Reference {
 
 impl Reference {
     /// The desired motion at time t; `current` is the current configuration (theta, phi).
+    #[inline]
     pub fn sample(&self, t: f64, current: [f64; 2]) -> RefSample {
         match self {
             Reference::Setpoint(r) => r.sample(),

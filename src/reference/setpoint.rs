@@ -16,6 +16,7 @@ impl Setpoint {
         finite("setpoint", "phi", phi)?;
         Ok(Self { theta, phi })
     }
+    #[inline]
     pub fn sample(&self) -> RefSample {
         RefSample {
             q: [self.theta, self.phi],

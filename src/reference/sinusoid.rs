@@ -36,6 +36,7 @@ impl Sinusoid {
         })
     }
 
+    #[inline]
     pub fn sample(&self, t: f64) -> RefSample {
         let mut r = RefSample::default();
         for i in 0..2 {

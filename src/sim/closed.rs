@@ -92,8 +92,6 @@ struct LoopState {
 struct Here {
     u: [f64; 2],
     k: [f64; 6],
-    /// For laws with scratch ([`StageLaw::USES_SCRATCH`]).
-    scratch: Option<Scratch>,
 }
 
 /// What a sample records of the loop at the end of an interval.
@@ -114,6 +112,8 @@ struct Run {
     stepper: Stepper<6>,
     /// The loop at the current instant, when known (continuous control).
     here: Option<Here>,
+    /// The scratch after that evaluation (laws with [`StageLaw::USES_SCRATCH`]).
+    here_scratch: Scratch,
 }
 
 /// The closed-loop machinery owned by a [`super::Simulation`].
@@ -269,6 +269,7 @@ impl Closed {
                 ls,
                 stepper: Stepper::new(method, t0, x6(state, [0.0; 2])),
                 here: None,
+                here_scratch: Scratch::default(),
             },
         })
     }
@@ -470,9 +471,10 @@ impl Closed {
     }
 }
 
-/// One output interval of the loop with law `L`: compiled per controller type. The loop state
-/// is updated in place once nothing can fail any more; a law without scratch never copies it.
-#[inline(always)]
+/// One output interval of the loop with law `L`: compiled per controller type (one function
+/// each, so that the stages inline into it). The loop state is updated in place once nothing
+/// can fail any more; a law without scratch never copies it.
+#[inline(never)]
 fn step_with<L: StageLaw + ?Sized>(
     law: &L,
     cfg: &Cfg,
@@ -501,7 +503,11 @@ fn step_with<L: StageLaw + ?Sized>(
     // The scratch the stages carry: the one after the evaluation at the start of the interval
     // when that is known, else the committed one.
     let mut scratch = if L::USES_SCRATCH {
-        here.and_then(|h| h.scratch).unwrap_or(run.ls.scratch)
+        if here.is_some() {
+            run.here_scratch
+        } else {
+            run.ls.scratch
+        }
     } else {
         Scratch::default()
     };
@@ -588,11 +594,10 @@ fn step_with<L: StageLaw + ?Sized>(
         Ok((u, dz, r)) => {
             if fsal {
                 let k = flow.derivative(t1, &next, u, dz);
-                run.here = Some(Here {
-                    u,
-                    k,
-                    scratch: L::USES_SCRATCH.then_some(*flow.scratch),
-                });
+                run.here = Some(Here { u, k });
+                if L::USES_SCRATCH {
+                    run.here_scratch = *flow.scratch;
+                }
             }
             (u, r)
         }

@@ -8,7 +8,7 @@
 
 use super::error::SimError;
 use super::method::{MAX_INTERNAL_STEPS_PER_INTERVAL, Method};
-use crate::ode::{Dopri5, OdeError, StepStats, implicit_midpoint_step, rk4_step};
+use crate::ode::{Dopri5, OdeError, Rhs, StepStats, implicit_midpoint_step, rk4_step};
 
 /// Fixed-point tolerance of the implicit midpoint solve (relative, per component).
 const MIDPOINT_TOL: f64 = 1e-15;
@@ -42,6 +42,26 @@ pub(super) trait Flow<const N: usize> {
         } else {
             Err(OdeError::NonFinite { t: t1 }.into())
         }
+    }
+}
+
+/// A flow's right-hand side as the integrators call it (inlined into their stages).
+struct Stages<'a, F>(&'a mut F);
+
+impl<const N: usize, F: Flow<N>> Rhs<N> for Stages<'_, F> {
+    #[inline(always)]
+    fn eval(&mut self, t: f64, y: &[f64; N]) -> [f64; N] {
+        self.0.rhs(t, y)
+    }
+}
+
+/// A flow's right-hand side in the implicit midpoint's coordinates.
+struct MidpointStages<'a, F>(&'a mut F);
+
+impl<const N: usize, F: Flow<N>> Rhs<N> for MidpointStages<'_, F> {
+    #[inline(always)]
+    fn eval(&mut self, t: f64, y: &[f64; N]) -> [f64; N] {
+        self.0.midpoint_rhs(t, y)
     }
 }
 
@@ -108,7 +128,7 @@ impl<const N: usize> Stepper<N> {
         let dt = t1 - t;
         match self {
             Stepper::Rk4 { stats } => {
-                let x1 = rk4_step(&mut |tt, y: &[f64; N]| flow.rhs(tt, y), t, x, dt);
+                let x1 = rk4_step(&mut Stages(flow), t, x, dt);
                 flow.check(t1, &x1)?;
                 stats.steps += 1;
                 stats.evaluations += 4;
@@ -117,7 +137,7 @@ impl<const N: usize> Stepper<N> {
             Stepper::ImplicitMidpoint { stats } => {
                 let y0 = flow.to_midpoint(x);
                 let (y1, it) = implicit_midpoint_step(
-                    &mut |tt, y: &[f64; N]| flow.midpoint_rhs(tt, y),
+                    &mut MidpointStages(flow),
                     t,
                     &y0,
                     dt,
@@ -133,21 +153,14 @@ impl<const N: usize> Stepper<N> {
             Stepper::Dopri5(d) => {
                 if t1 <= d.time() {
                     // Inside the last accepted step: dense output only, nothing changes.
-                    let x1 = d.advance_to(
-                        &mut |tt, y: &[f64; N]| flow.rhs(tt, y),
-                        t1,
-                        MAX_INTERNAL_STEPS_PER_INTERVAL,
-                    )?;
+                    let x1 =
+                        d.advance_to(&mut Stages(flow), t1, MAX_INTERNAL_STEPS_PER_INTERVAL)?;
                     flow.check(t1, &x1)?;
                     return Ok(x1);
                 }
                 let backup = d.clone();
                 let x1 = d
-                    .advance_to(
-                        &mut |tt, y: &[f64; N]| flow.rhs(tt, y),
-                        t1,
-                        MAX_INTERNAL_STEPS_PER_INTERVAL,
-                    )
+                    .advance_to(&mut Stages(flow), t1, MAX_INTERNAL_STEPS_PER_INTERVAL)
                     .map_err(SimError::from)
                     .and_then(|x1| flow.check(t1, &x1).map(|()| x1));
                 if x1.is_err() {
