@@ -48,6 +48,8 @@ pub struct Simulation {
 }
 
 /// What advances the state: the open loop's own stepper, or the closed loop.
+// The open loop's stepper stays inline (the fast path, no indirection); the closed loop is boxed.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 enum Engine {
     /// An open-loop input on the ideal plant (the fast path), state (q, qdot).
@@ -250,13 +252,13 @@ impl Flow<4> for OpenFlow<'_> {
     }
 
     #[inline]
-    fn to_midpoint(&self, x: &[f64; 4]) -> [f64; 4] {
+    fn midpoint_of_state(&self, x: &[f64; 4]) -> [f64; 4] {
         let i = self.inertia;
         [x[0], x[1], i.a(x[1]) * x[2], i.jy() * x[3]]
     }
 
     #[inline]
-    fn from_midpoint(&self, y: &[f64; 4]) -> [f64; 4] {
+    fn state_from_midpoint(&self, y: &[f64; 4]) -> [f64; 4] {
         let i = self.inertia;
         [y[0], y[1], y[2] / i.a(y[1]), y[3] / i.jy()]
     }
@@ -267,7 +269,7 @@ impl Flow<4> for OpenFlow<'_> {
         let (a, da, jy) = (i.a(y[1]), i.da(y[1]), i.jy());
         let u = self
             .input
-            .torque(t, &State::from_array(self.from_midpoint(y)));
+            .torque(t, &State::from_array(self.state_from_midpoint(y)));
         [
             y[2] / a,
             y[3] / jy,

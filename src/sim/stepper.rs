@@ -3,7 +3,7 @@
 //!
 //! A [`Flow`] is the right-hand side as the stepper sees it. The implicit midpoint rule may work
 //! in other coordinates than the state's (the open loop uses the canonical (q, p), where it is
-//! symplectic); a flow says so through [`Flow::to_midpoint`], [`Flow::from_midpoint`] and
+//! symplectic); a flow says so through [`Flow::midpoint_of_state`], [`Flow::state_from_midpoint`] and
 //! [`Flow::midpoint_rhs`], which default to the state's own coordinates.
 
 use super::error::SimError;
@@ -21,12 +21,12 @@ pub(super) trait Flow<const N: usize> {
     fn rhs(&mut self, t: f64, x: &[f64; N]) -> [f64; N];
     /// The implicit midpoint's coordinates of state x (default: x itself).
     #[inline(always)]
-    fn to_midpoint(&self, x: &[f64; N]) -> [f64; N] {
+    fn midpoint_of_state(&self, x: &[f64; N]) -> [f64; N] {
         *x
     }
     /// The state of midpoint coordinates y (default: y itself).
     #[inline(always)]
-    fn from_midpoint(&self, y: &[f64; N]) -> [f64; N] {
+    fn state_from_midpoint(&self, y: &[f64; N]) -> [f64; N] {
         *y
     }
     /// The right-hand side in the midpoint's coordinates (default: [`Flow::rhs`]).
@@ -135,7 +135,7 @@ impl<const N: usize> Stepper<N> {
                 Ok(x1)
             }
             Stepper::ImplicitMidpoint { stats } => {
-                let y0 = flow.to_midpoint(x);
+                let y0 = flow.midpoint_of_state(x);
                 let (y1, it) = implicit_midpoint_step(
                     &mut MidpointStages(flow),
                     t,
@@ -144,7 +144,7 @@ impl<const N: usize> Stepper<N> {
                     MIDPOINT_TOL,
                     MIDPOINT_MAX_ITER,
                 )?;
-                let x1 = flow.from_midpoint(&y1);
+                let x1 = flow.state_from_midpoint(&y1);
                 flow.check(t1, &x1)?;
                 stats.steps += 1;
                 stats.evaluations += u64::from(it) + 1;
