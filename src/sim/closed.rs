@@ -21,6 +21,11 @@
 //! torque and reference and is the next interval's first stage (RK4's k1, the implicit
 //! midpoint's predictor), so nothing is evaluated twice. Nothing is allocated or cloned per
 //! step; a failed step commits nothing.
+//!
+//! Why one file of some 750 lines: the continuous and sampled modes, the stage evaluation and
+//! the live changes all work on the private loop state (`LoopState`) whose copy-and-commit
+//! discipline makes a failed step change nothing; split apart, that state and its invariants
+//! would have to become crate-visible.
 
 use std::sync::Arc;
 
