@@ -1,6 +1,8 @@
 //! A connection's parts that both pacing modes share: the writer (numbering, drop accounting,
 //! send timeouts), the command replies, the reader task, and the signals that end it.
 
+use std::future::Future;
+use std::pin::Pin;
 use std::time::Duration;
 
 use axum::extract::ws::Message;
@@ -78,14 +80,80 @@ pub async fn signalled(rx: &mut tokio::sync::watch::Receiver<bool>) {
     }
 }
 
-/// A connection's parts shared by both pacing modes.
+/// A connection's parts shared by both pacing modes, and the events every connection serves
+/// whatever its pacing: command replies, keepalive pings, server shutdown (close 1001) and
+/// session deletion (close 4000). Dropping it stops the reader task.
 pub struct Connection<W> {
     /// The sending half.
     pub writer: Writer<W>,
-    /// Replies to commands, from the reader task.
-    pub replies: mpsc::Receiver<Message>,
-    /// The reader task (ends when the client closes).
-    pub reader: JoinHandle<()>,
-    /// Shutdown and deletion.
-    pub signals: Signals,
+    replies: mpsc::Receiver<Message>,
+    reader: JoinHandle<()>,
+    // Made once, not per wake-up: a fresh waiter each turn costs a notify per frame.
+    stopping: Pin<Box<dyn Future<Output = ()> + Send>>,
+    deleted: Pin<Box<dyn Future<Output = ()> + Send>>,
+    ping: tokio::time::Interval,
+}
+
+impl<W: Sink<Message> + Unpin> Connection<W> {
+    /// A connection over `writer`, answering commands from `replies` (sent by `reader`).
+    pub fn new(
+        writer: Writer<W>,
+        replies: mpsc::Receiver<Message>,
+        reader: JoinHandle<()>,
+        signals: Signals,
+    ) -> Self {
+        let Signals {
+            mut shutdown,
+            mut closed,
+        } = signals;
+        Self {
+            writer,
+            replies,
+            reader,
+            stopping: Box::pin(async move { signalled(&mut shutdown).await }),
+            deleted: Box::pin(async move { signalled(&mut closed).await }),
+            ping: tokio::time::interval_at(
+                tokio::time::Instant::now() + PING_INTERVAL,
+                PING_INTERVAL,
+            ),
+        }
+    }
+
+    /// Serve the connection until the pacing mode's `event` happens (its value) or the
+    /// connection ends (`None`: the client went away or stopped reading, the session was
+    /// deleted, the server is stopping).
+    pub async fn next<T>(&mut self, event: impl Future<Output = T>) -> Option<T> {
+        tokio::pin!(event);
+        loop {
+            tokio::select! {
+                biased;
+                _ = &mut self.stopping => {
+                    self.writer.close(1001, "server shutting down").await;
+                    return None;
+                }
+                _ = &mut self.deleted => {
+                    self.writer.close(4000, "session deleted").await;
+                    return None;
+                }
+                _ = &mut self.reader => return None,
+                Some(reply) = self.replies.recv() => {
+                    if !self.writer.send(reply).await {
+                        return None;
+                    }
+                }
+                _ = self.ping.tick() => {
+                    if !self.writer.send(Message::Ping(Vec::new().into())).await {
+                        return None;
+                    }
+                }
+                out = &mut event => return Some(out),
+            }
+        }
+    }
+}
+
+impl<W> Drop for Connection<W> {
+    fn drop(&mut self) {
+        self.reader.abort();
+    }
 }

@@ -159,15 +159,9 @@ pub async fn serve<W, R, E>(
         shutdown: registry.shutdown_signal(),
         closed: session.closed_signal(),
     };
-    let conn = Connection {
-        writer,
-        replies: reply_rx,
-        reader,
-        signals,
-    };
-    let reader = match pace {
+    let conn = Connection::new(writer, reply_rx, reader, signals);
+    match pace {
         Pace::Hz(h) => hz::run(conn, &session, h).await,
         Pace::Every(n) => every::run(conn, &session, n).await,
-    };
-    reader.abort();
+    }
 }
