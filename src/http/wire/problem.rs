@@ -3,7 +3,7 @@
 //! Every problem type the API can answer with is a variant of [`ProblemType`], with its slug,
 //! status and title in one place; the OpenAPI description and the README list them from here.
 
-use axum::extract::rejection::{JsonRejection, PathRejection, QueryRejection};
+use axum::extract::rejection::{PathRejection, QueryRejection};
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde::Serialize;
@@ -172,18 +172,6 @@ impl IntoResponse for ApiError {
             body,
         )
             .into_response()
-    }
-}
-
-impl From<JsonRejection> for ApiError {
-    fn from(r: JsonRejection) -> Self {
-        let kind = match r.status() {
-            StatusCode::PAYLOAD_TOO_LARGE => ProblemType::PayloadTooLarge,
-            StatusCode::UNSUPPORTED_MEDIA_TYPE => ProblemType::UnsupportedMediaType,
-            StatusCode::UNPROCESSABLE_ENTITY => ProblemType::InvalidBody,
-            _ => ProblemType::MalformedJson,
-        };
-        Self::new(kind, r.body_text())
     }
 }
 
