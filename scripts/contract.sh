@@ -6,7 +6,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 N="${1:-100}"
-BIN=target/release/gimbald
+BIN="${CARGO_TARGET_DIR:-target}/release/gimbald"
 VENV="${TMPDIR:-/tmp}/gimbald-contract-venv"
 [ -x "$BIN" ] || cargo build --release --locked --bin gimbald
 if [ ! -x "$VENV/bin/schemathesis" ] || [ ! -x "$VENV/bin/openapi-python-client" ]; then
@@ -14,10 +14,11 @@ if [ ! -x "$VENV/bin/schemathesis" ] || [ ! -x "$VENV/bin/openapi-python-client"
   "$VENV/bin/pip" install -q schemathesis openapi-python-client
 fi
 PORT=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
-"$BIN" --listen "127.0.0.1:$PORT" --max-sessions 100000 >"${TMPDIR:-/tmp}/gimbald-contract.log" 2>&1 &
+LOG="${TMPDIR:-/tmp}/gimbald-contract.log"
+"$BIN" --listen "127.0.0.1:$PORT" --max-sessions 100000 >"$LOG" 2>&1 &
 SERVER=$!
 trap 'kill "$SERVER" 2>/dev/null || true' EXIT
-python3 - "$PORT" <<'PY'
+if python3 - "$PORT" <<'PY'
 import sys, time, urllib.request
 for _ in range(100):
     try:
@@ -28,6 +29,7 @@ for _ in range(100):
 else:
     sys.exit("gimbald did not start")
 PY
+then :; else cat "$LOG"; exit 1; fi
 
 "$VENV/bin/schemathesis" run "http://127.0.0.1:$PORT/openapi.json" --checks all -n "$N" --seed 1 \
   --request-timeout 30 --no-color
