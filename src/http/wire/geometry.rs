@@ -77,7 +77,7 @@ pub struct DistanceRequest {
     /// End point.
     #[schema(schema_with = super::angles_schema)]
     pub to: Pair,
-    /// Sample each minimal geodesic at this many points (0 or absent: no paths).
+    /// Sample each minimal geodesic at this many points, 2 to 10,000 (absent: no paths).
     #[serde(default, deserialize_with = "super::integer::opt_usize")]
     #[schema(minimum = 2, maximum = 10000)]
     pub path_points: Option<usize>,
@@ -157,7 +157,7 @@ pub struct GeodesicRequest {
     /// Time to follow the geodesic, s, in [0, 100].
     #[schema(minimum = 0.0, maximum = 100.0)]
     pub duration: f64,
-    /// Sample the path at this many points (0 or absent: none).
+    /// Sample the path at this many points, 2 to 10,000 (absent: none).
     #[serde(default, deserialize_with = "super::integer::opt_usize")]
     #[schema(minimum = 2, maximum = 10000)]
     pub path_points: Option<usize>,
