@@ -24,10 +24,16 @@ if not any(c.cmd == "HEALTHCHECK" and "/healthz" in " ".join(c.value) for c in c
 envs = " ".join(" ".join(c.value) for c in cmds if c.cmd == "ENV")
 if "0.0.0.0:8080" not in envs:
     errors.append("must listen on 0.0.0.0 inside the container")
+if "GIMBALD_DATA_DIR /var/lib/gimbald" not in envs and "GIMBALD_DATA_DIR=/var/lib/gimbald" not in envs:
+    errors.append("the store must live in /var/lib/gimbald (GIMBALD_DATA_DIR)")
+if not any(c.cmd == "VOLUME" and "/var/lib/gimbald" in " ".join(c.value) for c in cmds):
+    errors.append("/var/lib/gimbald must be a VOLUME")
 compose = yaml.safe_load(open("docker/compose.yaml"))
 svc = compose["services"]["gimbald"]
 if svc["build"]["dockerfile"] != "docker/Dockerfile":
     errors.append("compose must build docker/Dockerfile")
+if not any(str(v).endswith(":/var/lib/gimbald") for v in svc.get("volumes", [])):
+    errors.append("compose must mount a volume on /var/lib/gimbald")
 for e in errors:
     print("docker check:", e, file=sys.stderr)
 print(f"docker/Dockerfile: {len(cmds)} instructions, {len(froms)} stages; compose: ok" if not errors else "")

@@ -15,9 +15,12 @@ if [ ! -x "$VENV/bin/schemathesis" ] || [ ! -x "$VENV/bin/openapi-python-client"
 fi
 PORT=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
 LOG="${TMPDIR:-/tmp}/gimbald-contract.log"
-"$BIN" --listen "127.0.0.1:$PORT" --max-sessions 100000 >"$LOG" 2>&1 &
+# On the durable default store (a throwaway data directory), so every case goes through the
+# journal as it does in production.
+DATA=$(mktemp -d)
+"$BIN" --listen "127.0.0.1:$PORT" --max-sessions 100000 --data-dir "$DATA" >"$LOG" 2>&1 &
 SERVER=$!
-trap 'kill "$SERVER" 2>/dev/null || true' EXIT
+trap 'kill "$SERVER" 2>/dev/null || true; rm -rf "$DATA"' EXIT
 if python3 - "$PORT" <<'PY'
 import sys, time, urllib.request
 for _ in range(100):

@@ -11,4 +11,5 @@ pub mod reference;
 pub mod server;
 pub mod session;
 pub mod sim;
+pub mod store;
 pub mod torus;

@@ -1,10 +1,17 @@
-//! The gimbald binary: parse flags, set up logging, serve until SIGINT/SIGTERM.
+//! The gimbald binary: parse flags, set up logging, open the store, serve until SIGINT/SIGTERM.
 
 use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::process::ExitCode;
 
-use anyhow::Context;
 use clap::Parser;
-use gimbald::server::{Application, Settings, shutdown_signal};
+use gimbald::server::{Application, Settings, StartError, shutdown_signal};
+use gimbald::store::Location;
+
+/// Exit code when the store cannot be used (locked, corrupt, foreign, newer, unreachable).
+const EXIT_STORE: u8 = 2;
+/// Exit code of other start-up and serving failures.
+const EXIT_FAILURE: u8 = 1;
 
 /// Simulation, control and exact geometry of the double-gimbal mechanism, over HTTP.
 #[derive(Debug, Parser)]
@@ -16,17 +23,30 @@ struct Args {
     /// Cap on live sessions.
     #[arg(long, env = "GIMBALD_MAX_SESSIONS", default_value_t = gimbald::session::DEFAULT_MAX_SESSIONS)]
     max_sessions: usize,
+    /// Directory of the embedded store (SQLite), created if missing; one gimbald per directory.
+    #[arg(long, env = "GIMBALD_DATA_DIR", default_value = "gimbald-data")]
+    data_dir: PathBuf,
+    /// Largest size of the embedded store, MiB (writes beyond it get 503 storage-unavailable,
+    /// as on a full disk). Default: no cap.
+    #[arg(long, env = "GIMBALD_MAX_STORE_MB")]
+    max_store_mb: Option<u64>,
+    /// Keep sessions in PostgreSQL instead (postgres://user:password@host:port/database).
+    #[arg(long, env = "GIMBALD_DATABASE_URL", conflicts_with = "ephemeral")]
+    database_url: Option<String>,
+    /// Keep sessions in memory only: everything is lost when the process stops.
+    #[arg(long, env = "GIMBALD_EPHEMERAL")]
+    ephemeral: bool,
     /// Print the OpenAPI document (the content of api/openapi.json) and exit.
     #[arg(long)]
     print_openapi: bool,
 }
 
 #[tokio::main]
-async fn main() -> anyhow::Result<()> {
+async fn main() -> ExitCode {
     let args = Args::parse();
     if args.print_openapi {
         print!("{}", gimbald::http::openapi_json());
-        return Ok(());
+        return ExitCode::SUCCESS;
     }
     tracing_subscriber::fmt()
         .with_env_filter(
@@ -34,17 +54,41 @@ async fn main() -> anyhow::Result<()> {
                 .unwrap_or_else(|_| "gimbald=info,tower_http=info".into()),
         )
         .init();
+    let store = if args.ephemeral {
+        tracing::warn!("--ephemeral: sessions are kept in memory only and lost at exit");
+        None
+    } else if let Some(url) = args.database_url {
+        Some(Location::Postgres(url))
+    } else {
+        Some(Location::Dir {
+            path: args.data_dir,
+            max_bytes: args.max_store_mb.map(|mb| mb << 20),
+        })
+    };
     let settings = Settings {
         listen: args.listen,
         max_sessions: args.max_sessions,
+        store,
     };
-    let app = Application::build(&settings)
-        .await
-        .with_context(|| format!("cannot listen on {}", settings.listen))?;
-    tracing::info!(address = %app.local_addr()?, "gimbald listening");
-    app.run_until_stopped(shutdown_signal())
-        .await
-        .context("server error")?;
+    let app = match Application::build(&settings).await {
+        Ok(app) => app,
+        Err(e) => {
+            eprintln!("gimbald: {e}");
+            tracing::error!("cannot start: {e}");
+            return ExitCode::from(match e {
+                StartError::Store(_) => EXIT_STORE,
+                StartError::Listen { .. } => EXIT_FAILURE,
+            });
+        }
+    };
+    match app.local_addr() {
+        Ok(addr) => tracing::info!(address = %addr, "gimbald listening"),
+        Err(e) => tracing::warn!("cannot read the bound address: {e}"),
+    }
+    if let Err(e) = app.run_until_stopped(shutdown_signal()).await {
+        eprintln!("gimbald: server error: {e}");
+        return ExitCode::from(EXIT_FAILURE);
+    }
     tracing::info!("stopped");
-    Ok(())
+    ExitCode::SUCCESS
 }

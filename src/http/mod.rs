@@ -9,6 +9,7 @@ pub mod contract;
 pub mod extract;
 pub mod geometry;
 pub mod openapi;
+pub mod restore;
 pub mod sessions;
 pub mod state;
 pub mod stream;

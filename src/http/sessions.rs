@@ -36,13 +36,15 @@ pub(super) fn lookup(state: &AppState, id: &str) -> Result<Arc<Session>, ApiErro
         (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid parameters", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The store could not make the change durable; session unchanged, retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn create_session(
     AxState(state): AxState<AppState>,
     ApiJson(body): ApiJson<CreateSession>,
 ) -> Result<Response, ApiError> {
     let config = body.parse()?;
-    let session = state.registry.create(config)?;
+    let request = body.with_seed(config.seed);
+    let session = state.registry.create(config, request).await?;
     let view = SessionView::of(&session)?;
     let location = format!("/v1/sessions/{}", session.id);
     Ok((
@@ -98,12 +100,13 @@ pub async fn get_session(
     responses(
         (status = 204, description = "Deleted"),
         (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The store could not make the change durable; session unchanged, retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn delete_session(
     AxState(state): AxState<AppState>,
     ApiPath(id): ApiPath<String>,
 ) -> Result<StatusCode, ApiError> {
-    state.registry.remove(parse_id(&id)?)?;
+    state.registry.remove(parse_id(&id)?).await?;
     Ok(StatusCode::NO_CONTENT)
 }
 
@@ -123,6 +126,7 @@ pub async fn delete_session(
         (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid request, simulation failure or work limit exceeded; session unchanged", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The store could not make the change durable; session unchanged, retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn step_session(
     AxState(state): AxState<AppState>,
@@ -162,6 +166,7 @@ pub async fn step_session(
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "Conflicts with the session's state (e.g. a feedback controller without a reference, or `until` already past); session unchanged", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid controller; session unchanged", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The store could not make the change durable; session unchanged, retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn put_controller(
     AxState(state): AxState<AppState>,
@@ -190,6 +195,7 @@ pub async fn put_controller(
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "Conflicts with the session's state (e.g. a feedback controller without a reference, or `until` already past); session unchanged", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid reference; session unchanged", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The store could not make the change durable; session unchanged, retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn put_reference(
     AxState(state): AxState<AppState>,
@@ -256,6 +262,7 @@ pub(super) async fn set_reference(
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "Conflicts with the session's state (e.g. a feedback controller without a reference, or `until` already past); session unchanged", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid rate or until", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The store could not make the change durable; session unchanged, retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn run_session(
     AxState(state): AxState<AppState>,
@@ -263,7 +270,7 @@ pub async fn run_session(
     ApiJson(body): ApiJson<RunRequest>,
 ) -> Result<ApiJson<StateView>, ApiError> {
     let session = lookup(&state, &id)?;
-    session.run(body.rate.into(), body.until)?;
+    session.run(body.rate.into(), body.until).await?;
     Ok(ApiJson(StateView::of(&session.snapshot())?))
 }
 
@@ -275,13 +282,14 @@ pub async fn run_session(
     responses(
         (status = 200, description = "Paused", body = StateView),
         (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The store could not make the change durable; session unchanged, retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn pause_session(
     AxState(state): AxState<AppState>,
     ApiPath(id): ApiPath<String>,
 ) -> Result<ApiJson<StateView>, ApiError> {
     let session = lookup(&state, &id)?;
-    session.pause();
+    session.pause().await?;
     Ok(ApiJson(StateView::of(&session.snapshot())?))
 }
 

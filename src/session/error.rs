@@ -2,6 +2,7 @@
 
 use uuid::Uuid;
 
+use super::journal::StoreError;
 use super::run::{MAX_RATE, MIN_RATE};
 use crate::sim::SimError;
 
@@ -65,6 +66,9 @@ pub enum SessionError {
     /// The session is running; pause it first.
     #[error("session is running; pause it before stepping it by hand")]
     Running,
+    /// The store could not make the mutation durable; nothing was committed.
+    #[error("{0}; the session is unchanged (reads still work); retry later")]
+    Storage(#[from] StoreError),
 }
 
 /// An invalid value in a step or run request.

@@ -8,7 +8,12 @@
 //! Files, one job each: `registry` (the map of sessions and its cap), `session` (one session
 //! and its single commit path), `run` (the run state) and `runner` (the task that advances a
 //! running session), `publish` (the latest state for streams), `history` (the ring buffer of
-//! samples), `config` and `error` (the types the others share).
+//! samples), `journal` (what a store makes durable, and how a session is rebuilt from it),
+//! `config` and `error` (the types the others share).
+//!
+//! Durability: with a journal, every mutation is written to it (and the write acknowledged)
+//! under the session's step lock before it is committed in memory, so a 2xx answer means the
+//! mutation is durable, and a failed write leaves the session as it was.
 //!
 //! Concurrency: each session has an async `step` lock that serializes mutations (queued, never
 //! blocking a runtime thread) and a std `Mutex` around its data, held only for short copies and
@@ -20,6 +25,7 @@
 mod config;
 mod error;
 mod history;
+pub mod journal;
 mod publish;
 mod registry;
 mod run;
@@ -35,7 +41,11 @@ pub use config::{
 };
 pub use error::{RequestError, SessionError, WorkLimit};
 pub use history::History;
+pub use journal::{
+    CHECKPOINT_BOUND, CHECKPOINT_INTERVAL, Entry, Journal, JournalFuture, Op, Record, StoreError,
+    StoredSession,
+};
 pub use publish::Published;
 pub use registry::Registry;
 pub use run::{MAX_RATE, MIN_RATE, RUN_TICK, RunInfo, RunRate};
-pub use session::{Session, Snapshot, StepAmount, StepOutcome};
+pub use session::{Replay, Restored, Session, Snapshot, StepAmount, StepOutcome};

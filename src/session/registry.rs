@@ -1,4 +1,5 @@
-//! The in-process registry of sessions, with a cap on their number.
+//! The in-process registry of sessions, with a cap on their number, and the journal that makes
+//! them durable.
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -7,25 +8,46 @@ use uuid::Uuid;
 
 use super::config::SessionConfig;
 use super::error::SessionError;
-use super::session::{Session, setup_error};
+use super::journal::{Entry, Journal};
+use super::session::{Replay, Restored, Session, replay, setup_error};
+
+#[derive(Debug, Default)]
+struct Map {
+    sessions: HashMap<Uuid, Arc<Session>>,
+    /// Creations admitted under the cap whose journal write is still in flight.
+    reserved: usize,
+}
 
 /// The map of live sessions. The std mutex guards only map operations (insert, remove, look
-/// up); building a session's simulation happens before it is taken.
+/// up); building a session's simulation and writing it to the journal happen outside it.
 #[derive(Debug)]
 pub struct Registry {
-    sessions: Mutex<HashMap<Uuid, Arc<Session>>>,
+    map: Mutex<Map>,
     max_sessions: usize,
     shutdown: tokio::sync::watch::Sender<bool>,
+    journal: Option<Arc<dyn Journal>>,
 }
 
 impl Registry {
-    /// An empty registry holding at most `max_sessions`.
+    /// An empty, ephemeral registry holding at most `max_sessions`.
     pub fn new(max_sessions: usize) -> Self {
+        Self::with_journal(max_sessions, None)
+    }
+
+    /// An empty registry whose mutations are made durable in `journal` before they are
+    /// acknowledged (`None`: ephemeral).
+    pub fn with_journal(max_sessions: usize, journal: Option<Arc<dyn Journal>>) -> Self {
         Self {
-            sessions: Mutex::new(HashMap::new()),
+            map: Mutex::new(Map::default()),
             max_sessions,
             shutdown: tokio::sync::watch::Sender::new(false),
+            journal,
         }
+    }
+
+    /// True when mutations are journaled.
+    pub fn is_durable(&self) -> bool {
+        self.journal.is_some()
     }
 
     /// Tell every run and stream that the server is stopping.
@@ -38,12 +60,47 @@ impl Registry {
         self.shutdown.subscribe()
     }
 
-    fn map(&self) -> MutexGuard<'_, HashMap<Uuid, Arc<Session>>> {
-        self.sessions.lock().unwrap_or_else(|e| e.into_inner())
+    fn map(&self) -> MutexGuard<'_, Map> {
+        self.map.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// Create a session; its first history sample is the initial state at t = 0.
-    pub fn create(&self, config: SessionConfig) -> Result<Arc<Session>, SessionError> {
+    /// Create a session (durably, when journaled); its first history sample is the initial
+    /// state at t = 0. `request` is the creation request in the caller's form, with the seed
+    /// the session was given: what the journal keeps to rebuild it.
+    pub async fn create(
+        &self,
+        config: SessionConfig,
+        request: serde_json::Value,
+    ) -> Result<Arc<Session>, SessionError> {
+        let session = Arc::new(self.build(Uuid::new_v4(), config)?);
+        {
+            let mut map = self.map();
+            if map.sessions.len() + map.reserved >= self.max_sessions {
+                return Err(SessionError::Capacity {
+                    max: self.max_sessions,
+                });
+            }
+            map.reserved += 1;
+        }
+        let written = match &self.journal {
+            Some(j) => {
+                j.write(Entry::Create {
+                    id: session.id,
+                    request,
+                })
+                .await
+            }
+            None => Ok(()),
+        };
+        let mut map = self.map();
+        map.reserved -= 1;
+        written?;
+        session.publish_now();
+        map.sessions.insert(session.id, session.clone());
+        Ok(session)
+    }
+
+    fn build(&self, id: Uuid, config: SessionConfig) -> Result<Session, SessionError> {
         let sim = config
             .control
             .simulation(config.inertia, config.method, 0.0, config.initial)
@@ -55,48 +112,95 @@ impl Registry {
             .map(ToString::to_string)
             .collect();
         warnings.extend(config.notes.iter().cloned());
-        let session = Arc::new(Session::new(
+        Ok(Session::new(
+            id,
             config,
             sim,
             warnings,
             self.shutdown.subscribe(),
-        ));
+            self.journal.clone(),
+        ))
+    }
+
+    /// Rebuild a session from its log (CPU work: call it off the async workers). `records` is
+    /// the length of its log and `last_advance_only` whether its last record only advances;
+    /// `clean` says the store was closed cleanly (so a running session lost nothing). The
+    /// session joins the registry with [`Registry::admit`].
+    pub fn restore(
+        &self,
+        id: Uuid,
+        config: SessionConfig,
+        steps: Vec<Replay>,
+        records: u64,
+        last_advance_only: bool,
+        clean: bool,
+    ) -> Result<Arc<Session>, SessionError> {
+        let mut session = self.build(id, config)?;
+        let info = replay(&mut session, steps)?;
+        session.set_log_position(records, last_advance_only);
+        let t = session.time_dt().0;
+        session.restored = Some(Restored {
+            replayed: t,
+            lost_at_most: match (info.running, info.rate, clean) {
+                (false, _, _) | (_, _, true) => Some(0.0),
+                (true, Some(super::run::RunRate::Realtime(r)), false) => {
+                    Some(r * super::journal::CHECKPOINT_BOUND.as_secs_f64())
+                }
+                (true, _, false) => None,
+            },
+        });
+        session.run_control().info = info;
+        Ok(Arc::new(session))
+    }
+
+    /// Add a restored session and start its run if its log ends running (call on the async
+    /// runtime). Restored sessions may exceed the cap (none is dropped).
+    pub fn admit(&self, session: Arc<Session>) {
         session.publish_now();
-        let mut map = self.map();
-        if map.len() >= self.max_sessions {
-            return Err(SessionError::Capacity {
-                max: self.max_sessions,
-            });
-        }
-        map.insert(session.id, session.clone());
-        Ok(session)
+        self.map().sessions.insert(session.id, session.clone());
+        session.resume();
     }
 
     /// Look a session up.
     pub fn get(&self, id: Uuid) -> Result<Arc<Session>, SessionError> {
         self.map()
+            .sessions
             .get(&id)
             .cloned()
             .ok_or(SessionError::NotFound(id))
     }
 
-    /// Remove a session.
-    pub fn remove(&self, id: Uuid) -> Result<(), SessionError> {
-        let session = self.map().remove(&id).ok_or(SessionError::NotFound(id))?;
-        session.close();
+    /// Remove a session (durably first, when journaled).
+    pub async fn remove(&self, id: Uuid) -> Result<(), SessionError> {
+        let session = self.get(id)?;
+        session.delete().await?;
+        self.map().sessions.remove(&id);
         Ok(())
+    }
+
+    /// Log every running session's progress (at a clean shutdown, after the runs stopped).
+    /// Returns how many could not be logged.
+    pub async fn checkpoint_all(&self) -> usize {
+        let mut failed = 0;
+        for s in self.list() {
+            if let Err(e) = s.checkpoint().await {
+                tracing::warn!(session = %s.id, "final checkpoint failed: {e}");
+                failed += 1;
+            }
+        }
+        failed
     }
 
     /// All sessions, sorted by id for stable listings.
     pub fn list(&self) -> Vec<Arc<Session>> {
-        let mut v: Vec<_> = self.map().values().cloned().collect();
+        let mut v: Vec<_> = self.map().sessions.values().cloned().collect();
         v.sort_by_key(|s| s.id);
         v
     }
 
     /// Number of live sessions.
     pub fn len(&self) -> usize {
-        self.map().len()
+        self.map().sessions.len()
     }
 
     /// True when no session is live.

@@ -11,8 +11,9 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use super::error::{RequestError, SessionError};
+use super::journal::{CHECKPOINT_INTERVAL, Op};
 use super::run::{CHUNK_STEPS, INLINE_BUDGET, MAX_RATE, MIN_RATE, RUN_TICK, RunInfo, RunRate};
-use super::session::Session;
+use super::session::{Log, Session};
 
 async fn signalled(rx: &mut tokio::sync::watch::Receiver<bool>) {
     if rx.wait_for(|v| *v).await.is_err() {
@@ -20,49 +21,105 @@ async fn signalled(rx: &mut tokio::sync::watch::Receiver<bool>) {
     }
 }
 
+fn rate_op(rate: RunRate, until: Option<f64>) -> Op {
+    Op::Run {
+        rate: match rate {
+            RunRate::Realtime(r) => Some(r),
+            RunRate::Max => None,
+        },
+        until,
+    }
+}
+
 impl Session {
-    /// Start (or re-rate) a run. Errors when `rate` or `until` is invalid.
-    pub fn run(self: &Arc<Self>, rate: RunRate, until: Option<f64>) -> Result<(), SessionError> {
+    /// Start (or re-rate) a run, durably. Errors when `rate` or `until` is invalid.
+    pub async fn run(
+        self: &Arc<Self>,
+        rate: RunRate,
+        until: Option<f64>,
+    ) -> Result<(), SessionError> {
         if let RunRate::Realtime(r) = rate
             && !(r.is_finite() && (MIN_RATE..=MAX_RATE).contains(&r))
         {
             return Err(RequestError::Rate(r).into());
         }
-        let t = self.time_dt().0;
-        if let Some(u) = until
-            && !(u.is_finite() && u > t)
-        {
-            return Err(RequestError::Until { t, until: u }.into());
-        }
         if rate == RunRate::Max && until.is_none() {
             return Err(RequestError::MaxNeedsUntil.into());
         }
-        if self.is_closed() {
-            return Err(SessionError::NotFound(self.id));
-        }
-        let generation = {
-            let mut rc = self.run_control();
-            rc.generation += 1;
-            rc.info = RunInfo {
-                running: true,
-                rate: Some(rate),
-                until,
-                lag: 0.0,
-                stopped: None,
-            };
-            rc.wall0 = Instant::now();
-            rc.sim0 = t;
-            rc.generation
+        let this = self.clone();
+        let mut generation = 0;
+        self.mutate(
+            false,
+            Log::Op(rate_op(rate, until)),
+            move |d| {
+                // Checked in turn: the time cannot move between the check and the run start.
+                let t = d.sim.time();
+                match until {
+                    Some(u) if !(u.is_finite() && u > t) => {
+                        Err(RequestError::Until { t, until: u }.into())
+                    }
+                    _ => Ok(()),
+                }
+            },
+            |_| generation = this.start_running(rate, until),
+        )
+        .await?;
+        self.spawn_runner(generation);
+        Ok(())
+    }
+
+    /// Set the run state of a new run; its generation.
+    fn start_running(&self, rate: RunRate, until: Option<f64>) -> u64 {
+        let t = self.time_dt().0;
+        let mut rc = self.run_control();
+        rc.generation += 1;
+        rc.info = RunInfo {
+            running: true,
+            rate: Some(rate),
+            until,
+            lag: 0.0,
+            stopped: None,
         };
+        rc.wall0 = Instant::now();
+        rc.sim0 = t;
+        rc.generation
+    }
+
+    fn spawn_runner(self: &Arc<Self>, generation: u64) {
         self.publish_now();
         let session = self.clone();
         let shutdown = self.shutdown.clone();
         tokio::spawn(async move { session.runner(generation, shutdown).await });
+    }
+
+    /// Start the runner of a restored session whose log ends running (from where the log
+    /// ends, at its rate from now).
+    pub(super) fn resume(self: &Arc<Self>) {
+        let info = self.run_info();
+        if let (true, Some(rate)) = (info.running, info.rate) {
+            let generation = self.start_running(rate, info.until);
+            self.spawn_runner(generation);
+        }
+    }
+
+    /// Stop a run, durably (a no-op when it is not running).
+    pub async fn pause(self: &Arc<Self>) -> Result<(), SessionError> {
+        if !self.run_info().running {
+            return Ok(());
+        }
+        let this = self.clone();
+        self.mutate(
+            false,
+            Log::Op(Op::Pause),
+            |_| Ok(()),
+            |_| this.stop_running(),
+        )
+        .await?;
         Ok(())
     }
 
-    /// Stop a run (no-op when not running).
-    pub fn pause(&self) {
+    /// End the current run in memory.
+    pub(super) fn stop_running(&self) {
         {
             let mut rc = self.run_control();
             rc.generation += 1;
@@ -72,19 +129,44 @@ impl Session {
         self.publish_now();
     }
 
+    /// Log the intervals runner batches committed since the last record.
+    pub(super) async fn checkpoint(&self) -> Result<(), SessionError> {
+        self.log_op(Op::Checkpoint).await
+    }
+
     /// The current run state.
     pub fn run_info(&self) -> RunInfo {
         self.run_control().info.clone()
     }
 
-    fn stop_with(&self, generation: u64, reason: Option<String>) {
-        {
+    /// The run of `generation` stopped by itself: logged (with its last intervals), then
+    /// visible.
+    async fn stop_with(&self, generation: u64, reason: String) {
+        if self.run_control().generation != generation {
+            return;
+        }
+        let stop = || {
             let mut rc = self.run_control();
-            if rc.generation != generation {
-                return;
+            if rc.generation == generation {
+                rc.info.running = false;
+                rc.info.stopped = Some(reason.clone());
             }
-            rc.info.running = false;
-            rc.info.stopped = reason;
+        };
+        let logged = self
+            .mutate(
+                false,
+                Log::Op(Op::Stopped {
+                    reason: reason.clone(),
+                }),
+                |_| Ok(()),
+                |_| stop(),
+            )
+            .await;
+        if let Err(e) = logged {
+            // Still stop; the log ends running, so a restart would run it again from its last
+            // record (the promise covers acknowledged mutations, and this was none).
+            tracing::warn!(session = %self.id, "cannot log the end of a run: {e}");
+            stop();
         }
         self.publish_now();
     }
@@ -103,6 +185,7 @@ impl Session {
         // Batches run inline on the async worker while they are cheap; once one takes longer
         // than INLINE_BUDGET the runner moves to the blocking pool for good.
         let mut inline = true;
+        let mut checkpointed = Instant::now();
         loop {
             tokio::select! {
                 _ = tick.tick() => {}
@@ -137,12 +220,13 @@ impl Session {
                 // Catch-up is bounded per tick so one session cannot hog the runtime.
                 let n = n.min(4 * CHUNK_STEPS);
                 let started = Instant::now();
-                let result = self.advance(n, inline).await;
+                let result = self.advance(n, inline, generation).await;
                 if started.elapsed() > INLINE_BUDGET {
                     inline = false;
                 }
                 if let Err(e) = result {
-                    self.stop_with(generation, Some(format!("simulation failed: {e}")));
+                    self.stop_with(generation, format!("simulation failed: {e}"))
+                        .await;
                     return;
                 }
             }
@@ -161,9 +245,16 @@ impl Session {
             if done {
                 self.stop_with(
                     generation,
-                    Some(format!("reached until = {}", until.unwrap_or(t_now))),
-                );
+                    format!("reached until = {}", until.unwrap_or(t_now)),
+                )
+                .await;
                 return;
+            }
+            if checkpointed.elapsed() >= CHECKPOINT_INTERVAL {
+                match self.checkpoint().await {
+                    Ok(()) => checkpointed = Instant::now(),
+                    Err(e) => tracing::warn!(session = %self.id, "checkpoint failed: {e}"),
+                }
             }
             self.publish_now();
         }

@@ -12,6 +12,7 @@ use super::config::{
 };
 use super::error::{RequestError, SessionError, WorkLimit};
 use super::history::History;
+use super::journal::{Entry, Journal, Op, Record};
 use super::publish::Published;
 use super::run::{BATCH_BUDGET, RunControl, RunInfo};
 use crate::sim::{Sample, SimError, Simulation, StepStats};
@@ -37,6 +38,54 @@ pub(super) struct SessionData {
     pub(super) echo: ControlEcho,
     /// Live changes, oldest first.
     pub(super) events: VecDeque<Event>,
+    /// Where the session's durable log stands.
+    pub(super) log: LogPosition,
+}
+
+/// Where a session's durable log stands (unused without a journal).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub(super) struct LogPosition {
+    /// Position of the next record.
+    pub(super) next_seq: u64,
+    /// Intervals committed in memory (runner batches) that no record holds yet.
+    pub(super) unlogged: u64,
+    /// The last record only advances (the next advance-only one extends it).
+    pub(super) last_advance_only: bool,
+}
+
+/// How a mutation reaches the log.
+#[derive(Debug)]
+pub(super) enum Log {
+    /// Write a record with this operation before the mutation is visible.
+    Op(Op),
+    /// A runner batch: its intervals go with the next record.
+    Defer,
+}
+
+/// What a restored session's state says about its restore.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Restored {
+    /// Simulated seconds recomputed from the log.
+    pub replayed: f64,
+    /// Simulated seconds a running session may have lost since its last checkpoint (0 for a
+    /// session that was not running or after a clean shutdown; `None` for a max-rate run,
+    /// bounded by the checkpoint interval of wall time instead).
+    pub lost_at_most: Option<f64>,
+}
+
+/// One step of rebuilding a session from its log.
+#[derive(Debug)]
+pub enum Replay {
+    /// Advance this many output intervals.
+    Advance(u64),
+    /// A live change, with its echo and notes.
+    Change(Change, Option<serde_json::Value>, Vec<String>),
+    /// A run started.
+    Run(super::run::RunRate, Option<f64>),
+    /// The run paused.
+    Pause,
+    /// The run stopped by itself.
+    Stopped(String),
 }
 
 /// A session: immutable config plus locked data.
@@ -54,6 +103,10 @@ pub struct Session {
     pub(super) updates: tokio::sync::watch::Sender<Arc<Published>>,
     pub(super) closed: tokio::sync::watch::Sender<bool>,
     pub(super) shutdown: tokio::sync::watch::Receiver<bool>,
+    /// Where mutations are made durable (`None`: ephemeral).
+    pub(super) journal: Option<Arc<dyn Journal>>,
+    /// Set when the session was rebuilt from a store.
+    pub restored: Option<Restored>,
 }
 
 /// A consistent copy of a session's current state.
@@ -69,6 +122,8 @@ pub struct Snapshot {
     pub evicted: u64,
     /// Run state.
     pub run: RunInfo,
+    /// How it was restored, if it was.
+    pub restored: Option<Restored>,
 }
 
 /// What a step did.
@@ -104,8 +159,8 @@ enum Budget {
 
 /// A private copy of what a mutation may change; committed whole or not at all.
 #[derive(Debug)]
-struct Draft {
-    sim: Simulation,
+pub(super) struct Draft {
+    pub(super) sim: Simulation,
     control: Control,
     echo: ControlEcho,
     capacity: usize,
@@ -123,6 +178,17 @@ impl Draft {
         &mut self,
         n: u64,
         deadline: Option<(std::time::Instant, Budget)>,
+    ) -> Result<StepStats, SessionError> {
+        self.advance_limited(n, deadline, true)
+    }
+
+    /// [`Draft::advance`], with the per-request work limit only when `limited` (a replay
+    /// redoes, in one go, intervals that were accepted across many requests).
+    fn advance_limited(
+        &mut self,
+        n: u64,
+        deadline: Option<(std::time::Instant, Budget)>,
+        limited: bool,
     ) -> Result<StepStats, SessionError> {
         let before = self.sim.stats();
         self.samples
@@ -155,7 +221,8 @@ impl Draft {
             }
             let now = self.sim.stats();
             internal = now.steps + now.rejected;
-            if internal - before.steps - before.rejected > MAX_INTERNAL_STEPS_PER_REQUEST {
+            if limited && internal - before.steps - before.rejected > MAX_INTERNAL_STEPS_PER_REQUEST
+            {
                 return Err(WorkLimit::InternalSteps {
                     max: MAX_INTERNAL_STEPS_PER_REQUEST,
                     t: s.t,
@@ -236,10 +303,12 @@ pub(super) fn setup_error(e: SimError) -> SessionError {
 
 impl Session {
     pub(super) fn new(
+        id: Uuid,
         config: SessionConfig,
         sim: Simulation,
         warnings: Vec<String>,
         shutdown: tokio::sync::watch::Receiver<bool>,
+        journal: Option<Arc<dyn Journal>>,
     ) -> Self {
         let mut history = History::new(config.history_capacity);
         history.push(Sample {
@@ -256,9 +325,10 @@ impl Session {
             control: config.control.clone(),
             echo: config.echo.clone(),
             events: VecDeque::new(),
+            log: LogPosition::default(),
         };
         Self {
-            id: Uuid::new_v4(),
+            id,
             config,
             warnings,
             data: Mutex::new(data),
@@ -267,6 +337,8 @@ impl Session {
             updates: tokio::sync::watch::Sender::new(Arc::new(Published::placeholder())),
             closed: tokio::sync::watch::Sender::new(false),
             shutdown,
+            journal,
+            restored: None,
         }
     }
 
@@ -274,6 +346,15 @@ impl Session {
         // A panic while holding the lock cannot leave the data half-written (commits are
         // single assignments), so a poisoned lock is still safe to use.
         self.data.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Where a restored session's log stands.
+    pub(super) fn set_log_position(&mut self, records: u64, last_advance_only: bool) {
+        self.data.get_mut().unwrap_or_else(|e| e.into_inner()).log = LogPosition {
+            next_seq: records,
+            unlogged: 0,
+            last_advance_only,
+        };
     }
 
     pub(super) fn run_control(&self) -> MutexGuard<'_, RunControl> {
@@ -296,13 +377,22 @@ impl Session {
             recorded: d.history.recorded(),
             evicted: d.history.evicted(),
             run,
+            restored: self.restored,
         }
     }
 
-    /// Mark the session deleted: its run stops and its streams close.
-    pub fn close(&self) {
-        self.pause();
+    /// Mark the session deleted (durably first): its run stops and its streams close.
+    pub(super) async fn delete(&self) -> Result<(), SessionError> {
+        let _serial = self.step_lock.lock().await;
+        if self.is_closed() {
+            return Err(SessionError::NotFound(self.id));
+        }
+        if let Some(j) = &self.journal {
+            j.write(Entry::Delete { id: self.id }).await?;
+        }
+        self.stop_running();
         self.closed.send_replace(true);
+        Ok(())
     }
 
     /// Samples with t > `since` (all when `None`), and the evicted count.
@@ -322,18 +412,29 @@ impl Session {
     }
 
     /// The one commit path: copy under the data lock, run `work` on the copy with no lock held
-    /// (on the blocking pool when `blocking`), then commit everything at once, or nothing if
-    /// `work` failed. Mutations are serialized by the step lock. Returns what `work` returned
-    /// and the number of samples the commit evicted from the history.
-    async fn mutate<R, F>(&self, blocking: bool, work: F) -> Result<(R, u64), SessionError>
+    /// (on the blocking pool when `blocking`), make it durable as `log` says, then commit
+    /// everything at once, or nothing if `work` or the write failed; `then` runs after the
+    /// commit, still in turn. Mutations are serialized by the step lock. Returns what `work`
+    /// returned and the number of samples the commit evicted from the history.
+    pub(super) async fn mutate<R, F, T>(
+        &self,
+        blocking: bool,
+        log: Log,
+        work: F,
+        then: T,
+    ) -> Result<(R, u64), SessionError>
     where
         R: Send + 'static,
         F: FnOnce(&mut Draft) -> Result<R, SessionError> + Send + 'static,
+        T: FnOnce(&R),
     {
         let _serial = self.step_lock.lock().await;
-        let mut draft = {
+        if self.is_closed() {
+            return Err(SessionError::NotFound(self.id));
+        }
+        let (mut draft, position) = {
             let d = self.lock();
-            Draft {
+            let draft = Draft {
                 sim: d.sim.clone(),
                 control: d.control.clone(),
                 echo: d.echo.clone(),
@@ -341,7 +442,8 @@ impl Session {
                 samples: VecDeque::new(),
                 recorded: 0,
                 event: None,
-            }
+            };
+            (draft, d.log)
         };
         let (draft, out) = if blocking {
             tokio::task::spawn_blocking(move || work(&mut draft).map(|r| (draft, r))).await??
@@ -349,12 +451,17 @@ impl Session {
             let r = work(&mut draft)?;
             (draft, r)
         };
+        let position = match &self.journal {
+            None => position,
+            Some(j) => logged(j.as_ref(), self.id, position, draft.recorded, log).await?,
+        };
         let evicted = {
             let mut d = self.lock();
             let before = d.history.evicted();
             d.sim = draft.sim;
             d.control = draft.control;
             d.echo = draft.echo;
+            d.log = position;
             d.history.extend_from(draft.samples, draft.recorded);
             if let Some(e) = draft.event {
                 if d.events.len() == MAX_EVENTS {
@@ -364,18 +471,43 @@ impl Session {
             }
             d.history.evicted() - before
         };
+        then(&out);
         self.publish_now();
         Ok((out, evicted))
     }
 
+    /// Log an operation that changes nothing in the simulation (a checkpoint, a run-state
+    /// change), with the runner intervals not yet logged.
+    pub(super) async fn log_op(&self, op: Op) -> Result<(), SessionError> {
+        self.mutate(false, Log::Op(op), |_| Ok(()), |_| {})
+            .await
+            .map(|_| ())
+    }
+
     /// Advance up to `n` intervals for a runner batch (inline on the async worker when
     /// `inline` and small), stopping after [`BATCH_BUDGET`] of wall time; commits what it did.
-    pub(super) async fn advance(&self, n: u64, inline: bool) -> Result<(), SessionError> {
+    /// Nothing is done once the run of `generation` is over or the server is stopping (checked
+    /// in turn with the other mutations, so a pause or the final checkpoint is the last word).
+    pub(super) async fn advance(
+        self: &Arc<Self>,
+        n: u64,
+        inline: bool,
+        generation: u64,
+    ) -> Result<(), SessionError> {
         let blocking = !inline || n > INLINE_LIMIT;
-        self.mutate(blocking, move |d| {
-            let deadline = std::time::Instant::now() + BATCH_BUDGET;
-            d.advance(n, Some((deadline, Budget::Partial))).map(|_| ())
-        })
+        let this = self.clone();
+        self.mutate(
+            blocking,
+            Log::Defer,
+            move |d| {
+                if this.run_control().generation != generation || *this.shutdown.borrow() {
+                    return Ok(());
+                }
+                let deadline = std::time::Instant::now() + BATCH_BUDGET;
+                d.advance(n, Some((deadline, Budget::Partial))).map(|_| ())
+            },
+            |_| {},
+        )
         .await
         .map(|_| ())
     }
@@ -389,8 +521,21 @@ impl Session {
         notes: Vec<String>,
     ) -> Result<Snapshot, SessionError> {
         let this = self.clone();
-        self.mutate(false, move |d| d.change(&this.config, change, echo, notes))
-            .await?;
+        let op = match change.kind() {
+            ChangeKind::Controller => Op::Controller {
+                value: echo.clone().unwrap_or_default(),
+            },
+            ChangeKind::Reference => Op::Reference {
+                value: echo.clone(),
+            },
+        };
+        self.mutate(
+            false,
+            Log::Op(op),
+            move |d| d.change(&this.config, change, echo, notes),
+            |_| {},
+        )
+        .await?;
         Ok(self.snapshot())
     }
 
@@ -402,14 +547,19 @@ impl Session {
         let n = intervals_for(amount, self.time_dt().1)?;
         let this = self.clone();
         let (work, evicted) = self
-            .mutate(true, move |d| {
-                // Checked again under the step lock: a run may have started meanwhile.
-                if this.run_info().running {
-                    return Err(SessionError::Running);
-                }
-                let deadline = std::time::Instant::now() + MAX_STEP_WALL_TIME;
-                d.advance(n, Some((deadline, Budget::Refuse)))
-            })
+            .mutate(
+                true,
+                Log::Op(Op::Step),
+                move |d| {
+                    // Checked again under the step lock: a run may have started meanwhile.
+                    if this.run_info().running {
+                        return Err(SessionError::Running);
+                    }
+                    let deadline = std::time::Instant::now() + MAX_STEP_WALL_TIME;
+                    d.advance(n, Some((deadline, Budget::Refuse)))
+                },
+                |_| {},
+            )
             .await?;
         Ok(StepOutcome {
             snapshot: self.snapshot(),
@@ -418,6 +568,105 @@ impl Session {
             work,
         })
     }
+}
+
+/// Make a mutation durable as `log` says; where the log stands after it.
+async fn logged(
+    journal: &dyn Journal,
+    id: Uuid,
+    position: LogPosition,
+    advanced: u64,
+    log: Log,
+) -> Result<LogPosition, SessionError> {
+    let advance = position.unlogged + advanced;
+    let op = match log {
+        Log::Defer => {
+            return Ok(LogPosition {
+                unlogged: advance,
+                ..position
+            });
+        }
+        Log::Op(op) => op,
+    };
+    let advance_only = op.advance_only();
+    if advance_only && advance == 0 {
+        return Ok(position);
+    }
+    let entry = if advance_only && position.last_advance_only {
+        Entry::Extend {
+            id,
+            seq: position.next_seq - 1,
+            advance,
+        }
+    } else {
+        Entry::Append {
+            id,
+            seq: position.next_seq,
+            record: Record { advance, op },
+        }
+    };
+    let appended = matches!(entry, Entry::Append { .. });
+    journal.write(entry).await?;
+    Ok(LogPosition {
+        next_seq: position.next_seq + u64::from(appended),
+        unlogged: 0,
+        last_advance_only: advance_only,
+    })
+}
+
+/// Rebuild a session's data from its log (no journal writes: it is already durable). Returns
+/// the run state the log ends in.
+pub(super) fn replay(
+    session: &mut Session,
+    steps: impl IntoIterator<Item = Replay>,
+) -> Result<RunInfo, SessionError> {
+    let mut info = RunInfo::default();
+    let config = session.config.clone();
+    let data = session.data.get_mut().unwrap_or_else(|e| e.into_inner());
+    for step in steps {
+        let mut draft = Draft {
+            sim: data.sim.clone(),
+            control: data.control.clone(),
+            echo: data.echo.clone(),
+            capacity: config.history_capacity,
+            samples: VecDeque::new(),
+            recorded: 0,
+            event: None,
+        };
+        match step {
+            Replay::Advance(n) => {
+                draft.advance_limited(n, None, false)?;
+            }
+            Replay::Change(change, echo, notes) => {
+                draft.change(&config, change, echo, notes)?;
+            }
+            Replay::Run(rate, until) => {
+                info = RunInfo {
+                    running: true,
+                    rate: Some(rate),
+                    until,
+                    lag: 0.0,
+                    stopped: None,
+                };
+            }
+            Replay::Pause => info.running = false,
+            Replay::Stopped(reason) => {
+                info.running = false;
+                info.stopped = Some(reason);
+            }
+        }
+        data.sim = draft.sim;
+        data.control = draft.control;
+        data.echo = draft.echo;
+        data.history.extend_from(draft.samples, draft.recorded);
+        if let Some(e) = draft.event {
+            if data.events.len() == MAX_EVENTS {
+                data.events.pop_front();
+            }
+            data.events.push_back(e);
+        }
+    }
+    Ok(info)
 }
 
 fn intervals_for(amount: StepAmount, dt: f64) -> Result<u64, SessionError> {

@@ -78,6 +78,9 @@ async fn start(
     let settings = Settings {
         listen: SocketAddr::from(([127, 0, 0, 1], 0)),
         max_sessions,
+        // In-process tests are ephemeral; durability is tested on the real binary in
+        // tests/durability.
+        store: None,
     };
     let app = Application::build(&settings).await.expect("bind");
     let addr = app.local_addr().unwrap();

@@ -25,6 +25,9 @@ const UNREACHABLE: [(&str, &str); 3] = [
     ),
 ];
 
+/// Problem types produced by the tests of a real store (this suite runs in memory), and where.
+const ELSEWHERE: [(&str, &str); 1] = [("storage-unavailable", "tests/durability/storage.rs")];
+
 #[tokio::test]
 async fn every_reachable_problem_type_is_produced() {
     let app = TestApp::spawn_with(2).await;
@@ -133,8 +136,19 @@ async fn every_reachable_problem_type_is_produced() {
         .collect();
     for slug in &all {
         assert!(
-            seen.contains(slug) || UNREACHABLE.iter().any(|(s, _)| s == slug),
+            seen.contains(slug)
+                || UNREACHABLE.iter().any(|(s, _)| s == slug)
+                || ELSEWHERE.iter().any(|(s, _)| s == slug),
             "problem type {slug} is neither produced by this test nor named unreachable"
+        );
+    }
+    for (slug, file) in ELSEWHERE {
+        let text =
+            std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(file))
+                .unwrap_or_else(|e| panic!("{file}: {e}"));
+        assert!(
+            text.contains(&format!("/problems/{slug}")),
+            "{file} is said to produce {slug} but never checks it"
         );
     }
     for (slug, _) in UNREACHABLE {

@@ -80,8 +80,8 @@ pub async fn execute(session: &Arc<Session>, text: &str) -> Message {
                 set_reference(session, reference.as_ref()).await?
             }
             Command::SetController { controller } => set_controller(session, &controller).await?,
-            Command::Run { rate, until } => session.run(rate.into(), until)?,
-            Command::Pause => session.pause(),
+            Command::Run { rate, until } => session.run(rate.into(), until).await?,
+            Command::Pause => session.pause().await?,
             Command::Step { duration, steps } => {
                 let amount = match (duration, steps) {
                     (Some(d), None) => StepAmount::Duration(d),

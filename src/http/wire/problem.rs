@@ -84,6 +84,9 @@ problem_types! {
     GeometryNotConverged = ("geometry-not-converged", UNPROCESSABLE_ENTITY, "Geometry did not converge"),
     /// The inputs are valid but a result overflowed to a non-finite number.
     NonFiniteResult = ("non-finite-result", UNPROCESSABLE_ENTITY, "Non-finite result"),
+    /// The store could not make a mutation durable (disk full, database unreachable); the
+    /// session is unchanged and reads still work. Retry after `Retry-After` seconds.
+    StorageUnavailable = ("storage-unavailable", SERVICE_UNAVAILABLE, "Storage unavailable"),
     /// A bug: never the client's fault.
     Internal = ("internal", INTERNAL_SERVER_ERROR, "Internal error"),
 }
@@ -166,12 +169,17 @@ impl IntoResponse for ApiError {
             tracing::error!(status = %self.status(), detail = %self.detail, "server error");
         }
         let body = serde_json::to_vec(&self.problem()).unwrap_or_default();
-        (
+        let mut r = (
             self.status(),
             [(header::CONTENT_TYPE, "application/problem+json")],
             body,
         )
-            .into_response()
+            .into_response();
+        if self.status() == StatusCode::SERVICE_UNAVAILABLE {
+            r.headers_mut()
+                .insert(header::RETRY_AFTER, header::HeaderValue::from_static("1"));
+        }
+        r
     }
 }
 
@@ -242,6 +250,7 @@ impl From<SessionError> for ApiError {
             SessionError::Setup(_) | SessionError::Invalid(_) => ProblemType::InvalidParameters,
             SessionError::Worker(_) => ProblemType::Internal,
             SessionError::Running => ProblemType::SessionRunning,
+            SessionError::Storage(_) => ProblemType::StorageUnavailable,
         };
         Self::new(kind, detail)
     }

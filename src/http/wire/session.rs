@@ -200,7 +200,7 @@ pub enum InputSpec {
 }
 
 /// Body of `POST /v1/sessions`.
-#[derive(Debug, Clone, Deserialize, ToSchema)]
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 #[schema(example = json!({
     "name": "figure-10 bound geodesic",
@@ -210,7 +210,7 @@ pub enum InputSpec {
 }))]
 pub struct CreateSession {
     /// Optional label, at most 200 characters.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(max_length = 200)]
     pub name: Option<String>,
     /// Inertia parameters.
@@ -224,14 +224,14 @@ pub struct CreateSession {
     pub integrator: IntegratorSpec,
     /// Open-loop torque input (default: none). Kept for compatibility: prefer `controller`
     /// (`none` and `constant_torque` are controllers too); giving both is an error.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub input: Option<InputSpec>,
     /// The controller (default: none).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub controller: Option<ControllerSpec>,
     /// The reference the controller tracks (required by every controller but `none` and
     /// `constant_torque`).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reference: Option<ReferenceSpec>,
     /// Realism options (all off by default).
     #[serde(default)]
@@ -239,16 +239,24 @@ pub struct CreateSession {
     /// Run the controller as sampled-data firmware at this rate (zero-order hold); the period
     /// must be a whole multiple of `integrator.dt`. Required with a sensor model. Default:
     /// continuous (evaluated in every integrator stage).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(exclusive_minimum = 0.0, maximum = 1e9)]
     pub control_rate_hz: Option<f64>,
     /// Seed of every random stream (default: drawn at creation and reported, so any session
     /// can be replayed bit-for-bit).
-    #[serde(default, deserialize_with = "super::integer::opt_u64")]
+    #[serde(
+        default,
+        deserialize_with = "super::integer::opt_u64",
+        skip_serializing_if = "Option::is_none"
+    )]
     #[schema(minimum = 0, maximum = 9223372036854775807_u64)]
     pub seed: Option<u64>,
     /// Samples kept in the history ring buffer (default 10000).
-    #[serde(default, deserialize_with = "super::integer::opt_usize")]
+    #[serde(
+        default,
+        deserialize_with = "super::integer::opt_usize",
+        skip_serializing_if = "Option::is_none"
+    )]
     #[schema(minimum = 1, maximum = 200000)]
     pub history_capacity: Option<usize>,
 }
@@ -270,6 +278,13 @@ impl CreateSession {
             }
             (None, Some(c)) => c.clone(),
         })
+    }
+
+    /// The request a store keeps to rebuild the session: this one with the seed it was given.
+    pub fn with_seed(&self, seed: u64) -> serde_json::Value {
+        let mut r = self.clone();
+        r.seed = Some(seed);
+        serde_json::to_value(&r).expect("a create request serializes")
     }
 
     /// Validate into a [`SessionConfig`] of core values.

@@ -457,6 +457,21 @@ pub struct StateView {
     pub run_stopped: Option<String>,
     /// Samples evicted from the history ring buffer so far.
     pub evicted: u64,
+    /// Present when the session was rebuilt from the store after a restart.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub restored: Option<RestoredView>,
+}
+
+/// How a session was rebuilt after a restart.
+#[derive(Debug, Clone, Copy, Serialize, ToSchema)]
+pub struct RestoredView {
+    /// Simulated seconds recomputed from the session's log (deterministic replay).
+    pub replayed: f64,
+    /// Simulated seconds a session that was running may have lost since its last checkpoint:
+    /// 0 for a session that was not running or after a clean shutdown, at most rate x the
+    /// checkpoint bound (1 s of wall time) otherwise; absent for a max-rate run.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lost_at_most: Option<f64>,
 }
 
 impl StateView {
@@ -484,6 +499,10 @@ impl StateView {
             lag: snap.run.lag,
             run_stopped: snap.run.stopped.clone(),
             evicted: snap.evicted,
+            restored: snap.restored.map(|r| RestoredView {
+                replayed: r.replayed,
+                lost_at_most: r.lost_at_most,
+            }),
         };
         if !(v.sample.energy.is_finite() && v.sample.clairaut_momentum.is_finite()) {
             return Err(ApiError::non_finite("the state's energy or momentum"));

@@ -1,0 +1,54 @@
+//! Group commit: writes queue to one writer, which takes every write waiting at that moment
+//! into one transaction and then answers each with the transaction's outcome.
+
+use tokio::sync::{mpsc, oneshot};
+
+use crate::session::{Entry, StoreError};
+
+/// Most entries committed in one transaction.
+pub const MAX_GROUP: usize = 4096;
+
+/// One queued write and where to say it landed.
+#[derive(Debug)]
+pub struct Pending {
+    pub entry: Entry,
+    pub ack: oneshot::Sender<Result<(), StoreError>>,
+}
+
+/// What the writer is asked to do.
+#[derive(Debug)]
+pub enum Request {
+    Write(Pending),
+    /// Stop, recording a clean shutdown when `true` (every running session checkpointed).
+    Close(bool, oneshot::Sender<Result<(), StoreError>>),
+}
+
+/// Take the next group of writes: the first waiting request, then every write already queued
+/// behind it (up to [`MAX_GROUP`]). A close request ends the group; it is returned apart.
+pub type Closing = (bool, oneshot::Sender<Result<(), StoreError>>);
+
+pub fn drain(
+    first: Request,
+    requests: &mut mpsc::UnboundedReceiver<Request>,
+) -> (Vec<Pending>, Option<Closing>) {
+    let mut group = Vec::new();
+    let mut next = Some(first);
+    while let Some(r) = next.take() {
+        match r {
+            Request::Write(p) => group.push(p),
+            Request::Close(clean, tx) => return (group, Some((clean, tx))),
+        }
+        if group.len() < MAX_GROUP {
+            next = requests.try_recv().ok();
+        }
+    }
+    (group, None)
+}
+
+/// Acknowledge every write of a group with the group's outcome.
+pub fn acknowledge(group: Vec<Pending>, outcome: &Result<(), StoreError>) {
+    for p in group {
+        // A caller that went away (its request cancelled) no longer waits; nothing to do.
+        let _ = p.ack.send(outcome.clone());
+    }
+}

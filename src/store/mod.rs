@@ -1,0 +1,88 @@
+//! Durable storage of sessions: an embedded SQLite database by default, PostgreSQL when a
+//! deployment needs a shared one. Both keep the same schema ([`schema`]) and implement the
+//! session layer's [`Journal`] the same way: entries queue to one writer, which commits every
+//! entry waiting at that moment in one transaction (group commit: concurrent mutations share
+//! an fsync) and then acknowledges each.
+//!
+//! This module does I/O and nothing else; what the entries mean is the session layer's.
+
+mod group;
+mod lock;
+mod open;
+mod postgres;
+pub mod schema;
+mod sqlite;
+
+use std::sync::Arc;
+
+use tokio::sync::{mpsc, oneshot};
+
+use crate::session::{Entry, Journal, JournalFuture, StoreError};
+use group::{Pending, Request};
+
+pub use lock::DirLock;
+pub use open::{Loaded, Location, OpenError};
+
+/// An open store: a [`Journal`] whose writes are group-committed by one writer.
+#[derive(Debug)]
+pub struct Store {
+    queue: mpsc::UnboundedSender<Request>,
+    location: Location,
+    _lock: Option<DirLock>,
+}
+
+impl Store {
+    /// Open (creating and migrating as needed) the store at `location` and read everything it
+    /// holds; marks it open (not clean) so a crash from now on is told apart from a clean stop.
+    pub async fn open(location: Location) -> Result<(Arc<Store>, Loaded), OpenError> {
+        let (queue, requests) = mpsc::unbounded_channel();
+        let (lock, loaded) = match &location {
+            Location::Dir {
+                path: dir,
+                max_bytes,
+            } => {
+                let lock = DirLock::acquire(dir)?;
+                let path = dir.join(sqlite::FILE_NAME);
+                let loaded = sqlite::start(path, *max_bytes, requests).await?;
+                (Some(lock), loaded)
+            }
+            Location::Postgres(url) => (None, postgres::start(url, requests).await?),
+        };
+        let store = Arc::new(Store {
+            queue,
+            location,
+            _lock: lock,
+        });
+        Ok((store, loaded))
+    }
+
+    /// Where it is.
+    pub fn location(&self) -> &Location {
+        &self.location
+    }
+
+    /// Stop the writer (later writes fail), recording a clean shutdown when `clean` (every
+    /// running session's final checkpoint landed).
+    pub async fn close(&self, clean: bool) -> Result<(), StoreError> {
+        let (tx, rx) = oneshot::channel();
+        self.queue
+            .send(Request::Close(clean, tx))
+            .map_err(|_| stopped())?;
+        rx.await.unwrap_or_else(|_| Err(stopped()))
+    }
+}
+
+fn stopped() -> StoreError {
+    StoreError("the store's writer has stopped".into())
+}
+
+impl Journal for Store {
+    fn write(&self, entry: Entry) -> JournalFuture {
+        let (ack, rx) = oneshot::channel();
+        let sent = self.queue.send(Request::Write(Pending { entry, ack }));
+        Box::pin(async move {
+            sent.map_err(|_| stopped())?;
+            rx.await.unwrap_or_else(|_| Err(stopped()))
+        })
+    }
+}

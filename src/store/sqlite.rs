@@ -1,0 +1,286 @@
+//! The embedded default: one SQLite file in the data directory, in WAL mode with
+//! `synchronous = FULL` (a commit is on disk, WAL fsynced, before it is acknowledged), written
+//! by one thread that group-commits whatever is queued.
+
+use std::path::{Path, PathBuf};
+
+use rusqlite::{Connection, OptionalExtension, Transaction, params};
+use tokio::sync::{mpsc, oneshot};
+
+use super::group::{Pending, Request, acknowledge, drain};
+use super::open::{Loaded, OpenError, assemble};
+use super::schema::{self, KEY_CLEAN, KEY_VERSION, MIGRATIONS};
+use crate::session::{Entry, StoreError};
+
+/// Name of the database file in the data directory.
+pub const FILE_NAME: &str = "gimbald.sqlite3";
+
+/// `PRAGMA application_id` of a gimbald store ("GDM1"), so a foreign SQLite file is told apart.
+const APPLICATION_ID: i32 = 0x4744_4D31;
+
+/// Open the database at `path`, read it, and start its writer thread on `requests`.
+pub(super) async fn start(
+    path: PathBuf,
+    max_bytes: Option<u64>,
+    requests: mpsc::UnboundedReceiver<Request>,
+) -> Result<Loaded, OpenError> {
+    let (tx, rx) = oneshot::channel();
+    std::thread::Builder::new()
+        .name("gimbald-sqlite".into())
+        .spawn(move || match open(&path, max_bytes) {
+            Err(e) => {
+                let _ = tx.send(Err(e));
+            }
+            Ok((conn, loaded)) => {
+                let _ = tx.send(Ok(loaded));
+                writer(conn, requests);
+            }
+        })
+        .map_err(|e| OpenError::Io(format!("cannot start the store's writer: {e}")))?;
+    rx.await
+        .map_err(|_| OpenError::Io("the store's writer stopped while opening".into()))?
+}
+
+fn store_error(e: rusqlite::Error) -> StoreError {
+    StoreError(format!("SQLite: {e}"))
+}
+
+fn open(path: &Path, max_bytes: Option<u64>) -> Result<(Connection, Loaded), OpenError> {
+    let shown = path.display();
+    let unusable = |e: rusqlite::Error| {
+        OpenError::Incompatible(format!(
+            "{shown} is not a usable SQLite database (corrupt, or not a database): {e}; move it \
+             away to start with an empty store, or restore it from a backup"
+        ))
+    };
+    let conn =
+        Connection::open(path).map_err(|e| OpenError::Io(format!("cannot open {shown}: {e}")))?;
+    conn.busy_timeout(std::time::Duration::from_secs(5))
+        .map_err(unusable)?;
+    let app: i32 = conn
+        .query_row("PRAGMA application_id", [], |r| r.get(0))
+        .map_err(unusable)?;
+    let tables: i64 = conn
+        .query_row(
+            "SELECT count(*) FROM sqlite_master WHERE type = 'table'",
+            [],
+            |r| r.get(0),
+        )
+        .map_err(unusable)?;
+    if app != APPLICATION_ID && (app != 0 || tables > 0) {
+        return Err(OpenError::Incompatible(format!(
+            "{shown} is a SQLite database of another application (application_id {app:#x}, \
+             {tables} tables), not a gimbald store; give another --data-dir"
+        )));
+    }
+    let check: String = conn
+        .query_row("PRAGMA quick_check", [], |r| r.get(0))
+        .map_err(unusable)?;
+    if check != "ok" {
+        return Err(OpenError::Incompatible(format!(
+            "{shown} is corrupt (quick_check: {check}); restore it from a backup"
+        )));
+    }
+    let mode: String = conn
+        .query_row("PRAGMA journal_mode = WAL", [], |r| r.get(0))
+        .map_err(unusable)?;
+    if !mode.eq_ignore_ascii_case("wal") {
+        return Err(OpenError::Io(format!(
+            "{shown}: cannot use WAL mode (got {mode})"
+        )));
+    }
+    conn.execute_batch("PRAGMA synchronous = FULL; PRAGMA foreign_keys = ON;")
+        .map_err(unusable)?;
+    if let Some(max) = max_bytes {
+        let page: i64 = conn
+            .query_row("PRAGMA page_size", [], |r| r.get(0))
+            .map_err(unusable)?;
+        let pages = (max / page.max(512) as u64).max(1);
+        let set: i64 = conn
+            .query_row(&format!("PRAGMA max_page_count = {pages}"), [], |r| {
+                r.get(0)
+            })
+            .map_err(unusable)?;
+        if set as u64 > pages {
+            return Err(OpenError::Incompatible(format!(
+                "{shown} already holds {set} pages of {page} bytes, more than --max-store-mb                  allows; raise it"
+            )));
+        }
+    }
+    let mut conn = conn;
+    migrate(&mut conn).map_err(|e| match e {
+        Migration::Refused(m) => OpenError::Incompatible(format!("{shown}: {m}")),
+        Migration::Sql(e) => unusable(e),
+    })?;
+    let loaded = load(&conn).map_err(|e| match e {
+        Load::Sql(e) => unusable(e),
+        Load::Rows(e) => e,
+    })?;
+    set_meta(&conn, KEY_CLEAN, "0").map_err(unusable)?;
+    Ok((conn, loaded))
+}
+
+enum Migration {
+    Refused(String),
+    Sql(rusqlite::Error),
+}
+
+fn migrate(conn: &mut Connection) -> Result<(), Migration> {
+    let has_meta: bool = conn
+        .query_row(
+            "SELECT count(*) FROM sqlite_master WHERE type = 'table' AND name = 'gimbald_meta'",
+            [],
+            |r| r.get::<_, i64>(0),
+        )
+        .map_err(Migration::Sql)?
+        > 0;
+    let found = if has_meta {
+        conn.query_row(
+            "SELECT value FROM gimbald_meta WHERE key = ?1",
+            [KEY_VERSION],
+            |r| r.get::<_, String>(0),
+        )
+        .optional()
+        .map_err(Migration::Sql)?
+        .map(|v| v.parse::<i64>().unwrap_or(-1))
+    } else {
+        None
+    };
+    for k in schema::plan(found).map_err(Migration::Refused)? {
+        let tx = conn.transaction().map_err(Migration::Sql)?;
+        tx.execute_batch(MIGRATIONS[k]).map_err(Migration::Sql)?;
+        tx.execute(
+            "INSERT INTO gimbald_meta (key, value) VALUES (?1, ?2)
+             ON CONFLICT (key) DO UPDATE SET value = excluded.value",
+            params![KEY_VERSION, (k + 1).to_string()],
+        )
+        .map_err(Migration::Sql)?;
+        tx.execute_batch(&format!("PRAGMA application_id = {APPLICATION_ID}"))
+            .map_err(Migration::Sql)?;
+        tx.commit().map_err(Migration::Sql)?;
+    }
+    Ok(())
+}
+
+enum Load {
+    Sql(rusqlite::Error),
+    Rows(OpenError),
+}
+
+fn load(conn: &Connection) -> Result<Loaded, Load> {
+    let sessions = conn
+        .prepare(schema::SELECT_SESSIONS)
+        .and_then(|mut s| {
+            s.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?
+                .collect::<Result<Vec<(String, String)>, _>>()
+        })
+        .map_err(Load::Sql)?;
+    let records = conn
+        .prepare(schema::SELECT_RECORDS)
+        .and_then(|mut s| {
+            s.query_map([], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?)))?
+                .collect::<Result<Vec<(String, i64, i64, String)>, _>>()
+        })
+        .map_err(Load::Sql)?;
+    let clean = conn
+        .query_row(
+            "SELECT value FROM gimbald_meta WHERE key = ?1",
+            [KEY_CLEAN],
+            |r| r.get::<_, String>(0),
+        )
+        .optional()
+        .map_err(Load::Sql)?
+        .is_some_and(|v| v == "1");
+    Ok(Loaded {
+        sessions: assemble(sessions, records).map_err(Load::Rows)?,
+        clean,
+    })
+}
+
+fn set_meta(conn: &Connection, key: &str, value: &str) -> Result<(), rusqlite::Error> {
+    conn.execute(
+        "INSERT INTO gimbald_meta (key, value) VALUES (?1, ?2)
+         ON CONFLICT (key) DO UPDATE SET value = excluded.value",
+        params![key, value],
+    )
+    .map(|_| ())
+}
+
+/// The writer thread: each turn commits every write waiting, in one transaction.
+fn writer(mut conn: Connection, mut requests: mpsc::UnboundedReceiver<Request>) {
+    while let Some(first) = requests.blocking_recv() {
+        let (group, close) = drain(first, &mut requests);
+        if !group.is_empty() {
+            let outcome = commit(&mut conn, &group);
+            if let Err(e) = &outcome {
+                tracing::warn!("store write of {} entries failed: {e}", group.len());
+            }
+            acknowledge(group, &outcome);
+        }
+        if let Some((clean, done)) = close {
+            let r = if clean {
+                set_meta(&conn, KEY_CLEAN, "1").map_err(store_error)
+            } else {
+                Ok(())
+            };
+            // Closing checkpoints the WAL into the database file and removes it, so a stopped
+            // store is one self-contained file (to copy, back up or move).
+            let closed = conn.close().map_err(|(_, e)| store_error(e));
+            let _ = done.send(r.and(closed));
+            return;
+        }
+    }
+}
+
+fn commit(conn: &mut Connection, group: &[Pending]) -> Result<(), StoreError> {
+    let tx = conn.transaction().map_err(store_error)?;
+    for p in group {
+        apply(&tx, &p.entry)?;
+    }
+    tx.commit().map_err(store_error)
+}
+
+fn apply(tx: &Transaction<'_>, entry: &Entry) -> Result<(), StoreError> {
+    let run = |sql: &str, params: &[&dyn rusqlite::ToSql]| -> Result<usize, StoreError> {
+        tx.prepare_cached(sql)
+            .and_then(|mut s| s.execute(params))
+            .map_err(store_error)
+    };
+    match entry {
+        Entry::Create { id, request } => {
+            run(
+                "INSERT INTO sessions (id, created, request) VALUES (?1, ?2, ?3)",
+                &[&id.to_string(), &schema::now_ms(), &request.to_string()],
+            )?;
+        }
+        Entry::Append { id, seq, record } => {
+            let op = serde_json::to_string(&record.op).map_err(|e| StoreError(e.to_string()))?;
+            run(
+                "INSERT INTO records (session_id, seq, advance, op) VALUES (?1, ?2, ?3, ?4)",
+                &[
+                    &id.to_string(),
+                    &(*seq as i64),
+                    &(record.advance as i64),
+                    &op,
+                ],
+            )?;
+        }
+        Entry::Extend { id, seq, advance } => {
+            let n = run(
+                "UPDATE records SET advance = advance + ?3 WHERE session_id = ?1 AND seq = ?2",
+                &[&id.to_string(), &(*seq as i64), &(*advance as i64)],
+            )?;
+            if n != 1 {
+                return Err(StoreError(format!(
+                    "session {id}: no record {seq} to extend (the store was changed underneath)"
+                )));
+            }
+        }
+        Entry::Delete { id } => {
+            let id = id.to_string();
+            run("DELETE FROM records WHERE session_id = ?1", &[&id])?;
+            run("DELETE FROM sessions WHERE id = ?1", &[&id])?;
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,261 @@
+//! The data directory and its file: one process per directory, a clear refusal (exit code 2)
+//! for a corrupt, foreign or newer file, and a store written by version 1 of the schema (the
+//! fixture committed in tests/fixtures/store-v1) opened and restored exactly.
+
+use std::path::{Path, PathBuf};
+
+use reqwest::Method;
+use serde_json::{Value, json};
+
+use crate::harness::{Backend, Server, Started, comparable, remove, temp_dir};
+
+/// The exit code gimbald uses when its store cannot be used.
+const EXIT_STORE: i32 = 2;
+
+async fn refused(dir: &Path) -> String {
+    match Server::try_start(&Backend::Dir(dir.to_path_buf()), &[]).await {
+        Started::Up(_) => panic!("gimbald started on {}", dir.display()),
+        Started::Exited(code, out) => {
+            assert_eq!(code, Some(EXIT_STORE), "{out}");
+            out
+        }
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_second_instance_on_the_same_directory_refuses_to_start() {
+    let _serial = crate::SERIAL.lock().await;
+    let dir = temp_dir("lock");
+    let first = Server::start(&Backend::Dir(dir.clone()), &[]).await;
+    let out = refused(&dir).await;
+    assert!(out.contains("in use by another gimbald"), "{out}");
+    // The first one is unharmed.
+    first
+        .client()
+        .create(&json!({"inertia": {"iz": 2, "jx": 1, "jy": 4, "jz": 2}}))
+        .await;
+    drop(first);
+    remove(&dir);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_file_that_is_not_a_database_is_refused_with_a_clear_message() {
+    let _serial = crate::SERIAL.lock().await;
+    let dir = temp_dir("garbage");
+    std::fs::write(dir.join("gimbald.sqlite3"), vec![0x5a; 8192]).unwrap();
+    let out = refused(&dir).await;
+    assert!(out.contains("not a usable SQLite database"), "{out}");
+    // Untouched: nothing was written over it.
+    assert_eq!(
+        std::fs::read(dir.join("gimbald.sqlite3")).unwrap(),
+        vec![0x5a; 8192]
+    );
+    remove(&dir);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_damaged_store_is_refused() {
+    let _serial = crate::SERIAL.lock().await;
+    let dir = temp_dir("damaged");
+    let mut server = Server::start(&Backend::Dir(dir.clone()), &[]).await;
+    let api = server.client();
+    for _ in 0..20 {
+        let v = api
+            .create(&json!({"inertia": {"iz": 2, "jx": 1, "jy": 4, "jz": 2},
+                                   "name": "x".repeat(200)}))
+            .await;
+        let id = v["id"].as_str().unwrap();
+        api.send(
+            Method::POST,
+            &format!("/v1/sessions/{id}/step"),
+            Some(&json!({"steps": 10})),
+        )
+        .await
+        .unwrap();
+    }
+    server.sigterm();
+    // Overwrite every page after the first (the schema) with garbage.
+    let path = dir.join("gimbald.sqlite3");
+    let mut bytes = std::fs::read(&path).unwrap();
+    assert!(bytes.len() > 8192, "{} bytes", bytes.len());
+    for b in &mut bytes[4096..] {
+        *b = 0xa5;
+    }
+    std::fs::write(&path, &bytes).unwrap();
+    let out = refused(&dir).await;
+    assert!(
+        out.contains("corrupt") || out.contains("malformed"),
+        "{out}"
+    );
+    remove(&dir);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_sqlite_database_of_another_application_is_refused() {
+    let _serial = crate::SERIAL.lock().await;
+    let dir = temp_dir("foreign");
+    let conn = rusqlite::Connection::open(dir.join("gimbald.sqlite3")).unwrap();
+    conn.execute_batch("CREATE TABLE invoices (id INTEGER PRIMARY KEY, total REAL); INSERT INTO invoices VALUES (1, 9.5);")
+        .unwrap();
+    drop(conn);
+    let out = refused(&dir).await;
+    assert!(out.contains("another application"), "{out}");
+    let conn = rusqlite::Connection::open(dir.join("gimbald.sqlite3")).unwrap();
+    let total: f64 = conn
+        .query_row("SELECT total FROM invoices", [], |r| r.get(0))
+        .unwrap();
+    assert_eq!(total, 9.5);
+    remove(&dir);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_store_of_a_newer_schema_is_refused() {
+    let _serial = crate::SERIAL.lock().await;
+    let dir = temp_dir("newer");
+    let mut server = Server::start(&Backend::Dir(dir.clone()), &[]).await;
+    server.sigterm();
+    let conn = rusqlite::Connection::open(dir.join("gimbald.sqlite3")).unwrap();
+    conn.execute(
+        "UPDATE gimbald_meta SET value = '99' WHERE key = 'schema_version'",
+        [],
+    )
+    .unwrap();
+    drop(conn);
+    let out = refused(&dir).await;
+    assert!(out.contains("newer gimbald"), "{out}");
+    remove(&dir);
+}
+
+fn fixture_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/store-v1")
+}
+
+/// The sessions of the fixture: one of each kind, stepped, changed live, one paused mid-run.
+fn fixture_requests() -> Vec<Value> {
+    let fig10 = json!({"iz": 2, "jx": 1, "jy": 4, "jz": 2});
+    vec![
+        json!({"name": "free motion", "inertia": fig10, "initial": {"theta_dot": 0.6123, "phi_dot": 0.3535},
+               "integrator": {"method": "dopri5", "dt": 0.01}, "history_capacity": 50}),
+        json!({"name": "pid", "inertia": fig10, "integrator": {"method": "rk4", "dt": 0.001},
+               "controller": {"type": "pid", "kp": [4, 4], "kd": [4, 4]},
+               "reference": {"type": "setpoint", "theta": 1, "phi": 0.5}, "history_capacity": 50}),
+        json!({"name": "noisy sampled", "inertia": fig10, "integrator": {"method": "rk4", "dt": 0.001},
+               "controller": {"type": "pid", "kp": [4, 4], "kd": [4, 4]},
+               "reference": {"type": "setpoint", "theta": 1, "phi": 0.5},
+               "plant": {"torque_limit": [0.5, 0.5], "sensor": {"angle_noise_std": 1e-3, "counts_per_rev": 4096}},
+               "control_rate_hz": 100, "seed": 11, "history_capacity": 50}),
+        json!({"name": "pointing", "inertia": fig10, "integrator": {"method": "implicit_midpoint", "dt": 0.002},
+               "controller": {"type": "pointing", "kp": 4, "kd": [3, 3]},
+               "reference": {"type": "direction", "azimuth": 0.5, "elevation": 0.3}, "history_capacity": 50}),
+    ]
+}
+
+/// Writes the fixture (run by hand when the schema version changes, then commit the files):
+/// `cargo test --test durability write_store_fixture -- --ignored`.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "writes tests/fixtures/store-v1; run by hand for a new schema version"]
+async fn write_store_fixture() {
+    let _serial = crate::SERIAL.lock().await;
+    let dir = temp_dir("fixture");
+    let mut server = Server::start(&Backend::Dir(dir.clone()), &[]).await;
+    let api = server.client();
+    let mut ids = Vec::new();
+    for r in fixture_requests() {
+        let v = api.create(&r).await;
+        let id = v["id"].as_str().unwrap().to_string();
+        let p = format!("/v1/sessions/{id}");
+        api.send(
+            Method::POST,
+            &format!("{p}/step"),
+            Some(&json!({"steps": 300})),
+        )
+        .await
+        .unwrap();
+        if r["controller"]["type"] == "pid" {
+            api.send(
+                Method::PUT,
+                &format!("{p}/controller"),
+                Some(&json!({"type": "computed_torque", "kp": [9, 9], "kd": [6, 6]})),
+            )
+            .await
+            .unwrap();
+            api.send(
+                Method::PUT,
+                &format!("{p}/reference"),
+                Some(&json!({"type": "setpoint", "theta": -0.5, "phi": 0.2})),
+            )
+            .await
+            .unwrap();
+        }
+        api.send(
+            Method::POST,
+            &format!("{p}/step"),
+            Some(&json!({"duration": 0.25})),
+        )
+        .await
+        .unwrap();
+        ids.push(id);
+    }
+    // One paused after a real-time run.
+    let p = format!("/v1/sessions/{}", ids[1]);
+    api.send(
+        Method::POST,
+        &format!("{p}/run"),
+        Some(&json!({"rate": 1.0})),
+    )
+    .await
+    .unwrap();
+    tokio::time::sleep(std::time::Duration::from_millis(700)).await;
+    api.send(Method::POST, &format!("{p}/pause"), None)
+        .await
+        .unwrap();
+    let mut expected = Vec::new();
+    for id in &ids {
+        let p = format!("/v1/sessions/{id}");
+        expected.push(json!({
+            "id": id,
+            "session": api.get(&p).await,
+            "trajectory": api.get(&format!("{p}/trajectory")).await,
+        }));
+    }
+    server.sigterm();
+    let out = fixture_dir();
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::copy(dir.join("gimbald.sqlite3"), out.join("gimbald.sqlite3")).unwrap();
+    std::fs::write(
+        out.join("expected.json"),
+        serde_json::to_string_pretty(&expected).unwrap() + "\n",
+    )
+    .unwrap();
+    remove(&dir);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_store_written_by_schema_version_1_is_restored_exactly() {
+    let _serial = crate::SERIAL.lock().await;
+    let dir = temp_dir("v1");
+    std::fs::copy(
+        fixture_dir().join("gimbald.sqlite3"),
+        dir.join("gimbald.sqlite3"),
+    )
+    .unwrap();
+    let expected: Vec<Value> = serde_json::from_str(
+        &std::fs::read_to_string(fixture_dir().join("expected.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(expected.len(), fixture_requests().len());
+    let server = Server::start(&Backend::Dir(dir.clone()), &[]).await;
+    let api = server.client();
+    for e in &expected {
+        let id = e["id"].as_str().unwrap();
+        let mut got = api.get(&format!("/v1/sessions/{id}")).await;
+        let mut want = e["session"].clone();
+        got["state"] = comparable(&got["state"]);
+        want["state"] = comparable(&want["state"]);
+        assert_eq!(got, want, "session {id}");
+        let traj = api.get(&format!("/v1/sessions/{id}/trajectory")).await;
+        assert_eq!(traj, e["trajectory"], "trajectory of {id}");
+    }
+    drop(server);
+    remove(&dir);
+}
