@@ -33,7 +33,8 @@ pub(super) async fn start(
             }
             Ok((conn, loaded)) => {
                 let _ = tx.send(Ok(loaded));
-                writer(conn, requests);
+                let checkpointer = Checkpointer::start(&path);
+                writer(conn, requests, checkpointer);
             }
         })
         .map_err(|e| OpenError::Io(format!("cannot start the store's writer: {e}")))?;
@@ -89,8 +90,13 @@ fn open(path: &Path, max_bytes: Option<u64>) -> Result<(Connection, Loaded), Ope
             "{shown}: cannot use WAL mode (got {mode})"
         )));
     }
-    conn.execute_batch("PRAGMA synchronous = FULL; PRAGMA foreign_keys = ON;")
-        .map_err(unusable)?;
+    // FULL: the WAL is fsynced at every commit, so an acknowledged write survives power loss
+    // (NORMAL would survive a process crash only). The WAL file is cut back to 4 MiB after a
+    // checkpoint, so its size stays bounded.
+    conn.execute_batch(
+        "PRAGMA synchronous = FULL; PRAGMA foreign_keys = ON; PRAGMA journal_size_limit = 4194304;",
+    )
+    .map_err(unusable)?;
     if let Some(max) = max_bytes {
         let page: i64 = conn
             .query_row("PRAGMA page_size", [], |r| r.get(0))
@@ -206,8 +212,62 @@ fn set_meta(conn: &Connection, key: &str, value: &str) -> Result<(), rusqlite::E
     .map(|_| ())
 }
 
+/// How often the WAL is copied back into the database file.
+const CHECKPOINT_EVERY: std::time::Duration = std::time::Duration::from_millis(500);
+
+/// A thread with its own connection that checkpoints the WAL into the database file every
+/// [`CHECKPOINT_EVERY`] (passive: it never blocks the writer), so commits never pay for a
+/// checkpoint themselves (SQLite's automatic checkpoint, run inside the commit that crosses
+/// 1,000 pages, is turned off on the writer's connection).
+struct Checkpointer {
+    stop: std::sync::mpsc::Sender<()>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Checkpointer {
+    fn start(path: &Path) -> Option<Checkpointer> {
+        let conn = Connection::open(path).ok()?;
+        let (stop, stopped) = std::sync::mpsc::channel::<()>();
+        let thread = std::thread::Builder::new()
+            .name("gimbald-sqlite-checkpoint".into())
+            .spawn(move || {
+                while let Err(std::sync::mpsc::RecvTimeoutError::Timeout) =
+                    stopped.recv_timeout(CHECKPOINT_EVERY)
+                {
+                    if let Err(e) = conn.query_row("PRAGMA wal_checkpoint(PASSIVE)", [], |_| Ok(()))
+                    {
+                        tracing::warn!("WAL checkpoint failed: {e}");
+                    }
+                }
+            })
+            .ok()?;
+        Some(Checkpointer {
+            stop,
+            thread: Some(thread),
+        })
+    }
+
+    /// Stop and wait (its connection closes, so the writer's close is the last one).
+    fn finish(mut self) {
+        let _ = self.stop.send(());
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
 /// The writer thread: each turn commits every write waiting, in one transaction.
-fn writer(mut conn: Connection, mut requests: mpsc::UnboundedReceiver<Request>) {
+fn writer(
+    mut conn: Connection,
+    mut requests: mpsc::UnboundedReceiver<Request>,
+    checkpointer: Option<Checkpointer>,
+) {
+    if checkpointer.is_some()
+        && let Err(e) = conn.execute_batch("PRAGMA wal_autocheckpoint = 0")
+    {
+        tracing::warn!("cannot move WAL checkpoints off the write path: {e}");
+    }
+    let mut checkpointer = checkpointer;
     while let Some(first) = requests.blocking_recv() {
         let (group, close) = drain(first, &mut requests);
         if !group.is_empty() {
@@ -218,6 +278,9 @@ fn writer(mut conn: Connection, mut requests: mpsc::UnboundedReceiver<Request>) 
             acknowledge(group, &outcome);
         }
         if let Some((clean, done)) = close {
+            if let Some(c) = checkpointer.take() {
+                c.finish();
+            }
             let r = if clean {
                 set_meta(&conn, KEY_CLEAN, "1").map_err(store_error)
             } else {

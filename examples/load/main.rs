@@ -8,6 +8,13 @@
 //! `SUMMARY {json}` line for scripts. Deletes its sessions at the end unless `--keep`.
 //!
 //! Run: `cargo run --release --example load -- --sessions 500 --hz 60 --duration 30`
+//!
+//! Two more modes measure the store (`steps.rs`): `--mode steps` (acknowledged steps per second
+//! and their latency, one client per session) and `--mode fill` (sessions with full histories,
+//! to time a restore); `scripts/store_bench.sh` runs them against the default store and
+//! `--ephemeral`.
+
+mod steps;
 
 use std::collections::BTreeMap;
 use std::error::Error as StdError;
@@ -30,6 +37,10 @@ USAGE:
     load [OPTIONS]
 
 OPTIONS:
+    --mode MODE                  stream (default): sessions running, one stream each;
+                                 steps: --sessions clients each stepping its own session by
+                                 1 interval per request (acks/s, latency p50/p99);
+                                 fill: --sessions sessions stepped to full histories (kept)
     --url URL                    server base URL              [default: http://127.0.0.1:8080]
     --sessions N                 sessions (= streams) to open [default: 100]
     --hz HZ                      stream rate per session      [default: 60]
@@ -68,6 +79,7 @@ struct Args {
     concurrency: usize,
     threads: usize,
     keep: bool,
+    mode: String,
 }
 
 fn parse_args(argv: &[String]) -> Result<Option<Args>, String> {
@@ -81,6 +93,7 @@ fn parse_args(argv: &[String]) -> Result<Option<Args>, String> {
         concurrency: 64,
         threads: 2,
         keep: false,
+        mode: "stream".into(),
     };
     let mut it = argv.iter();
     while let Some(arg) = it.next() {
@@ -99,6 +112,7 @@ fn parse_args(argv: &[String]) -> Result<Option<Args>, String> {
             continue;
         }
         let known = [
+            "--mode",
             "--url",
             "--sessions",
             "--hz",
@@ -120,6 +134,12 @@ fn parse_args(argv: &[String]) -> Result<Option<Args>, String> {
         };
         let bad = |what: &str| format!("{key}: expected {what}, got `{val}`");
         match key {
+            "--mode" => {
+                if !matches!(val.as_str(), "stream" | "steps" | "fill") {
+                    return Err(bad("stream, steps or fill"));
+                }
+                a.mode = val.clone()
+            }
             "--url" => a.url = val.clone(),
             "--sessions" => {
                 a.sessions = val
@@ -809,7 +829,30 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    match rt.block_on(run(args)) {
+    let outcome = rt.block_on(async move {
+        let client = reqwest::Client::builder()
+            .connect_timeout(Duration::from_secs(5))
+            .timeout(Duration::from_secs(60))
+            .build()
+            .map_err(|e| format!("cannot build the HTTP client: {}", reqwest_err(e)))?;
+        match args.mode.as_str() {
+            "steps" => {
+                let base = args.url.clone();
+                steps::steps(
+                    client,
+                    base,
+                    args.sessions,
+                    args.warmup,
+                    args.duration,
+                    args.keep,
+                )
+                .await
+            }
+            "fill" => steps::fill(client, args.url.clone(), args.sessions, args.concurrency).await,
+            _ => run(args).await,
+        }
+    });
+    match outcome {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             if !SUMMARY_PRINTED.load(Relaxed) {
