@@ -259,3 +259,47 @@ async fn a_store_written_by_schema_version_1_is_restored_exactly() {
     drop(server);
     remove(&dir);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_online_backup_is_a_store_that_restores_the_same_sessions() {
+    let _serial = crate::SERIAL.lock().await;
+    let dir = temp_dir("live");
+    let server = Server::start(&Backend::Dir(dir.clone()), &[]).await;
+    let api = server.client();
+    let mut states = Vec::new();
+    for r in fixture_requests() {
+        let v = api.create(&r).await;
+        let id = v["id"].as_str().unwrap().to_string();
+        let (_, s, _) = api
+            .send(
+                Method::POST,
+                &format!("/v1/sessions/{id}/step"),
+                Some(&json!({"steps": 123})),
+            )
+            .await
+            .unwrap();
+        states.push((id, s["state"].clone()));
+    }
+    // The README's backup command, while the server runs (as the sqlite3 shell runs it).
+    let backup = temp_dir("backup");
+    let conn = rusqlite::Connection::open(dir.join("gimbald.sqlite3")).unwrap();
+    let target = backup.join("gimbald.sqlite3");
+    conn.execute("VACUUM INTO ?1", [target.to_str().unwrap()])
+        .unwrap();
+    drop(conn);
+    // The original keeps serving; the copy restores the same sessions.
+    let copy = Server::start(&Backend::Dir(backup.clone()), &[]).await;
+    for (id, state) in &states {
+        let now = copy.client().get(&format!("/v1/sessions/{id}/state")).await;
+        assert_eq!(comparable(&now), comparable(state), "{id}");
+        let live = api.get(&format!("/v1/sessions/{id}/trajectory")).await;
+        let restored = copy
+            .client()
+            .get(&format!("/v1/sessions/{id}/trajectory"))
+            .await;
+        assert_eq!(live, restored, "{id}");
+    }
+    drop((server, copy));
+    remove(&dir);
+    remove(&backup);
+}
