@@ -34,11 +34,13 @@ else:
 PY
 then :; else cat "$LOG"; exit 1; fi
 
+# Authentication on, as deployed: the first start wrote an admin token to the data directory.
+TOKEN=$(cat "$DATA/admin-token")
 "$VENV/bin/schemathesis" run "http://127.0.0.1:$PORT/openapi.json" --checks all -n "$N" --seed 1 \
-  --request-timeout 30 --no-color
+  --request-timeout 30 --no-color -H "Authorization: Bearer $TOKEN"
 
 OUT=$(mktemp -d)
 "$VENV/bin/openapi-python-client" generate --path api/openapi.json --output-path "$OUT/client" \
   --meta none >/dev/null
-PYTHONPATH="$OUT" "$VENV/bin/python" scripts/generated_client.py "http://127.0.0.1:$PORT" \
-  "$OUT/client"
+PYTHONPATH="$OUT" GIMBALD_TOKEN="$TOKEN" "$VENV/bin/python" scripts/generated_client.py \
+  "http://127.0.0.1:$PORT" "$OUT/client"

@@ -10,11 +10,12 @@ distance is sqrt(a dtheta^2 + jy dphi^2).
 """
 
 import math
+import os
 import pathlib
 import sys
 
 base, client_dir = sys.argv[1], pathlib.Path(sys.argv[2])
-from client import Client  # noqa: E402
+from client import AuthenticatedClient  # noqa: E402
 from client.api.geometry import distance  # noqa: E402
 from client.api.sessions import create_session, delete_session, get_state, step_session  # noqa: E402
 from client.models import (  # noqa: E402
@@ -36,7 +37,8 @@ for wanted in ["pid_controller", "setpoint_reference", "sinusoid_reference", "di
                "augmented_pd_controller", "geometric_pd_controller", "step_duration", "step_count"]:
     assert wanted in names, f"no model {wanted} in the generated client: {names}"
 
-c = Client(base_url=base, raise_on_unexpected_status=True)
+c = AuthenticatedClient(base_url=base, token=os.environ["GIMBALD_TOKEN"],
+                        raise_on_unexpected_status=True)
 a, u, t = 2.0 + 2.0, 0.1, 2.0  # a(0) = iz + jz cos^2 0 = 4
 body = CreateSession(
     inertia=InertiaSpec(iz=2.0, jx=1.0, jy=4.0, jz=2.0),

@@ -30,9 +30,9 @@ trap 'for p in "${PIDS[@]}"; do kill -9 "$p" 2>/dev/null || true; done; rm -rf "
 for store in ephemeral sqlite; do
   P=$(port)
   if [ $store = ephemeral ]; then
-    "$BIN" --listen "127.0.0.1:$P" --ephemeral >"$WORK/$store.log" 2>&1 &
+    "$BIN" --listen "127.0.0.1:$P" --no-auth --ephemeral >"$WORK/$store.log" 2>&1 &
   else
-    "$BIN" --listen "127.0.0.1:$P" --data-dir "$WORK/steps-data" >"$WORK/$store.log" 2>&1 &
+    "$BIN" --listen "127.0.0.1:$P" --no-auth --data-dir "$WORK/steps-data" >"$WORK/$store.log" 2>&1 &
   fi
   S=$!; PIDS+=("$S")
   wait_up "$P"
@@ -44,14 +44,14 @@ done
 echo "== restore: $SESSIONS sessions with full histories, SIGKILL, restart"
 P=$(port)
 DATA="$WORK/restore-data"
-"$BIN" --listen "127.0.0.1:$P" --data-dir "$DATA" --max-sessions $((SESSIONS + 10)) >"$WORK/fill.log" 2>&1 &
+"$BIN" --listen "127.0.0.1:$P" --no-auth --data-dir "$DATA" --max-sessions $((SESSIONS + 10)) >"$WORK/fill.log" 2>&1 &
 S=$!; PIDS+=("$S")
 wait_up "$P"
 "$LOAD" --mode fill --url "http://127.0.0.1:$P" --sessions "$SESSIONS" --connect-concurrency 16 | grep -v '^SUMMARY'
 kill -9 "$S"; wait "$S" 2>/dev/null || true
 echo "store on disk: $(du -sk "$DATA" | cut -f1) KiB for $SESSIONS sessions ($(ls "$DATA" | tr '\n' ' '))"
 start=$(date +%s.%N)
-"$BIN" --listen "127.0.0.1:$P" --data-dir "$DATA" --max-sessions $((SESSIONS + 10)) >"$WORK/restore.log" 2>&1 &
+"$BIN" --listen "127.0.0.1:$P" --no-auth --data-dir "$DATA" --max-sessions $((SESSIONS + 10)) >"$WORK/restore.log" 2>&1 &
 S=$!; PIDS+=("$S")
 wait_up "$P"
 end=$(date +%s.%N)

@@ -1,6 +1,7 @@
 //! gimbald: simulation, control and exact geometry of the double-gimbal mechanism.
 
 pub mod analysis;
+pub mod auth;
 pub mod control;
 pub mod geometry;
 pub mod http;

@@ -4,7 +4,7 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::Parser;
+use clap::{Parser, Subcommand};
 use gimbald::server::{Application, Settings, StartError, shutdown_signal};
 use gimbald::store::Location;
 
@@ -24,21 +24,119 @@ struct Args {
     #[arg(long, env = "GIMBALD_MAX_SESSIONS", default_value_t = gimbald::session::DEFAULT_MAX_SESSIONS)]
     max_sessions: usize,
     /// Directory of the embedded store (SQLite), created if missing; one gimbald per directory.
-    #[arg(long, env = "GIMBALD_DATA_DIR", default_value = "gimbald-data")]
+    #[arg(
+        long,
+        env = "GIMBALD_DATA_DIR",
+        default_value = "gimbald-data",
+        global = true
+    )]
     data_dir: PathBuf,
     /// Largest size of the embedded store, MiB (writes beyond it get 503 storage-unavailable,
     /// as on a full disk). Default: no cap.
     #[arg(long, env = "GIMBALD_MAX_STORE_MB")]
     max_store_mb: Option<u64>,
     /// Keep sessions in PostgreSQL instead (postgres://user:password@host:port/database).
-    #[arg(long, env = "GIMBALD_DATABASE_URL", conflicts_with = "ephemeral")]
+    #[arg(
+        long,
+        env = "GIMBALD_DATABASE_URL",
+        conflicts_with = "ephemeral",
+        global = true
+    )]
     database_url: Option<String>,
     /// Keep sessions in memory only: everything is lost when the process stops.
     #[arg(long, env = "GIMBALD_EPHEMERAL")]
     ephemeral: bool,
+    /// Serve without authentication (every request acts as an admin); loopback addresses only.
+    #[arg(long, env = "GIMBALD_NO_AUTH")]
+    no_auth: bool,
     /// Print the OpenAPI document (the content of api/openapi.json) and exit.
     #[arg(long)]
     print_openapi: bool,
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Manage API tokens in the store (beside a running server or not; it sees changes
+    /// within 2 s).
+    Token {
+        #[command(subcommand)]
+        action: TokenAction,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum TokenAction {
+    /// Create a token and print it (once: only its hash is kept).
+    Create {
+        /// The tenant it acts for.
+        #[arg(long)]
+        tenant: String,
+        /// An admin token (sees every tenant's sessions, manages tokens).
+        #[arg(long)]
+        admin: bool,
+    },
+    /// List tokens (ids, tenants, revoked or not; never the secrets).
+    List,
+    /// Revoke a token by id.
+    Revoke {
+        /// The token's id (the 8 hex digits `list` shows).
+        id: String,
+    },
+}
+
+/// Run a `token` command against the store.
+async fn token_command(location: Location, action: TokenAction) -> Result<(), String> {
+    let store = gimbald::store::Store::open_admin(location)
+        .await
+        .map_err(|e| e.to_string())?;
+    let out = match action {
+        TokenAction::Create { tenant, admin } => {
+            gimbald::auth::valid_tenant(&tenant)?;
+            let (secret, record) =
+                gimbald::auth::new_token(&tenant, admin, gimbald::store::schema::now_ms());
+            let id = record.id.clone();
+            store.add_token(record).await.map_err(|e| e.to_string())?;
+            eprintln!(
+                "token {id} for tenant {tenant}{}; it is shown only now:",
+                if admin { " (admin)" } else { "" }
+            );
+            println!("{secret}");
+            Ok(())
+        }
+        TokenAction::List => {
+            let tokens = store.tokens().await.map_err(|e| e.to_string())?;
+            println!(
+                "{:<10} {:<24} {:<6} {:<8}",
+                "id", "tenant", "admin", "state"
+            );
+            for t in tokens {
+                println!(
+                    "{:<10} {:<24} {:<6} {:<8}",
+                    t.id,
+                    t.tenant,
+                    if t.admin { "yes" } else { "no" },
+                    if t.revoked.is_some() {
+                        "revoked"
+                    } else {
+                        "live"
+                    }
+                );
+            }
+            Ok(())
+        }
+        TokenAction::Revoke { id } => match store.revoke_token(&id).await {
+            Ok(true) => {
+                eprintln!("revoked {id} (a running server drops it within 2 s)");
+                Ok(())
+            }
+            Ok(false) => Err(format!("no live token with id {id}")),
+            Err(e) => Err(e.to_string()),
+        },
+    };
+    let _ = store.close(false).await;
+    out
 }
 
 #[tokio::main]
@@ -54,6 +152,22 @@ async fn main() -> ExitCode {
                 .unwrap_or_else(|_| "gimbald=info,tower_http=info".into()),
         )
         .init();
+    if let Some(Command::Token { action }) = args.command {
+        let location = match args.database_url {
+            Some(url) => Location::Postgres(url),
+            None => Location::Dir {
+                path: args.data_dir,
+                max_bytes: None,
+            },
+        };
+        return match token_command(location, action).await {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("gimbald: {e}");
+                ExitCode::from(EXIT_STORE)
+            }
+        };
+    }
     let store = if args.ephemeral {
         tracing::warn!("--ephemeral: sessions are kept in memory only and lost at exit");
         None
@@ -69,6 +183,7 @@ async fn main() -> ExitCode {
         listen: args.listen,
         max_sessions: args.max_sessions,
         store,
+        auth: !args.no_auth,
     };
     let app = match Application::build(&settings).await {
         Ok(app) => app,
@@ -76,8 +191,8 @@ async fn main() -> ExitCode {
             eprintln!("gimbald: {e}");
             tracing::error!("cannot start: {e}");
             return ExitCode::from(match e {
-                StartError::Store(_) => EXIT_STORE,
-                StartError::Listen { .. } => EXIT_FAILURE,
+                StartError::Store(_) | StartError::Bootstrap(_) => EXIT_STORE,
+                StartError::Listen { .. } | StartError::OpenWithoutAuth(_) => EXIT_FAILURE,
             });
         }
     };

@@ -23,7 +23,12 @@ pub struct Settings {
     pub max_sessions: usize,
     /// Where sessions are kept (`None`: in memory only, lost at exit).
     pub store: Option<Location>,
+    /// Require a bearer token on every `/v1` request.
+    pub auth: bool,
 }
+
+/// Name of the file in the data directory holding the first admin token.
+pub const ADMIN_TOKEN_FILE: &str = "admin-token";
 
 /// Why the application could not start.
 #[derive(Debug, thiserror::Error)]
@@ -31,6 +36,15 @@ pub enum StartError {
     /// The store cannot be used.
     #[error(transparent)]
     Store(#[from] OpenError),
+    /// Authentication off on an address other machines can reach.
+    #[error(
+        "--no-auth serves only loopback addresses (127.0.0.1, ::1); {0} is reachable from other \
+         machines: use a token instead"
+    )]
+    OpenWithoutAuth(SocketAddr),
+    /// The first admin token could not be created.
+    #[error("cannot create the first admin token: {0}")]
+    Bootstrap(String),
     /// The address cannot be bound.
     #[error("cannot listen on {addr}: {source}")]
     Listen {
@@ -47,11 +61,16 @@ pub struct Application {
     listener: TcpListener,
     registry: Arc<Registry>,
     store: Option<Arc<Store>>,
+    auth: Arc<http::credentials::Auth>,
+    admin_token: Option<String>,
 }
 
 impl Application {
     /// Open the store and restore its sessions (their runs resume), then bind the listener.
     pub async fn build(settings: &Settings) -> Result<Self, StartError> {
+        if !settings.auth && !settings.listen.ip().is_loopback() {
+            return Err(StartError::OpenWithoutAuth(settings.listen));
+        }
         let (registry, store) = match &settings.store {
             None => (Arc::new(Registry::new(settings.max_sessions)), None),
             Some(location) => {
@@ -85,11 +104,26 @@ impl Application {
                     addr: settings.listen,
                     source,
                 })?;
+        let auth = Arc::new(http::credentials::Auth::new(settings.auth, store.clone()));
+        let admin_token = if settings.auth {
+            bootstrap(&auth, settings.store.as_ref()).await?
+        } else {
+            tracing::warn!("--no-auth: every request acts as an admin (loopback only)");
+            None
+        };
         Ok(Self {
             listener,
             registry,
             store,
+            auth,
+            admin_token,
         })
+    }
+
+    /// The admin token created at this start (the first start of a store, or every start of
+    /// an ephemeral server), if one was.
+    pub fn admin_token(&self) -> Option<&str> {
+        self.admin_token.as_deref()
     }
 
     /// The bound address (useful with port 0).
@@ -106,7 +140,11 @@ impl Application {
         let registry = self.registry.clone();
         let last_word = self.registry.clone();
         let store = self.store.clone();
-        let app = http::app(self.registry);
+        http::credentials::spawn_refresh(self.auth.clone(), self.registry.shutdown_signal());
+        let app = http::app(http::AppState {
+            registry: self.registry,
+            auth: self.auth,
+        });
         // No Nagle delay for small frames (with the client's delayed ACKs it would hold a frame
         // for up to 40 ms), and a bounded kernel send buffer so a stalled client's backlog stays
         // small (its frames are then skipped and counted as dropped).
@@ -138,6 +176,59 @@ impl Application {
         }
         served
     }
+}
+
+/// Load the tokens; when there are none at all (a new store, or an ephemeral server), create an
+/// admin token of the default tenant, save it in the data directory (mode 0600) when there is
+/// one, and say how to use it. Returns the token created, if one was.
+async fn bootstrap(
+    auth: &http::credentials::Auth,
+    location: Option<&Location>,
+) -> Result<Option<String>, StartError> {
+    let b = |e: String| StartError::Bootstrap(e);
+    let existing = auth.all().await.map_err(|e| b(e.to_string()))?;
+    auth.keyring.replace(&existing);
+    if !existing.is_empty() {
+        return Ok(None);
+    }
+    let (secret, record) = crate::auth::new_token(
+        crate::auth::DEFAULT_TENANT,
+        true,
+        crate::store::schema::now_ms(),
+    );
+    auth.add(record).await.map_err(|e| b(e.to_string()))?;
+    match location {
+        Some(Location::Dir { path, .. }) => {
+            let file = path.join(ADMIN_TOKEN_FILE);
+            write_private(&file, &secret).map_err(|e| b(format!("{}: {e}", file.display())))?;
+            eprintln!(
+                "gimbald: created an admin token, saved in {file} (readable by you only). Use it with\n  \
+                 export GIMBALD_TOKEN=$(cat {file})\n  \
+                 curl -H \"Authorization: Bearer $GIMBALD_TOKEN\" ...\n\
+                 Make tokens for others with `gimbald token create --tenant NAME`.",
+                file = file.display()
+            );
+        }
+        _ => eprintln!(
+            "gimbald: created an admin token (shown only now; this store keeps only its hash):\n  \
+             export GIMBALD_TOKEN={secret}\n  \
+             curl -H \"Authorization: Bearer $GIMBALD_TOKEN\" ..."
+        ),
+    }
+    Ok(Some(secret))
+}
+
+/// Write a file only its owner can read.
+fn write_private(path: &std::path::Path, text: &str) -> std::io::Result<()> {
+    use std::io::Write;
+    let mut o = std::fs::OpenOptions::new();
+    o.write(true).create(true).truncate(true);
+    #[cfg(unix)]
+    std::os::unix::fs::OpenOptionsExt::mode(&mut o, 0o600);
+    let mut f = o.open(path)?;
+    f.write_all(text.as_bytes())?;
+    f.write_all(b"\n")?;
+    f.sync_all()
 }
 
 /// Resolves on SIGINT (Ctrl-C) or, on Unix, SIGTERM.

@@ -54,6 +54,7 @@ OPTIONS:
     -h, --help                   print this help
 
 The server caps sessions (default 256); start it with `--max-sessions 2000` for larger runs.
+With authentication on (the default), set GIMBALD_TOKEN to a token: every request sends it.
 Delay = local wall clock at receipt minus the frame's `wall_time` (same machine assumed).
 Output: one progress line per second, a summary, and `SUMMARY {json}` on one line.
 Exit status: 0 if a measurement ran, 1 on a fatal error, 2 on bad arguments.";
@@ -598,7 +599,18 @@ async fn session_task(ctx: Arc<Ctx>, done: mpsc::UnboundedSender<Setup>) {
     let config = WebSocketConfig::default()
         .read_buffer_size(8 * 1024)
         .write_buffer_size(0);
-    let connect = tokio_tungstenite::connect_async_with_config(url, Some(config), true);
+    let mut request = match tungstenite::client::IntoClientRequest::into_client_request(url) {
+        Ok(r) => r,
+        Err(e) => {
+            sh.error(format!("connect: {}", ws_err(&e)));
+            let _ = done.send(Setup::Partial(id));
+            return;
+        }
+    };
+    if let Some(v) = bearer() {
+        request.headers_mut().insert("authorization", v);
+    }
+    let connect = tokio_tungstenite::connect_async_with_config(request, Some(config), true);
     let mut ws = match tokio::time::timeout(Duration::from_secs(15), connect).await {
         Ok(Ok((ws, _resp))) => ws,
         Ok(Err(e)) => {
@@ -804,6 +816,23 @@ fn fmt_ms(v: Option<f64>) -> String {
 // ---------------------------------------------------------------------------------------------
 // Main
 
+/// `Authorization: Bearer $GIMBALD_TOKEN`, when that is set.
+fn bearer() -> Option<reqwest::header::HeaderValue> {
+    let t = std::env::var("GIMBALD_TOKEN")
+        .ok()
+        .filter(|t| !t.is_empty())?;
+    format!("Bearer {t}").parse().ok()
+}
+
+/// Default headers of every HTTP request of the tool.
+fn auth_headers() -> reqwest::header::HeaderMap {
+    let mut h = reqwest::header::HeaderMap::new();
+    if let Some(v) = bearer() {
+        h.insert(reqwest::header::AUTHORIZATION, v);
+    }
+    h
+}
+
 fn main() -> ExitCode {
     let argv: Vec<String> = std::env::args().skip(1).collect();
     let args = match parse_args(&argv) {
@@ -831,6 +860,7 @@ fn main() -> ExitCode {
     };
     let outcome = rt.block_on(async move {
         let client = reqwest::Client::builder()
+            .default_headers(auth_headers())
             .connect_timeout(Duration::from_secs(5))
             .timeout(Duration::from_secs(60))
             .build()
@@ -932,6 +962,7 @@ async fn delete_all(ctx: &Arc<Ctx>, ids: Vec<String>) -> (u64, u64) {
 
 async fn run(args: Args) -> Result<(), String> {
     let client = reqwest::Client::builder()
+        .default_headers(auth_headers())
         .connect_timeout(Duration::from_secs(5))
         .timeout(Duration::from_secs(30))
         .build()

@@ -5,7 +5,9 @@
 //! ([`openapi`]); `api/openapi.json` is that document, checked by a test.
 
 pub mod analysis;
+pub mod auth;
 pub mod contract;
+pub mod credentials;
 pub mod extract;
 pub mod geometry;
 pub mod openapi;
@@ -13,9 +15,8 @@ pub mod restore;
 pub mod sessions;
 pub mod state;
 pub mod stream;
+pub mod tokens;
 pub mod wire;
-
-use std::sync::Arc;
 
 use axum::Router;
 use axum::extract::DefaultBodyLimit;
@@ -26,7 +27,6 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 use utoipa_swagger_ui::SwaggerUi;
 
-use crate::session::Registry;
 pub use state::AppState;
 pub use wire::{ApiError, Problem, ProblemType};
 
@@ -69,6 +69,9 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(geometry::curvature))
         .routes(routes!(sessions::get_state))
         .routes(routes!(sessions::get_trajectory))
+        .routes(routes!(tokens::stream_ticket))
+        .routes(routes!(tokens::create_token, tokens::list_tokens))
+        .routes(routes!(tokens::revoke_token))
 }
 
 /// The OpenAPI document generated from the code.
@@ -105,14 +108,16 @@ async fn method_not_allowed() -> ApiError {
 }
 
 /// The application router (kept apart from serving, so tests can drive it directly).
-pub fn app(registry: Arc<Registry>) -> Router {
+pub fn app(state: AppState) -> Router {
     contract::install(openapi_value);
     let (router, _) = api_router().split_for_parts();
+    let authenticate = axum::middleware::from_fn_with_state(state.clone(), auth::authenticate);
     router
-        .with_state(AppState { registry })
+        .with_state(state)
         .merge(swagger_ui())
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
+        .layer(authenticate)
         .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
         .layer(CorsLayer::permissive())
         .layer(TraceLayer::new_for_http())

@@ -8,7 +8,9 @@
 //!   exclude each other, a `"max"` run needs `until`, transport `along: "geodesic"` takes two
 //!   points;
 //! - links from `POST /v1/sessions` to every `/v1/sessions/{id}` operation, so clients and
-//!   stateful testers follow the id a create returns.
+//!   stateful testers follow the id a create returns;
+//! - bearer authentication: required on every `/v1` operation (each documents its 401),
+//!   none on the service routes (`/healthz`).
 
 use serde_json::{Value, json};
 
@@ -28,7 +30,44 @@ pub fn finish(mut doc: Value) -> Value {
     close_request_schemas(&mut doc);
     cross_field_rules(&mut doc);
     links(&mut doc);
+    security(&mut doc);
     doc
+}
+
+/// The bearer scheme, required on `/v1` operations, and their 401.
+fn security(doc: &mut Value) {
+    doc["components"]["securitySchemes"] = json!({
+        "bearer": {
+            "type": "http",
+            "scheme": "bearer",
+            "description": "An API token (`gmb_...`): the first admin token is created at the \
+                            first start (saved in the data directory as `admin-token`); make more \
+                            with `gimbald token create --tenant NAME` or `POST /v1/tokens`."
+        }
+    });
+    doc["security"] = json!([{"bearer": []}]);
+    let Some(paths) = doc["paths"].as_object_mut() else {
+        return;
+    };
+    for (path, item) in paths.iter_mut() {
+        let Some(ops) = item.as_object_mut() else {
+            continue;
+        };
+        for (method, op) in ops.iter_mut() {
+            if !["get", "post", "put", "delete", "patch"].contains(&method.as_str()) {
+                continue;
+            }
+            if path.starts_with("/v1/") {
+                op["responses"]["401"] = json!({
+                    "description": "No token, or an unknown or revoked one",
+                    "content": {"application/problem+json": {
+                        "schema": {"$ref": "#/components/schemas/Problem"}}}
+                });
+            } else {
+                op["security"] = json!([]);
+            }
+        }
+    }
 }
 
 /// Inline object schemas with a title (the range-specific pairs and vectors of the wire layer,

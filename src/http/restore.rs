@@ -70,6 +70,7 @@ pub fn rebuild(
     registry
         .restore(
             stored.id,
+            &stored.tenant,
             config,
             steps,
             stored.records.len() as u64,

@@ -12,14 +12,21 @@ use super::state::AppState;
 use super::wire::session::*;
 use super::wire::state::{CsvParts, SampleView, StateView};
 use super::wire::{ApiError, ControllerSpec, Problem, ProblemType, ReferenceSpec};
+use crate::auth::Principal;
 use crate::session::{Change, Session};
+use axum::Extension;
 
 fn parse_id(id: &str) -> Result<Uuid, ApiError> {
     Uuid::parse_str(id).map_err(|_| ApiError::not_found(format!("no session with id {id:?}")))
 }
 
-pub(super) fn lookup(state: &AppState, id: &str) -> Result<Arc<Session>, ApiError> {
-    Ok(state.registry.get(parse_id(id)?)?)
+/// The session `who` asked for: another tenant's is "not found", as is an unknown one.
+pub(super) fn lookup(
+    state: &AppState,
+    who: &Principal,
+    id: &str,
+) -> Result<Arc<Session>, ApiError> {
+    Ok(state.registry.get_for(parse_id(id)?, who)?)
 }
 
 /// Create a session.
@@ -40,11 +47,12 @@ pub(super) fn lookup(state: &AppState, id: &str) -> Result<Arc<Session>, ApiErro
     ))]
 pub async fn create_session(
     AxState(state): AxState<AppState>,
+    Extension(who): Extension<Principal>,
     ApiJson(body): ApiJson<CreateSession>,
 ) -> Result<Response, ApiError> {
     let config = body.parse()?;
     let request = body.with_seed(config.seed);
-    let session = state.registry.create(config, request).await?;
+    let session = state.registry.create(config, request, &who.tenant).await?;
     let view = SessionView::of(&session)?;
     let location = format!("/v1/sessions/{}", session.id);
     Ok((
@@ -62,10 +70,11 @@ pub async fn create_session(
     responses((status = 200, description = "Live sessions", body = SessionList)))]
 pub async fn list_sessions(
     AxState(state): AxState<AppState>,
+    Extension(who): Extension<Principal>,
 ) -> Result<ApiJson<SessionList>, ApiError> {
     let sessions = state
         .registry
-        .list()
+        .list_for(&who)
         .iter()
         .map(|s| SessionView::of(s))
         .collect::<Result<_, _>>()?;
@@ -86,9 +95,10 @@ pub async fn list_sessions(
     ))]
 pub async fn get_session(
     AxState(state): AxState<AppState>,
+    Extension(who): Extension<Principal>,
     ApiPath(id): ApiPath<String>,
 ) -> Result<ApiJson<SessionView>, ApiError> {
-    let session = lookup(&state, &id)?;
+    let session = lookup(&state, &who, &id)?;
     Ok(ApiJson(SessionView::of(&session)?))
 }
 
@@ -104,9 +114,10 @@ pub async fn get_session(
     ))]
 pub async fn delete_session(
     AxState(state): AxState<AppState>,
+    Extension(who): Extension<Principal>,
     ApiPath(id): ApiPath<String>,
 ) -> Result<StatusCode, ApiError> {
-    state.registry.remove(parse_id(&id)?).await?;
+    state.registry.remove_for(parse_id(&id)?, &who).await?;
     Ok(StatusCode::NO_CONTENT)
 }
 
@@ -130,10 +141,11 @@ pub async fn delete_session(
     ))]
 pub async fn step_session(
     AxState(state): AxState<AppState>,
+    Extension(who): Extension<Principal>,
     ApiPath(id): ApiPath<String>,
     ApiJson(body): ApiJson<StepRequest>,
 ) -> Result<ApiJson<StepResponse>, ApiError> {
-    let session = lookup(&state, &id)?;
+    let session = lookup(&state, &who, &id)?;
     let out = session.step(body.amount()).await?;
     let mut warnings = Vec::new();
     if out.evicted > 0 {
@@ -170,10 +182,11 @@ pub async fn step_session(
     ))]
 pub async fn put_controller(
     AxState(state): AxState<AppState>,
+    Extension(who): Extension<Principal>,
     ApiPath(id): ApiPath<String>,
     ApiJson(body): ApiJson<ControllerSpec>,
 ) -> Result<ApiJson<SessionView>, ApiError> {
-    let session = lookup(&state, &id)?;
+    let session = lookup(&state, &who, &id)?;
     set_controller(&session, &body).await?;
     Ok(ApiJson(SessionView::of(&session)?))
 }
@@ -199,10 +212,11 @@ pub async fn put_controller(
     ))]
 pub async fn put_reference(
     AxState(state): AxState<AppState>,
+    Extension(who): Extension<Principal>,
     ApiPath(id): ApiPath<String>,
     ApiJson(body): ApiJson<Option<ReferenceSpec>>,
 ) -> Result<ApiJson<SessionView>, ApiError> {
-    let session = lookup(&state, &id)?;
+    let session = lookup(&state, &who, &id)?;
     set_reference(&session, body.as_ref()).await?;
     Ok(ApiJson(SessionView::of(&session)?))
 }
@@ -266,10 +280,11 @@ pub(super) async fn set_reference(
     ))]
 pub async fn run_session(
     AxState(state): AxState<AppState>,
+    Extension(who): Extension<Principal>,
     ApiPath(id): ApiPath<String>,
     ApiJson(body): ApiJson<RunRequest>,
 ) -> Result<ApiJson<StateView>, ApiError> {
-    let session = lookup(&state, &id)?;
+    let session = lookup(&state, &who, &id)?;
     session.run(body.rate.into(), body.until).await?;
     Ok(ApiJson(StateView::of(&session.snapshot())?))
 }
@@ -286,9 +301,10 @@ pub async fn run_session(
     ))]
 pub async fn pause_session(
     AxState(state): AxState<AppState>,
+    Extension(who): Extension<Principal>,
     ApiPath(id): ApiPath<String>,
 ) -> Result<ApiJson<StateView>, ApiError> {
-    let session = lookup(&state, &id)?;
+    let session = lookup(&state, &who, &id)?;
     session.pause().await?;
     Ok(ApiJson(StateView::of(&session.snapshot())?))
 }
@@ -305,9 +321,12 @@ pub async fn pause_session(
     ))]
 pub async fn get_state(
     AxState(state): AxState<AppState>,
+    Extension(who): Extension<Principal>,
     ApiPath(id): ApiPath<String>,
 ) -> Result<ApiJson<StateView>, ApiError> {
-    Ok(ApiJson(StateView::of(&lookup(&state, &id)?.snapshot())?))
+    Ok(ApiJson(StateView::of(
+        &lookup(&state, &who, &id)?.snapshot(),
+    )?))
 }
 
 /// The recorded history of a session, as JSON or CSV.
@@ -326,10 +345,11 @@ pub async fn get_state(
     ))]
 pub async fn get_trajectory(
     AxState(state): AxState<AppState>,
+    Extension(who): Extension<Principal>,
     ApiPath(id): ApiPath<String>,
     ApiQuery(q): ApiQuery<TrajectoryQuery>,
 ) -> Result<Response, ApiError> {
-    let session = lookup(&state, &id)?;
+    let session = lookup(&state, &who, &id)?;
     let inertia = session.config.inertia;
     let (samples, evicted) = session.history_since(q.since);
     let views: Vec<SampleView> = samples

@@ -2,6 +2,7 @@
 
 use std::sync::Arc;
 
+use super::credentials::Auth;
 use crate::session::Registry;
 
 /// Shared state of the handlers.
@@ -9,4 +10,6 @@ use crate::session::Registry;
 pub struct AppState {
     /// The sessions.
     pub registry: Arc<Registry>,
+    /// Tokens, tickets and whether authentication is on.
+    pub auth: Arc<Auth>,
 }

@@ -85,10 +85,12 @@ pub struct Record {
 /// One durable write.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Entry {
-    /// A new session: its id and creation request (with the seed it was given).
+    /// A new session: its id, tenant and creation request (with the seed it was given).
     Create {
         /// Session id.
         id: Uuid,
+        /// The tenant that owns it.
+        tenant: String,
         /// The creation request in the caller's form.
         request: serde_json::Value,
     },
@@ -133,6 +135,8 @@ pub trait Journal: Send + Sync + std::fmt::Debug {
 pub struct StoredSession {
     /// Session id.
     pub id: Uuid,
+    /// The tenant that owns it.
+    pub tenant: String,
     /// Its creation request.
     pub request: serde_json::Value,
     /// Its log, in order (`seq` 0, 1, ...).

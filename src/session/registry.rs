@@ -10,6 +10,7 @@ use super::config::SessionConfig;
 use super::error::SessionError;
 use super::journal::{Entry, Journal};
 use super::session::{Replay, Restored, Session, replay, setup_error};
+use crate::auth::Principal;
 
 #[derive(Debug, Default)]
 struct Map {
@@ -71,8 +72,9 @@ impl Registry {
         &self,
         config: SessionConfig,
         request: serde_json::Value,
+        owner: &str,
     ) -> Result<Arc<Session>, SessionError> {
-        let session = Arc::new(self.build(Uuid::new_v4(), config)?);
+        let session = Arc::new(self.build(Uuid::new_v4(), config, owner)?);
         {
             let mut map = self.map();
             if map.sessions.len() + map.reserved >= self.max_sessions {
@@ -86,6 +88,7 @@ impl Registry {
             Some(j) => {
                 j.write(Entry::Create {
                     id: session.id,
+                    tenant: owner.to_string(),
                     request,
                 })
                 .await
@@ -100,7 +103,7 @@ impl Registry {
         Ok(session)
     }
 
-    fn build(&self, id: Uuid, config: SessionConfig) -> Result<Session, SessionError> {
+    fn build(&self, id: Uuid, config: SessionConfig, owner: &str) -> Result<Session, SessionError> {
         let sim = config
             .control
             .simulation(config.inertia, config.method, 0.0, config.initial)
@@ -114,6 +117,7 @@ impl Registry {
         warnings.extend(config.notes.iter().cloned());
         Ok(Session::new(
             id,
+            owner.to_string(),
             config,
             sim,
             warnings,
@@ -126,16 +130,18 @@ impl Registry {
     /// the length of its log and `last_advance_only` whether its last record only advances;
     /// `clean` says the store was closed cleanly (so a running session lost nothing). The
     /// session joins the registry with [`Registry::admit`].
+    #[allow(clippy::too_many_arguments)]
     pub fn restore(
         &self,
         id: Uuid,
+        owner: &str,
         config: SessionConfig,
         steps: Vec<Replay>,
         records: u64,
         last_advance_only: bool,
         clean: bool,
     ) -> Result<Arc<Session>, SessionError> {
-        let mut session = self.build(id, config)?;
+        let mut session = self.build(id, config, owner)?;
         let info = replay(&mut session, steps)?;
         session.set_log_position(records, last_advance_only);
         let t = session.time_dt().0;
@@ -168,6 +174,38 @@ impl Registry {
             .get(&id)
             .cloned()
             .ok_or(SessionError::NotFound(id))
+    }
+
+    /// Look a session up for `who`: one of another tenant is "not found" (no existence leak).
+    pub fn get_for(&self, id: Uuid, who: &Principal) -> Result<Arc<Session>, SessionError> {
+        let s = self.get(id)?;
+        if who.may_use(&s.owner) {
+            Ok(s)
+        } else {
+            Err(SessionError::NotFound(id))
+        }
+    }
+
+    /// The sessions `who` may see, sorted by id.
+    pub fn list_for(&self, who: &Principal) -> Vec<Arc<Session>> {
+        let mut v = self.list();
+        v.retain(|s| who.may_use(&s.owner));
+        v
+    }
+
+    /// Number of sessions a tenant owns.
+    pub fn count_owned(&self, tenant: &str) -> usize {
+        self.map()
+            .sessions
+            .values()
+            .filter(|s| s.owner == tenant)
+            .count()
+    }
+
+    /// Remove a session `who` may see.
+    pub async fn remove_for(&self, id: Uuid, who: &Principal) -> Result<(), SessionError> {
+        self.get_for(id, who)?;
+        self.remove(id).await
     }
 
     /// Remove a session (durably first, when journaled).

@@ -93,6 +93,8 @@ pub enum Replay {
 pub struct Session {
     /// Identifier.
     pub id: Uuid,
+    /// The tenant that created it (and alone, with admins, sees it).
+    pub owner: String,
     /// Creation config.
     pub config: SessionConfig,
     /// Warnings produced at creation (e.g. non-physical inertia).
@@ -304,6 +306,7 @@ pub(super) fn setup_error(e: SimError) -> SessionError {
 impl Session {
     pub(super) fn new(
         id: Uuid,
+        owner: String,
         config: SessionConfig,
         sim: Simulation,
         warnings: Vec<String>,
@@ -329,6 +332,7 @@ impl Session {
         };
         Self {
             id,
+            owner,
             config,
             warnings,
             data: Mutex::new(data),

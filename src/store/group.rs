@@ -3,6 +3,7 @@
 
 use tokio::sync::{mpsc, oneshot};
 
+use crate::auth::TokenRecord;
 use crate::session::{Entry, StoreError};
 
 /// Most entries committed in one transaction.
@@ -15,28 +16,62 @@ pub struct Pending {
     pub ack: oneshot::Sender<Result<(), StoreError>>,
 }
 
+/// An operation on the tokens table.
+#[derive(Debug)]
+pub enum TokenOp {
+    /// Every token, revoked ones included.
+    List,
+    /// Store a new token.
+    Add(TokenRecord),
+    /// Revoke the token with this id; replies whether there was a live one.
+    Revoke(String),
+}
+
+/// What a token operation answers.
+#[derive(Debug)]
+pub enum TokenReply {
+    /// The tokens.
+    List(Vec<TokenRecord>),
+    /// Done (for `Revoke`: whether a live token had that id).
+    Done(bool),
+}
+
+/// A token operation and where to answer it.
+pub type TokenRequest = (TokenOp, oneshot::Sender<Result<TokenReply, StoreError>>);
+
 /// What the writer is asked to do.
 #[derive(Debug)]
 pub enum Request {
     Write(Pending),
+    /// A token operation (its own transaction, after the writes queued before it).
+    Tokens(TokenRequest),
     /// Stop, recording a clean shutdown when `true` (every running session checkpointed).
     Close(bool, oneshot::Sender<Result<(), StoreError>>),
 }
 
-/// Take the next group of writes: the first waiting request, then every write already queued
-/// behind it (up to [`MAX_GROUP`]). A close request ends the group; it is returned apart.
-pub type Closing = (bool, oneshot::Sender<Result<(), StoreError>>);
+/// What ends a group: a request handled on its own once the group is committed.
+#[derive(Debug)]
+pub enum Control {
+    /// A token operation.
+    Tokens(TokenRequest),
+    /// Stop.
+    Close(bool, oneshot::Sender<Result<(), StoreError>>),
+}
 
+/// Take the next group of writes: the first waiting request, then every write already queued
+/// behind it (up to [`MAX_GROUP`]). A token or close request ends the group; it is returned
+/// apart, to be handled after the group.
 pub fn drain(
     first: Request,
     requests: &mut mpsc::UnboundedReceiver<Request>,
-) -> (Vec<Pending>, Option<Closing>) {
+) -> (Vec<Pending>, Option<Control>) {
     let mut group = Vec::new();
     let mut next = Some(first);
     while let Some(r) = next.take() {
         match r {
             Request::Write(p) => group.push(p),
-            Request::Close(clean, tx) => return (group, Some((clean, tx))),
+            Request::Tokens(t) => return (group, Some(Control::Tokens(t))),
+            Request::Close(clean, tx) => return (group, Some(Control::Close(clean, tx))),
         }
         if group.len() < MAX_GROUP {
             next = requests.try_recv().ok();

@@ -78,20 +78,21 @@ pub fn redact(url: &str) -> String {
 /// Rebuild the sessions from rows read in order: sessions by creation, records by (session,
 /// seq). Records must be dense from 0; a gap means the database was edited by hand.
 pub fn assemble(
-    sessions: Vec<(String, String)>,
+    sessions: Vec<(String, String, String)>,
     records: Vec<(String, i64, i64, String)>,
 ) -> Result<Vec<StoredSession>, OpenError> {
     use std::collections::HashMap;
     let bad = |what: String| OpenError::Incompatible(format!("unreadable store: {what}"));
     let mut out = Vec::with_capacity(sessions.len());
     let mut index = HashMap::new();
-    for (id, request) in sessions {
+    for (id, request, tenant) in sessions {
         let uuid = uuid::Uuid::parse_str(&id).map_err(|e| bad(format!("session id {id}: {e}")))?;
         let request = serde_json::from_str(&request)
             .map_err(|e| bad(format!("session {id}: request: {e}")))?;
         index.insert(id, out.len());
         out.push(StoredSession {
             id: uuid,
+            tenant,
             request,
             records: Vec::new(),
         });
@@ -121,7 +122,11 @@ mod tests {
     #[test]
     fn assemble_orders_records_and_rejects_gaps() {
         let id = uuid::Uuid::new_v4().to_string();
-        let sessions = vec![(id.clone(), "{\"inertia\":{}}".to_string())];
+        let sessions = vec![(
+            id.clone(),
+            "{\"inertia\":{}}".to_string(),
+            "default".to_string(),
+        )];
         let records = vec![
             (id.clone(), 0, 5, "{\"op\":\"step\"}".to_string()),
             (id.clone(), 1, 0, "{\"op\":\"pause\"}".to_string()),

@@ -9,9 +9,10 @@ use std::time::{Duration, Instant};
 use tokio::sync::mpsc;
 use tokio_postgres::{Client, NoTls};
 
-use super::group::{Pending, Request, acknowledge, drain};
+use super::group::{Control, Pending, Request, TokenOp, TokenReply, acknowledge, drain};
 use super::open::{Loaded, OpenError, assemble};
 use super::schema::{self, KEY_CLEAN, KEY_VERSION, MIGRATIONS};
+use crate::auth::TokenRecord;
 use crate::session::{Entry, StoreError};
 
 /// Key of the advisory lock one gimbald holds on its database ("gimbald" in ASCII).
@@ -25,8 +26,8 @@ fn store_error(e: tokio_postgres::Error) -> StoreError {
     StoreError(format!("PostgreSQL: {e}"))
 }
 
-/// Connect and take the advisory lock.
-async fn connect(url: &str) -> Result<Client, ConnectError> {
+/// Connect and, when `lock`, take the advisory lock.
+async fn connect(url: &str, lock: bool) -> Result<Client, ConnectError> {
     let (client, connection) =
         tokio::time::timeout(CONNECT_TIMEOUT, tokio_postgres::connect(url, NoTls))
             .await
@@ -37,6 +38,9 @@ async fn connect(url: &str) -> Result<Client, ConnectError> {
             tracing::warn!("PostgreSQL connection ended: {e}");
         }
     });
+    if !lock {
+        return Ok(client);
+    }
     let locked: bool = client
         .query_one("SELECT pg_try_advisory_lock($1)", &[&LOCK_KEY])
         .await
@@ -56,10 +60,11 @@ enum ConnectError {
 /// Connect, migrate, read everything, and start the writer task on `requests`.
 pub(super) async fn start(
     url: &str,
+    serve: bool,
     requests: mpsc::UnboundedReceiver<Request>,
 ) -> Result<Loaded, OpenError> {
     let shown = super::open::redact(url);
-    let mut client = connect(url).await.map_err(|e| match e {
+    let mut client = connect(url, serve).await.map_err(|e| match e {
         ConnectError::Io(e) => {
             OpenError::Io(format!("cannot connect to PostgreSQL at {shown}: {e}"))
         }
@@ -99,12 +104,16 @@ pub(super) async fn start(
         .map_err(sql)?;
         tx.commit().await.map_err(sql)?;
     }
+    if !serve {
+        tokio::spawn(writer(url.to_string(), false, Some(client), requests));
+        return Ok(Loaded::default());
+    }
     let sessions = client
         .query(schema::SELECT_SESSIONS, &[])
         .await
         .map_err(sql)?
         .into_iter()
-        .map(|r| (r.get(0), r.get(1)))
+        .map(|r| (r.get(0), r.get(1), r.get(2)))
         .collect();
     let records = client
         .query(schema::SELECT_RECORDS, &[])
@@ -126,7 +135,7 @@ pub(super) async fn start(
         sessions: assemble(sessions, records)?,
         clean,
     };
-    tokio::spawn(writer(url.to_string(), Some(client), requests));
+    tokio::spawn(writer(url.to_string(), true, Some(client), requests));
     Ok(loaded)
 }
 
@@ -145,6 +154,7 @@ async fn set_meta(client: &Client, key: &str, value: &str) -> Result<(), tokio_p
 /// first if the connection was lost.
 async fn writer(
     url: String,
+    lock: bool,
     mut client: Option<Client>,
     mut requests: mpsc::UnboundedReceiver<Request>,
 ) {
@@ -156,7 +166,7 @@ async fn writer(
         }
         if client.is_none() && last_attempt.is_none_or(|t| t.elapsed() >= RECONNECT_EVERY) {
             last_attempt = Some(Instant::now());
-            match connect(&url).await {
+            match connect(&url, lock).await {
                 Ok(c) => {
                     tracing::info!("reconnected to PostgreSQL");
                     client = Some(c);
@@ -179,7 +189,15 @@ async fn writer(
             }
             acknowledge(group, &outcome);
         }
-        if let Some((clean, done)) = close {
+        if let Some(Control::Tokens((op, reply))) = close {
+            let r = match client.as_mut() {
+                Some(c) => tokens(c, op).await,
+                None => Err(StoreError("PostgreSQL is unreachable".into())),
+            };
+            let _ = reply.send(r);
+            continue;
+        }
+        if let Some(Control::Close(clean, done)) = close {
             let r = match &client {
                 _ if !clean => Ok(()),
                 Some(c) => set_meta(c, KEY_CLEAN, "1").await.map_err(store_error),
@@ -191,14 +209,68 @@ async fn writer(
     }
 }
 
+/// A token operation.
+async fn tokens(client: &mut Client, op: TokenOp) -> Result<TokenReply, StoreError> {
+    match op {
+        TokenOp::List => {
+            let rows = client
+                .query(schema::SELECT_TOKENS, &[])
+                .await
+                .map_err(store_error)?;
+            Ok(TokenReply::List(
+                rows.into_iter()
+                    .map(|r| TokenRecord {
+                        id: r.get(0),
+                        tenant: r.get(1),
+                        admin: r.get::<_, i64>(2) != 0,
+                        hash: r.get(3),
+                        created: r.get(4),
+                        revoked: r.get(5),
+                    })
+                    .collect(),
+            ))
+        }
+        TokenOp::Add(t) => {
+            client
+                .execute(
+                    "INSERT INTO tokens (id, tenant, admin, hash, created, revoked)
+                     VALUES ($1, $2, $3, $4, $5, NULL)",
+                    &[&t.id, &t.tenant, &i64::from(t.admin), &t.hash, &t.created],
+                )
+                .await
+                .map_err(store_error)?;
+            Ok(TokenReply::Done(true))
+        }
+        TokenOp::Revoke(id) => {
+            let n = client
+                .execute(
+                    "UPDATE tokens SET revoked = $2 WHERE id = $1 AND revoked IS NULL",
+                    &[&id, &schema::now_ms()],
+                )
+                .await
+                .map_err(store_error)?;
+            Ok(TokenReply::Done(n > 0))
+        }
+    }
+}
+
 async fn commit(client: &mut Client, group: &[Pending]) -> Result<(), StoreError> {
     let tx = client.transaction().await.map_err(store_error)?;
     for p in group {
         match &p.entry {
-            Entry::Create { id, request } => {
+            Entry::Create {
+                id,
+                tenant,
+                request,
+            } => {
                 tx.execute(
-                    "INSERT INTO sessions (id, created, request) VALUES ($1, $2, $3)",
-                    &[&id.to_string(), &schema::now_ms(), &request.to_string()],
+                    "INSERT INTO sessions (id, created, request, tenant) VALUES ($1, $2, $3, $4)",
+                    &[
+                        &id.to_string(),
+                        &schema::now_ms(),
+                        &request.to_string(),
+                        tenant,
+                    ],
                 )
                 .await
                 .map_err(store_error)?;

@@ -1,13 +1,15 @@
 //! The schema, versioned, and the same for SQLite and PostgreSQL (plain SQL types both take).
 //!
-//! `sessions` holds each session's creation request (JSON, with its seed); `records` its log,
-//! one row per record (`advance` intervals, then `op`, JSON); `gimbald_meta` the schema
+//! `sessions` holds each session's creation request (JSON, with its seed) and its tenant;
+//! `records` its log,
+//! one row per record (`advance` intervals, then `op`, JSON); `tokens` the API tokens (hashed);
+//! `gimbald_meta` the schema
 //! version and whether the last process stopped cleanly. Migrations run in order at start-up,
 //! each in the transaction that records its version; a database of a newer version than this
 //! binary knows is refused rather than guessed at.
 
 /// The schema version this binary writes.
-pub const VERSION: i64 = 1;
+pub const VERSION: i64 = 2;
 
 /// Migrations: `MIGRATIONS[k]` takes a database from version `k` to `k + 1`.
 pub const MIGRATIONS: &[&str] = &[
@@ -25,7 +27,21 @@ pub const MIGRATIONS: &[&str] = &[
          op TEXT NOT NULL,
          PRIMARY KEY (session_id, seq)
      );",
+    // 2: tenants own sessions (existing ones go to the default tenant); API tokens, hashed.
+    "ALTER TABLE sessions ADD COLUMN tenant TEXT NOT NULL DEFAULT 'default';
+     CREATE TABLE tokens (
+         id TEXT PRIMARY KEY,
+         tenant TEXT NOT NULL,
+         admin BIGINT NOT NULL,
+         hash TEXT NOT NULL UNIQUE,
+         created BIGINT NOT NULL,
+         revoked BIGINT
+     );",
 ];
+
+/// Read every token.
+pub const SELECT_TOKENS: &str =
+    "SELECT id, tenant, admin, hash, created, revoked FROM tokens ORDER BY created, id";
 
 /// Meta key of the schema version.
 pub const KEY_VERSION: &str = "schema_version";
@@ -33,7 +49,7 @@ pub const KEY_VERSION: &str = "schema_version";
 pub const KEY_CLEAN: &str = "clean_shutdown";
 
 /// Read sessions in creation order.
-pub const SELECT_SESSIONS: &str = "SELECT id, request FROM sessions ORDER BY created, id";
+pub const SELECT_SESSIONS: &str = "SELECT id, request, tenant FROM sessions ORDER BY created, id";
 /// Read records in log order.
 pub const SELECT_RECORDS: &str =
     "SELECT session_id, seq, advance, op FROM records ORDER BY session_id, seq";

@@ -7,9 +7,10 @@ use std::path::{Path, PathBuf};
 use rusqlite::{Connection, OptionalExtension, Transaction, params};
 use tokio::sync::{mpsc, oneshot};
 
-use super::group::{Pending, Request, acknowledge, drain};
+use super::group::{Control, Pending, Request, TokenOp, TokenReply, acknowledge, drain};
 use super::open::{Loaded, OpenError, assemble};
 use super::schema::{self, KEY_CLEAN, KEY_VERSION, MIGRATIONS};
+use crate::auth::TokenRecord;
 use crate::session::{Entry, StoreError};
 
 /// Name of the database file in the data directory.
@@ -22,18 +23,23 @@ const APPLICATION_ID: i32 = 0x4744_4D31;
 pub(super) async fn start(
     path: PathBuf,
     max_bytes: Option<u64>,
+    serve: bool,
     requests: mpsc::UnboundedReceiver<Request>,
 ) -> Result<Loaded, OpenError> {
     let (tx, rx) = oneshot::channel();
     std::thread::Builder::new()
         .name("gimbald-sqlite".into())
-        .spawn(move || match open(&path, max_bytes) {
+        .spawn(move || match open(&path, max_bytes, serve) {
             Err(e) => {
                 let _ = tx.send(Err(e));
             }
             Ok((conn, loaded)) => {
                 let _ = tx.send(Ok(loaded));
-                let checkpointer = Checkpointer::start(&path);
+                let checkpointer = if serve {
+                    Checkpointer::start(&path)
+                } else {
+                    None
+                };
                 writer(conn, requests, checkpointer);
             }
         })
@@ -46,7 +52,12 @@ fn store_error(e: rusqlite::Error) -> StoreError {
     StoreError(format!("SQLite: {e}"))
 }
 
-fn open(path: &Path, max_bytes: Option<u64>) -> Result<(Connection, Loaded), OpenError> {
+/// Open, check and migrate the database; when `serve`, read its sessions and mark it open.
+fn open(
+    path: &Path,
+    max_bytes: Option<u64>,
+    serve: bool,
+) -> Result<(Connection, Loaded), OpenError> {
     let shown = path.display();
     let unusable = |e: rusqlite::Error| {
         OpenError::Incompatible(format!(
@@ -118,6 +129,9 @@ fn open(path: &Path, max_bytes: Option<u64>) -> Result<(Connection, Loaded), Ope
         Migration::Refused(m) => OpenError::Incompatible(format!("{shown}: {m}")),
         Migration::Sql(e) => unusable(e),
     })?;
+    if !serve {
+        return Ok((conn, Loaded::default()));
+    }
     let loaded = load(&conn).map_err(|e| match e {
         Load::Sql(e) => unusable(e),
         Load::Rows(e) => e,
@@ -177,8 +191,8 @@ fn load(conn: &Connection) -> Result<Loaded, Load> {
     let sessions = conn
         .prepare(schema::SELECT_SESSIONS)
         .and_then(|mut s| {
-            s.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?
-                .collect::<Result<Vec<(String, String)>, _>>()
+            s.query_map([], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))?
+                .collect::<Result<Vec<(String, String, String)>, _>>()
         })
         .map_err(Load::Sql)?;
     let records = conn
@@ -277,7 +291,11 @@ fn writer(
             }
             acknowledge(group, &outcome);
         }
-        if let Some((clean, done)) = close {
+        if let Some(Control::Tokens((op, reply))) = close {
+            let _ = reply.send(tokens(&mut conn, op));
+            continue;
+        }
+        if let Some(Control::Close(clean, done)) = close {
             if let Some(c) = checkpointer.take() {
                 c.finish();
             }
@@ -291,6 +309,49 @@ fn writer(
             let closed = conn.close().map_err(|(_, e)| store_error(e));
             let _ = done.send(r.and(closed));
             return;
+        }
+    }
+}
+
+/// A token operation, in its own transaction.
+fn tokens(conn: &mut Connection, op: TokenOp) -> Result<TokenReply, StoreError> {
+    match op {
+        TokenOp::List => {
+            let mut s = conn
+                .prepare_cached(schema::SELECT_TOKENS)
+                .map_err(store_error)?;
+            let rows = s
+                .query_map([], |r| {
+                    Ok(TokenRecord {
+                        id: r.get(0)?,
+                        tenant: r.get(1)?,
+                        admin: r.get::<_, i64>(2)? != 0,
+                        hash: r.get(3)?,
+                        created: r.get(4)?,
+                        revoked: r.get(5)?,
+                    })
+                })
+                .and_then(|rows| rows.collect::<Result<Vec<_>, _>>())
+                .map_err(store_error)?;
+            Ok(TokenReply::List(rows))
+        }
+        TokenOp::Add(t) => {
+            conn.execute(
+                "INSERT INTO tokens (id, tenant, admin, hash, created, revoked)
+                 VALUES (?1, ?2, ?3, ?4, ?5, NULL)",
+                params![t.id, t.tenant, i64::from(t.admin), t.hash, t.created],
+            )
+            .map_err(store_error)?;
+            Ok(TokenReply::Done(true))
+        }
+        TokenOp::Revoke(id) => {
+            let n = conn
+                .execute(
+                    "UPDATE tokens SET revoked = ?2 WHERE id = ?1 AND revoked IS NULL",
+                    params![id, schema::now_ms()],
+                )
+                .map_err(store_error)?;
+            Ok(TokenReply::Done(n > 0))
         }
     }
 }
@@ -310,10 +371,19 @@ fn apply(tx: &Transaction<'_>, entry: &Entry) -> Result<(), StoreError> {
             .map_err(store_error)
     };
     match entry {
-        Entry::Create { id, request } => {
+        Entry::Create {
+            id,
+            tenant,
+            request,
+        } => {
             run(
-                "INSERT INTO sessions (id, created, request) VALUES (?1, ?2, ?3)",
-                &[&id.to_string(), &schema::now_ms(), &request.to_string()],
+                "INSERT INTO sessions (id, created, request, tenant) VALUES (?1, ?2, ?3, ?4)",
+                &[
+                    &id.to_string(),
+                    &schema::now_ms(),
+                    &request.to_string(),
+                    tenant,
+                ],
             )?;
         }
         Entry::Append { id, seq, record } => {

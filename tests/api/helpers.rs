@@ -33,6 +33,8 @@ static TIMING: LazyLock<Arc<RwLock<()>>> = LazyLock::new(|| Arc::new(RwLock::new
 enum TimingGuard {
     Shared(OwnedRwLockReadGuard<()>),
     Exclusive(OwnedRwLockWriteGuard<()>),
+    /// A second handle on a server whose first handle holds the guard.
+    Borrowed,
 }
 
 /// A running server and a client for it.
@@ -75,16 +77,47 @@ async fn start(
     max_sessions: usize,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> (SocketAddr, tokio::task::JoinHandle<std::io::Result<()>>) {
+    let (addr, handle, _) = start_with(max_sessions, false, shutdown).await;
+    (addr, handle)
+}
+
+/// Start a server (authentication on or off); its address, task and first admin token.
+async fn start_with(
+    max_sessions: usize,
+    auth: bool,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> (
+    SocketAddr,
+    tokio::task::JoinHandle<std::io::Result<()>>,
+    Option<String>,
+) {
     let settings = Settings {
         listen: SocketAddr::from(([127, 0, 0, 1], 0)),
         max_sessions,
         // In-process tests are ephemeral; durability is tested on the real binary in
         // tests/durability.
         store: None,
+        auth,
     };
     let app = Application::build(&settings).await.expect("bind");
     let addr = app.local_addr().unwrap();
-    (addr, tokio::spawn(app.run_until_stopped(shutdown)))
+    let token = app.admin_token().map(str::to_string);
+    (addr, tokio::spawn(app.run_until_stopped(shutdown)), token)
+}
+
+/// An HTTP client sending `Authorization: Bearer <token>` when given one.
+fn client_with(token: Option<&str>) -> reqwest::Client {
+    let mut headers = reqwest::header::HeaderMap::new();
+    if let Some(t) = token {
+        headers.insert(
+            reqwest::header::AUTHORIZATION,
+            format!("Bearer {t}").parse().unwrap(),
+        );
+    }
+    reqwest::Client::builder()
+        .default_headers(headers)
+        .build()
+        .unwrap()
 }
 
 impl TestApp {
@@ -99,6 +132,26 @@ impl TestApp {
 
     async fn shared() -> TimingGuard {
         TimingGuard::Shared(TIMING.clone().read_owned().await)
+    }
+
+    /// A server with authentication on, and its first admin token (this handle sends it).
+    pub async fn spawn_with_auth() -> (Self, String) {
+        let guard = Self::shared().await;
+        let (addr, _, token) = start_with(DEFAULT_MAX_SESSIONS, true, std::future::pending()).await;
+        let token = token.expect("an ephemeral server with auth makes an admin token");
+        let mut app = Self::with(addr, guard);
+        app.client = client_with(Some(&token));
+        (app, token)
+    }
+
+    /// Another handle on the same server, sending `token` (or none).
+    pub fn with_token(&self, token: Option<&str>) -> Self {
+        Self {
+            addr: self.addr,
+            base: self.base.clone(),
+            client: client_with(token),
+            _timing: TimingGuard::Borrowed,
+        }
     }
 
     /// A server with the default session cap.

@@ -223,7 +223,8 @@ fn concrete(path: &str, id: &str) -> String {
 
 #[tokio::test]
 async fn every_request_body_has_an_example_the_server_accepts() {
-    let app = TestApp::spawn().await;
+    // As deployed: authentication on, with the admin token.
+    let (app, _) = TestApp::spawn_with_auth().await;
     let doc: Value = serde_json::from_str(&committed()).unwrap();
     let mut checked = 0;
     for (method, path, op) in operations(&doc) {

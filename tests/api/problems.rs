@@ -26,7 +26,11 @@ const UNREACHABLE: [(&str, &str); 3] = [
 ];
 
 /// Problem types produced by the tests of a real store (this suite runs in memory), and where.
-const ELSEWHERE: [(&str, &str); 1] = [("storage-unavailable", "tests/durability/storage.rs")];
+const ELSEWHERE: [(&str, &str); 3] = [
+    ("storage-unavailable", "tests/durability/storage.rs"),
+    ("unauthorized", "tests/api/auth.rs"),
+    ("forbidden", "tests/api/auth.rs"),
+];
 
 #[tokio::test]
 async fn every_reachable_problem_type_is_produced() {
@@ -147,7 +151,7 @@ async fn every_reachable_problem_type_is_produced() {
             std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(file))
                 .unwrap_or_else(|e| panic!("{file}: {e}"));
         assert!(
-            text.contains(&format!("/problems/{slug}")),
+            text.contains(&format!("/problems/{slug}")) || text.contains(&format!("\"{slug}\")")),
             "{file} is said to produce {slug} but never checks it"
         );
     }

@@ -112,7 +112,9 @@ impl Server {
             Backend::Dir(d) => cmd.arg("--data-dir").arg(d),
             Backend::Postgres(u) => cmd.arg("--database-url").arg(u),
         };
-        cmd.args(extra)
+        // Authentication is tested in tests/api (tenants) and by the contract run.
+        cmd.arg("--no-auth")
+            .args(extra)
             .env("GIMBALD_LOG", "gimbald=info")
             .env_remove("GIMBALD_DATA_DIR")
             .env_remove("GIMBALD_DATABASE_URL")
@@ -312,6 +314,7 @@ impl Oracle {
             listen: SocketAddr::from(([127, 0, 0, 1], 0)),
             max_sessions: 100_000,
             store: None,
+            auth: false,
         };
         let app = gimbald::server::Application::build(&settings)
             .await

@@ -46,7 +46,7 @@ pub const MAX_HZ: f64 = 1000.0;
 pub const MAX_EVERY: u64 = 1_000_000;
 
 /// Query of the stream endpoint.
-#[derive(Debug, Clone, Copy, Default, Deserialize, utoipa::IntoParams)]
+#[derive(Debug, Clone, Default, Deserialize, utoipa::IntoParams)]
 #[serde(deny_unknown_fields)]
 #[into_params(parameter_in = Query)]
 pub struct StreamQuery {
@@ -59,6 +59,10 @@ pub struct StreamQuery {
     /// `json` (default) or `binary`.
     #[serde(default)]
     pub format: StreamFormat,
+    /// A single-use ticket from `POST /v1/stream-tickets`, for clients that cannot send an
+    /// `Authorization` header on a websocket (browsers).
+    #[param(max_length = 64)]
+    pub ticket: Option<String>,
 }
 
 /// How frames are paced.
@@ -104,6 +108,7 @@ impl StreamQuery {
     ))]
 pub async fn stream_session(
     AxState(state): AxState<AppState>,
+    axum::Extension(who): axum::Extension<crate::auth::Principal>,
     ApiPath(id): ApiPath<String>,
     ApiQuery(q): ApiQuery<StreamQuery>,
     ws: Result<
@@ -111,7 +116,7 @@ pub async fn stream_session(
         axum::extract::ws::rejection::WebSocketUpgradeRejection,
     >,
 ) -> Result<Response, ApiError> {
-    let session = lookup(&state, &id)?;
+    let session = lookup(&state, &who, &id)?;
     let pace = q.pace()?;
     let ws = ws.map_err(|r| ApiError::new(ProblemType::WebsocketRequired, r.body_text()))?;
     let registry = state.registry.clone();

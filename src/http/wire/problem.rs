@@ -57,6 +57,10 @@ problem_types! {
     InvalidPath = ("invalid-path", BAD_REQUEST, "Invalid path parameter"),
     /// A websocket endpoint was called without an upgrade.
     WebsocketRequired = ("websocket-required", BAD_REQUEST, "Websocket upgrade required"),
+    /// No token, or an unknown or revoked one (`WWW-Authenticate: Bearer`).
+    Unauthorized = ("unauthorized", UNAUTHORIZED, "Unauthorized"),
+    /// The token is valid but not an admin's (token management).
+    Forbidden = ("forbidden", FORBIDDEN, "Forbidden"),
     /// No such resource (session id or route).
     NotFound = ("not-found", NOT_FOUND, "Not found"),
     /// The route exists, the method does not.

@@ -1,0 +1,74 @@
+//! Authentication at the edge: every `/v1` request carries `Authorization: Bearer <token>` (or,
+//! for a websocket stream, which browsers cannot give headers, a single-use `ticket` from
+//! `POST /v1/stream-tickets` in its query), and is answered 401 otherwise. The handler then
+//! acts for the token's [`Principal`]: its tenant's sessions only, or every session for an
+//! admin. With authentication off every request is the default tenant's admin.
+
+use axum::extract::{Request, State};
+use axum::middleware::Next;
+use axum::response::{IntoResponse, Response};
+
+use super::state::AppState;
+use super::wire::{ApiError, ProblemType};
+use crate::auth::Principal;
+
+fn unauthorized(detail: &str) -> Response {
+    let mut r = ApiError::new(ProblemType::Unauthorized, detail).into_response();
+    r.headers_mut().insert(
+        axum::http::header::WWW_AUTHENTICATE,
+        axum::http::HeaderValue::from_static("Bearer realm=\"gimbald\""),
+    );
+    r
+}
+
+/// The `ticket` query parameter of a stream upgrade, if any.
+fn ticket_of(req: &Request) -> Option<String> {
+    let path = req.uri().path();
+    if !(path.starts_with("/v1/sessions/") && path.ends_with("/stream")) {
+        return None;
+    }
+    req.uri().query()?.split('&').find_map(|kv| {
+        kv.strip_prefix("ticket=")
+            .filter(|v| v.len() <= 64)
+            .map(str::to_string)
+    })
+}
+
+/// The middleware: authenticate `/v1` requests and attach their [`Principal`].
+pub async fn authenticate(State(state): State<AppState>, mut req: Request, next: Next) -> Response {
+    if !req.uri().path().starts_with("/v1/") {
+        return next.run(req).await;
+    }
+    let auth = &state.auth;
+    let who = if !auth.enabled {
+        Some(Principal::anonymous())
+    } else if let Some(h) = req.headers().get(axum::http::header::AUTHORIZATION) {
+        let Some(secret) = h.to_str().ok().and_then(|v| {
+            v.strip_prefix("Bearer ")
+                .or_else(|| v.strip_prefix("bearer "))
+        }) else {
+            return unauthorized("the Authorization header must be `Bearer <token>`");
+        };
+        match auth.keyring.lookup(secret.trim()) {
+            Some(p) => Some(p),
+            None => return unauthorized("unknown or revoked token"),
+        }
+    } else if let Some(t) = ticket_of(&req) {
+        match auth.redeem(&t) {
+            Some(p) => Some(p),
+            None => return unauthorized("unknown, used or expired stream ticket"),
+        }
+    } else {
+        None
+    };
+    match who {
+        Some(p) => {
+            req.extensions_mut().insert(p);
+            next.run(req).await
+        }
+        None => unauthorized(
+            "authentication required: send `Authorization: Bearer <token>` (a stream may use \
+             `?ticket=` from POST /v1/stream-tickets instead)",
+        ),
+    }
+}
