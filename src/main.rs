@@ -46,6 +46,21 @@ struct Args {
     /// Keep sessions in memory only: everything is lost when the process stops.
     #[arg(long, env = "GIMBALD_EPHEMERAL")]
     ephemeral: bool,
+    /// Allow browser pages from this origin to call the API (repeatable; default: same-origin
+    /// only).
+    #[arg(
+        long = "cors-origin",
+        env = "GIMBALD_CORS_ORIGINS",
+        value_delimiter = ','
+    )]
+    cors_origins: Vec<String>,
+    /// After SIGTERM, seconds in-flight requests may take before the remaining connections are
+    /// closed and the process exits.
+    #[arg(long, env = "GIMBALD_SHUTDOWN_TIMEOUT", default_value_t = 10.0)]
+    shutdown_timeout: f64,
+    /// Log format: `text` (colored on a terminal) or `json` (one object per line).
+    #[arg(long, env = "GIMBALD_LOG_FORMAT", default_value = "text", value_parser = ["text", "json"])]
+    log_format: String,
     /// Serve without authentication (every request acts as an admin); loopback addresses only.
     #[arg(long, env = "GIMBALD_NO_AUTH")]
     no_auth: bool,
@@ -146,12 +161,24 @@ async fn main() -> ExitCode {
         print!("{}", gimbald::http::openapi_json());
         return ExitCode::SUCCESS;
     }
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_env("GIMBALD_LOG")
-                .unwrap_or_else(|_| "gimbald=info,tower_http=info".into()),
-        )
-        .init();
+    let filter = tracing_subscriber::EnvFilter::try_from_env("GIMBALD_LOG")
+        .unwrap_or_else(|_| "gimbald=info,tower_http=info".into());
+    if args.log_format == "json" {
+        tracing_subscriber::fmt()
+            .json()
+            .with_current_span(true)
+            .with_env_filter(filter)
+            .init();
+    } else {
+        tracing_subscriber::fmt()
+            .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stdout()))
+            .with_env_filter(filter)
+            .init();
+    }
+    if !(args.shutdown_timeout.is_finite() && args.shutdown_timeout >= 0.0) {
+        eprintln!("gimbald: --shutdown-timeout must be a number of seconds >= 0");
+        return ExitCode::from(EXIT_FAILURE);
+    }
     if let Some(Command::Token { action }) = args.command {
         let location = match args.database_url {
             Some(url) => Location::Postgres(url),
@@ -184,6 +211,8 @@ async fn main() -> ExitCode {
         max_sessions: args.max_sessions,
         store,
         auth: !args.no_auth,
+        cors_origins: args.cors_origins,
+        shutdown_timeout: std::time::Duration::from_secs_f64(args.shutdown_timeout),
     };
     let app = match Application::build(&settings).await {
         Ok(app) => app,

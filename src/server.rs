@@ -25,7 +25,15 @@ pub struct Settings {
     pub store: Option<Location>,
     /// Require a bearer token on every `/v1` request.
     pub auth: bool,
+    /// Browser origins allowed to call the API (empty: same-origin only).
+    pub cors_origins: Vec<String>,
+    /// After SIGTERM, how long in-flight requests may take before the remaining connections
+    /// are closed.
+    pub shutdown_timeout: std::time::Duration,
 }
+
+/// Default of [`Settings::shutdown_timeout`].
+pub const DEFAULT_SHUTDOWN_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(10);
 
 /// Name of the file in the data directory holding the first admin token.
 pub const ADMIN_TOKEN_FILE: &str = "admin-token";
@@ -63,6 +71,8 @@ pub struct Application {
     store: Option<Arc<Store>>,
     auth: Arc<http::credentials::Auth>,
     admin_token: Option<String>,
+    cors_origins: Vec<String>,
+    shutdown_timeout: std::time::Duration,
 }
 
 impl Application {
@@ -117,6 +127,8 @@ impl Application {
             store,
             auth,
             admin_token,
+            cors_origins: settings.cors_origins.clone(),
+            shutdown_timeout: settings.shutdown_timeout,
         })
     }
 
@@ -144,7 +156,9 @@ impl Application {
         let app = http::app(http::AppState {
             registry: self.registry,
             auth: self.auth,
+            cors_origins: self.cors_origins,
         });
+        let deadline = self.shutdown_timeout;
         // No Nagle delay for small frames (with the client's delayed ACKs it would hold a frame
         // for up to 40 ms), and a bounded kernel send buffer so a stalled client's backlog stays
         // small (its frames are then skipped and counted as dropped).
@@ -156,13 +170,29 @@ impl Application {
                 tracing::debug!("cannot set SO_SNDBUF: {e}");
             }
         });
-        let served = axum::serve(listener, app)
-            .with_graceful_shutdown(async move {
-                shutdown.await;
-                // Runs stop and streams close with a close frame before the server drains.
-                registry.shutdown();
-            })
-            .await;
+        let (stopping_tx, stopping_rx) = tokio::sync::oneshot::channel::<()>();
+        let serving = axum::serve(listener, app).with_graceful_shutdown(async move {
+            shutdown.await;
+            // Runs stop and streams close with a close frame before the server drains.
+            registry.shutdown();
+            let _ = stopping_tx.send(());
+        });
+        // Draining waits for in-flight requests, but not past the deadline: a stalled or
+        // half-open client cannot hold the process (its connection is dropped).
+        let served = tokio::select! {
+            r = std::future::IntoFuture::into_future(serving) => r,
+            _ = async {
+                if stopping_rx.await.is_ok() {
+                    tokio::time::sleep(deadline).await;
+                } else {
+                    std::future::pending::<()>().await;
+                }
+            } => {
+                tracing::warn!(seconds = deadline.as_secs_f64(),
+                    "shutdown deadline passed; closing the remaining connections");
+                Ok(())
+            }
+        };
         // A clean stop: every run has stopped, so a last checkpoint of each session loses
         // nothing; then the store records that it was closed cleanly.
         if let Some(store) = store {

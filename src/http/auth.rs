@@ -63,6 +63,7 @@ pub async fn authenticate(State(state): State<AppState>, mut req: Request, next:
     };
     match who {
         Some(p) => {
+            tracing::Span::current().record("tenant", p.tenant.as_str());
             req.extensions_mut().insert(p);
             next.run(req).await
         }

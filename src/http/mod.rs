@@ -20,7 +20,8 @@ pub mod wire;
 
 use axum::Router;
 use axum::extract::DefaultBodyLimit;
-use tower_http::cors::CorsLayer;
+use tower_http::cors::{AllowOrigin, CorsLayer};
+use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetRequestIdLayer};
 use tower_http::trace::TraceLayer;
 use utoipa::OpenApi;
 use utoipa_axum::router::OpenApiRouter;
@@ -112,15 +113,126 @@ pub fn app(state: AppState) -> Router {
     contract::install(openapi_value);
     let (router, _) = api_router().split_for_parts();
     let authenticate = axum::middleware::from_fn_with_state(state.clone(), auth::authenticate);
+    let cors = cors(&state.cors_origins);
+    let ready = readyz_route(state.clone());
     router
         .with_state(state)
+        .merge(ready)
         .merge(swagger_ui())
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(authenticate)
+        .layer(axum::middleware::from_fn(problem_request_id))
         .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
-        .layer(CorsLayer::permissive())
-        .layer(TraceLayer::new_for_http())
+        .layer(cors)
+        .layer(access_log())
+        .layer(PropagateRequestIdLayer::x_request_id())
+        .layer(SetRequestIdLayer::x_request_id(MakeRequestUuid))
+}
+
+/// Same-origin by default (no CORS headers: gimbald's own pages need none); the listed origins
+/// may call the API from a browser, with a token.
+fn cors(origins: &[String]) -> CorsLayer {
+    let list: Vec<axum::http::HeaderValue> =
+        origins.iter().filter_map(|o| o.parse().ok()).collect();
+    CorsLayer::new()
+        .allow_origin(AllowOrigin::list(list))
+        .allow_methods([
+            axum::http::Method::GET,
+            axum::http::Method::POST,
+            axum::http::Method::PUT,
+            axum::http::Method::DELETE,
+        ])
+        .allow_headers([
+            axum::http::header::AUTHORIZATION,
+            axum::http::header::CONTENT_TYPE,
+        ])
+        .expose_headers([axum::http::HeaderName::from_static("x-request-id")])
+}
+
+/// One access-log line per request at INFO: method, route template (never the concrete path
+/// with its ids), status, latency, request id and tenant; never bodies or tokens.
+fn access_log() -> tower_http::trace::TraceLayer<
+    tower_http::classify::SharedClassifier<tower_http::classify::ServerErrorsAsFailures>,
+    impl Fn(&axum::http::Request<axum::body::Body>) -> tracing::Span + Clone,
+    tower_http::trace::DefaultOnRequest,
+    tower_http::trace::DefaultOnResponse,
+> {
+    TraceLayer::new_for_http()
+        .make_span_with(|req: &axum::http::Request<axum::body::Body>| {
+            let route = req
+                .extensions()
+                .get::<axum::extract::MatchedPath>()
+                .map_or("(unmatched)", |p| p.as_str());
+            let id = req
+                .headers()
+                .get("x-request-id")
+                .and_then(|v| v.to_str().ok())
+                .unwrap_or("");
+            tracing::info_span!("request", method = %req.method(), route, request_id = id,
+                tenant = tracing::field::Empty)
+        })
+        .on_response(
+            tower_http::trace::DefaultOnResponse::new()
+                .level(tracing::Level::INFO)
+                .latency_unit(tower_http::LatencyUnit::Micros),
+        )
+}
+
+/// Put the request id into every problem body, so a user's report names the log line.
+async fn problem_request_id(
+    req: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> axum::response::Response {
+    let id = req
+        .headers()
+        .get("x-request-id")
+        .and_then(|v| v.to_str().ok())
+        .map(str::to_string);
+    let resp = next.run(req).await;
+    let is_problem = resp
+        .headers()
+        .get(axum::http::header::CONTENT_TYPE)
+        .is_some_and(|v| v.as_bytes() == b"application/problem+json");
+    let Some(id) = id.filter(|_| is_problem) else {
+        return resp;
+    };
+    let (parts, body) = resp.into_parts();
+    let Ok(bytes) = axum::body::to_bytes(body, 64 * 1024).await else {
+        return axum::response::Response::from_parts(parts, axum::body::Body::empty());
+    };
+    let body = match serde_json::from_slice::<serde_json::Value>(&bytes) {
+        Ok(mut v) => {
+            v["request_id"] = serde_json::Value::String(id);
+            serde_json::to_vec(&v).unwrap_or_else(|_| bytes.to_vec())
+        }
+        Err(_) => bytes.to_vec(),
+    };
+    let mut parts = parts;
+    parts.headers.remove(axum::http::header::CONTENT_LENGTH);
+    axum::response::Response::from_parts(parts, axum::body::Body::from(body))
+}
+
+/// `GET /readyz`: 200 while the server takes work (not stopping, its store answering), 503
+/// `not-ready` otherwise; for load balancers and orchestrators, beside `/healthz` (alive).
+fn readyz_route(state: AppState) -> Router {
+    Router::new().route(
+        "/readyz",
+        axum::routing::get(move || {
+            let state = state.clone();
+            async move {
+                if *state.registry.shutdown_signal().borrow() {
+                    return Err(ApiError::new(ProblemType::NotReady, "shutting down"));
+                }
+                if let Some(store) = &state.auth.store
+                    && let Err(e) = store.tokens().await
+                {
+                    return Err(ApiError::new(ProblemType::NotReady, e.to_string()));
+                }
+                Ok(axum::Json(serde_json::json!({"status": "ready"})))
+            }
+        }),
+    )
 }
 
 /// Swagger UI at `/docs/`, loading the spec by a relative URL (`../openapi.json`) so it also

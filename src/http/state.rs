@@ -12,4 +12,6 @@ pub struct AppState {
     pub registry: Arc<Registry>,
     /// Tokens, tickets and whether authentication is on.
     pub auth: Arc<Auth>,
+    /// Origins allowed to call the API from a browser besides gimbald's own pages.
+    pub cors_origins: Vec<String>,
 }

@@ -77,14 +77,17 @@ async fn start(
     max_sessions: usize,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> (SocketAddr, tokio::task::JoinHandle<std::io::Result<()>>) {
-    let (addr, handle, _) = start_with(max_sessions, false, shutdown).await;
+    let (addr, handle, _) = start_with(max_sessions, false, DEFAULT_DEADLINE, shutdown).await;
     (addr, handle)
 }
+
+const DEFAULT_DEADLINE: Duration = gimbald::server::DEFAULT_SHUTDOWN_TIMEOUT;
 
 /// Start a server (authentication on or off); its address, task and first admin token.
 async fn start_with(
     max_sessions: usize,
     auth: bool,
+    deadline: Duration,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> (
     SocketAddr,
@@ -98,6 +101,8 @@ async fn start_with(
         // tests/durability.
         store: None,
         auth,
+        cors_origins: Vec::new(),
+        shutdown_timeout: deadline,
     };
     let app = Application::build(&settings).await.expect("bind");
     let addr = app.local_addr().unwrap();
@@ -137,7 +142,13 @@ impl TestApp {
     /// A server with authentication on, and its first admin token (this handle sends it).
     pub async fn spawn_with_auth() -> (Self, String) {
         let guard = Self::shared().await;
-        let (addr, _, token) = start_with(DEFAULT_MAX_SESSIONS, true, std::future::pending()).await;
+        let (addr, _, token) = start_with(
+            DEFAULT_MAX_SESSIONS,
+            true,
+            DEFAULT_DEADLINE,
+            std::future::pending(),
+        )
+        .await;
         let token = token.expect("an ephemeral server with auth makes an admin token");
         let mut app = Self::with(addr, guard);
         app.client = client_with(Some(&token));
@@ -178,6 +189,17 @@ impl TestApp {
         let guard = Self::shared().await;
         let (stop, rx) = tokio::sync::oneshot::channel::<()>();
         let (addr, handle) = start(max_sessions, async move {
+            let _ = rx.await;
+        })
+        .await;
+        (Self::with(addr, guard), Stop { stop, handle })
+    }
+
+    /// A stoppable server whose shutdown deadline is `deadline`.
+    pub async fn spawn_stoppable_with_deadline(deadline: Duration) -> (Self, Stop) {
+        let guard = Self::shared().await;
+        let (stop, rx) = tokio::sync::oneshot::channel::<()>();
+        let (addr, handle, _) = start_with(DEFAULT_MAX_SESSIONS, false, deadline, async move {
             let _ = rx.await;
         })
         .await;

@@ -3,6 +3,7 @@
 mod auth;
 mod control;
 mod docs;
+mod edges;
 mod geometry;
 mod helpers;
 mod openapi;

@@ -315,6 +315,8 @@ impl Oracle {
             max_sessions: 100_000,
             store: None,
             auth: false,
+            cors_origins: Vec::new(),
+            shutdown_timeout: gimbald::server::DEFAULT_SHUTDOWN_TIMEOUT,
         };
         let app = gimbald::server::Application::build(&settings)
             .await

@@ -164,6 +164,12 @@ async fn postgres_going_away_gives_503_keeps_reads_and_recovers() {
         .send(Method::POST, "/v1/sessions", Some(&big_session(10)))
         .await;
     assert_storage_unavailable(&r);
+    // Not ready while its store is away (alive all the same).
+    let (s, v, _) = api.send(Method::GET, "/readyz", None).await.unwrap();
+    assert_eq!(s, StatusCode::SERVICE_UNAVAILABLE, "{v}");
+    assert_eq!(v["type"], "/problems/not-ready");
+    let (s, _, _) = api.send(Method::GET, "/healthz", None).await.unwrap();
+    assert_eq!(s, StatusCode::OK);
     pg_ctl("GIMBALD_TEST_PG_START").unwrap();
     // The writer reconnects on the next write (at most once a second).
     let deadline = Instant::now() + Duration::from_secs(30);

@@ -41,6 +41,9 @@ fn one() -> RateSpec {
     RateSpec::Factor(1.0)
 }
 
+/// Largest command `id` (its JSON text), bytes.
+pub const MAX_ID_BYTES: usize = 256;
+
 /// The error frame of a failed command.
 pub fn error_frame(id: &Value, e: &ApiError) -> Message {
     let p = e.problem();
@@ -70,6 +73,14 @@ pub async fn execute(session: &Arc<Session>, text: &str) -> Message {
         .as_object_mut()
         .and_then(|o| o.remove("id"))
         .unwrap_or(Value::Null);
+    if id.to_string().len() > MAX_ID_BYTES {
+        return error_frame(
+            &Value::Null,
+            &ApiError::invalid(format!(
+                "a command id is echoed back: at most {MAX_ID_BYTES} bytes of JSON"
+            )),
+        );
+    }
     let cmd: Command = match serde_json::from_value(v) {
         Ok(c) => c,
         Err(e) => return error_frame(&id, &ApiError::invalid(format!("invalid command: {e}"))),

@@ -87,7 +87,8 @@ pub struct Connection<W> {
     /// The sending half.
     pub writer: Writer<W>,
     replies: mpsc::Receiver<Message>,
-    reader: JoinHandle<()>,
+    /// Ends with the close code to send, if the client broke the protocol.
+    reader: JoinHandle<Option<(u16, &'static str)>>,
     // Made once, not per wake-up: a fresh waiter each turn costs a notify per frame.
     stopping: Pin<Box<dyn Future<Output = ()> + Send>>,
     deleted: Pin<Box<dyn Future<Output = ()> + Send>>,
@@ -99,7 +100,7 @@ impl<W: Sink<Message> + Unpin> Connection<W> {
     pub fn new(
         writer: Writer<W>,
         replies: mpsc::Receiver<Message>,
-        reader: JoinHandle<()>,
+        reader: JoinHandle<Option<(u16, &'static str)>>,
         signals: Signals,
     ) -> Self {
         let Signals {
@@ -135,7 +136,12 @@ impl<W: Sink<Message> + Unpin> Connection<W> {
                     self.writer.close(4000, "session deleted").await;
                     return None;
                 }
-                _ = &mut self.reader => return None,
+                r = &mut self.reader => {
+                    if let Ok(Some((code, reason))) = r {
+                        self.writer.close(code, reason).await;
+                    }
+                    return None;
+                }
                 Some(reply) = self.replies.recv() => {
                     if !self.writer.send(reply).await {
                         return None;

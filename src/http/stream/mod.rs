@@ -121,10 +121,35 @@ pub async fn stream_session(
     let ws = ws.map_err(|r| ApiError::new(ProblemType::WebsocketRequired, r.body_text()))?;
     let registry = state.registry.clone();
     let format = q.format;
+    let ws = ws
+        .max_message_size(MAX_MESSAGE_BYTES)
+        .max_frame_size(MAX_MESSAGE_BYTES);
     Ok(ws.on_upgrade(move |socket| {
         let (tx, rx) = socket.split();
         serve(tx, rx, session, registry, pace, format)
     }))
+}
+
+/// Largest message (and frame) a client may send: commands are small JSON objects. A larger one
+/// closes the connection with 1009.
+pub const MAX_MESSAGE_BYTES: usize = 64 * 1024;
+
+/// The close code for a read error: 1009 for a message over the size cap, 1007 for text that
+/// is not UTF-8, 1002 for other protocol violations, 1011 otherwise.
+fn close_code(e: &(dyn std::error::Error + 'static)) -> (u16, &'static str) {
+    let mut cur: Option<&(dyn std::error::Error + 'static)> = Some(e);
+    while let Some(err) = cur {
+        if let Some(t) = err.downcast_ref::<tungstenite::Error>() {
+            return match t {
+                tungstenite::Error::Capacity(_) => (1009, "message too big (at most 64 KiB)"),
+                tungstenite::Error::Utf8(_) => (1007, "text frame is not UTF-8"),
+                tungstenite::Error::Protocol(_) => (1002, "protocol error"),
+                _ => (1011, "read error"),
+            };
+        }
+        cur = err.source();
+    }
+    (1011, "read error")
 }
 
 /// Serve one websocket client of `session`: `tx`/`rx` are the two halves of the socket (or
@@ -139,7 +164,7 @@ pub async fn serve<W, R, E>(
 ) where
     W: Sink<Message> + Unpin + Send,
     R: Stream<Item = Result<Message, E>> + Unpin + Send + 'static,
-    E: Send + 'static,
+    E: std::error::Error + Send + 'static,
 {
     let (reply_tx, reply_rx) = mpsc::channel::<Message>(32);
     let reader_session = session.clone();
@@ -151,13 +176,16 @@ pub async fn serve<W, R, E>(
                     &Value::Null,
                     &ApiError::new(ProblemType::BadRequest, "commands are JSON text frames"),
                 ),
-                Ok(Message::Close(_)) | Err(_) => break,
+                Ok(Message::Close(_)) => return None,
+                // A protocol violation, an oversized message or bad UTF-8: say which, then close.
+                Err(e) => return Some(close_code(&e)),
                 Ok(_) => continue, // ping/pong are handled by the protocol layer
             };
             if reply_tx.send(reply).await.is_err() {
-                break;
+                return None;
             }
         }
+        None
     });
     let writer = Writer::new(tx, format);
     let signals = Signals {

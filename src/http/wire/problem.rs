@@ -91,6 +91,8 @@ problem_types! {
     /// The store could not make a mutation durable (disk full, database unreachable); the
     /// session is unchanged and reads still work. Retry after `Retry-After` seconds.
     StorageUnavailable = ("storage-unavailable", SERVICE_UNAVAILABLE, "Storage unavailable"),
+    /// The server is stopping, or its store is unreachable (`GET /readyz`).
+    NotReady = ("not-ready", SERVICE_UNAVAILABLE, "Not ready"),
     /// A bug: never the client's fault.
     Internal = ("internal", INTERNAL_SERVER_ERROR, "Internal error"),
 }
@@ -110,6 +112,9 @@ pub struct Problem {
     pub status: u16,
     /// What went wrong in this request.
     pub detail: String,
+    /// The request's id (also in the `x-request-id` header and the access log).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub request_id: Option<String>,
 }
 
 /// An API error: a problem type plus what went wrong.
@@ -163,6 +168,7 @@ impl ApiError {
             title: self.kind.title().to_string(),
             status: self.kind.status().as_u16(),
             detail: self.detail.clone(),
+            request_id: None,
         }
     }
 }

@@ -1,0 +1,160 @@
+//! The edges of the service: request ids on every answer and in every problem, same-origin
+//! CORS by default, readiness, the websocket size cap and protocol close codes, command id
+//! caps, and a shutdown that a half-sent request cannot hold past its deadline.
+
+use std::time::{Duration, Instant};
+
+use futures_util::{SinkExt, StreamExt};
+use reqwest::StatusCode;
+use serde_json::json;
+use tokio::io::AsyncWriteExt;
+use tokio_tungstenite::tungstenite::Message;
+
+use crate::helpers::{TestApp, fig10_inertia, next_json};
+
+#[tokio::test]
+async fn every_answer_has_a_request_id_and_problems_carry_it() {
+    let app = TestApp::spawn().await;
+    let r = app
+        .client
+        .get(app.url("/v1/sessions/00000000-0000-0000-0000-000000000000"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::NOT_FOUND);
+    let id = r.headers()["x-request-id"].to_str().unwrap().to_string();
+    assert_eq!(id.len(), 36, "{id}");
+    let body: serde_json::Value = r.json().await.unwrap();
+    assert_eq!(body["request_id"], id.as_str());
+    // A client's own id is kept.
+    let r = app
+        .client
+        .get(app.url("/healthz"))
+        .header("x-request-id", "my-trace-1")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.headers()["x-request-id"], "my-trace-1");
+}
+
+#[tokio::test]
+async fn cross_origin_callers_get_no_cors_grant_by_default() {
+    let app = TestApp::spawn().await;
+    let r = app
+        .client
+        .get(app.url("/v1/sessions"))
+        .header("origin", "https://elsewhere.example")
+        .send()
+        .await
+        .unwrap();
+    assert!(r.headers().get("access-control-allow-origin").is_none());
+    let r = app
+        .client
+        .request(reqwest::Method::OPTIONS, app.url("/v1/sessions"))
+        .header("origin", "https://elsewhere.example")
+        .header("access-control-request-method", "DELETE")
+        .send()
+        .await
+        .unwrap();
+    assert!(r.headers().get("access-control-allow-origin").is_none());
+}
+
+#[tokio::test]
+async fn readyz_answers_while_serving() {
+    let app = TestApp::spawn().await;
+    let r = app.client.get(app.url("/readyz")).send().await.unwrap();
+    assert_eq!(r.status(), StatusCode::OK);
+}
+
+async fn session(app: &TestApp) -> String {
+    app.create(&json!({"inertia": fig10_inertia()})).await
+}
+
+/// The close frame a stream ends with.
+async fn close_code(ws: &mut crate::helpers::Ws) -> u16 {
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while Instant::now() < deadline {
+        match tokio::time::timeout(Duration::from_secs(10), ws.next()).await {
+            Ok(Some(Ok(Message::Close(Some(f))))) => return u16::from(f.code),
+            Ok(Some(Ok(_))) => continue,
+            other => panic!("no close frame: {other:?}"),
+        }
+    }
+    panic!("no close frame")
+}
+
+#[tokio::test]
+async fn a_10_mb_websocket_message_is_refused_with_1009() {
+    let app = TestApp::spawn().await;
+    let id = session(&app).await;
+    let mut ws = app.stream(&id, "hz=1").await;
+    let _first = next_json(&mut ws).await;
+    let big = "x".repeat(10 << 20);
+    // The server may close before the whole message is written.
+    let _ = ws.send(Message::Text(big.into())).await;
+    assert_eq!(close_code(&mut ws).await, 1009);
+}
+
+#[tokio::test]
+async fn invalid_utf8_in_a_text_frame_is_closed_with_1007() {
+    let app = TestApp::spawn().await;
+    let id = session(&app).await;
+    let (mut raw, _) =
+        tokio_tungstenite::connect_async(format!("ws://{}/v1/sessions/{id}/stream?hz=1", app.addr))
+            .await
+            .unwrap();
+    let _ = raw.next().await;
+    // A text frame whose payload is not UTF-8, sent as a raw frame.
+    let frame = tokio_tungstenite::tungstenite::protocol::frame::Frame::message(
+        vec![0xff, 0xfe, 0xfd],
+        tokio_tungstenite::tungstenite::protocol::frame::coding::OpCode::Data(
+            tokio_tungstenite::tungstenite::protocol::frame::coding::Data::Text,
+        ),
+        true,
+    );
+    let _ = raw.send(Message::Frame(frame)).await;
+    assert_eq!(close_code(&mut raw).await, 1007);
+}
+
+#[tokio::test]
+async fn oversized_command_ids_are_not_echoed() {
+    let app = TestApp::spawn().await;
+    let id = session(&app).await;
+    let mut ws = app.stream(&id, "hz=1").await;
+    let _first = next_json(&mut ws).await;
+    let cmd = json!({"type": "pause", "id": "i".repeat(10_000)}).to_string();
+    ws.send(Message::Text(cmd.into())).await.unwrap();
+    let e = loop {
+        let v = next_json(&mut ws).await;
+        if v["type"] == "error" {
+            break v;
+        }
+    };
+    assert_eq!(e["id"], serde_json::Value::Null, "{e}");
+    assert!(e.to_string().len() < 2000);
+}
+
+#[tokio::test]
+async fn a_half_sent_request_cannot_hold_shutdown_past_its_deadline() {
+    let deadline = Duration::from_millis(800);
+    let (app, stop) = TestApp::spawn_stoppable_with_deadline(deadline).await;
+    let mut conn = tokio::net::TcpStream::connect(app.addr).await.unwrap();
+    conn.write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\nX-A: a")
+        .await
+        .unwrap();
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    let t0 = Instant::now();
+    stop.stop.send(()).unwrap();
+    let r = tokio::time::timeout(deadline * 5, stop.handle).await;
+    assert!(
+        r.is_ok(),
+        "the server was still running {:?} after the stop",
+        deadline * 5
+    );
+    assert!(
+        t0.elapsed() >= deadline.mul_f64(0.9) || t0.elapsed() < deadline,
+        "{:?}",
+        t0.elapsed()
+    );
+    drop(conn);
+}
