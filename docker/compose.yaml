@@ -1,7 +1,11 @@
 # docker compose -f docker/compose.yaml up --build
-# Sessions are kept in the named volume `gimbald-data` (the embedded SQLite store). To keep them
-# in PostgreSQL instead: docker compose -f docker/compose.yaml --profile postgres up --build,
-# with GIMBALD_DATABASE_URL below uncommented.
+# Sessions are kept in the named volume `gimbald-data` (the embedded SQLite store); the first
+# start writes an admin token there:
+#   docker compose -f docker/compose.yaml exec gimbald cat /var/lib/gimbald/admin-token
+# The port is bound to loopback only. To expose it, put a TLS-terminating reverse proxy (Caddy,
+# nginx, Traefik) in front and publish the proxy instead; tokens must not cross a network in
+# clear text. To keep sessions in PostgreSQL: `--profile postgres` and uncomment
+# GIMBALD_DATABASE_URL below.
 services:
   gimbald:
     build:
@@ -9,7 +13,7 @@ services:
       dockerfile: docker/Dockerfile
     image: gimbald:latest
     ports:
-      - "8080:8080"
+      - "127.0.0.1:8080:8080"
     environment:
       GIMBALD_LISTEN: "0.0.0.0:8080"
       GIMBALD_MAX_SESSIONS: "256"
@@ -18,12 +22,20 @@ services:
     volumes:
       - gimbald-data:/var/lib/gimbald
     read_only: true
+    cap_drop:
+      - ALL
+    security_opt:
+      - no-new-privileges:true
+    # A history sample costs ~136 bytes: 256 sessions x 10,000 samples is ~350 MB.
+    mem_limit: 2g
+    cpus: 2
+    pids_limit: 256
     restart: unless-stopped
-    # Time for the final checkpoints after SIGTERM.
-    stop_grace_period: 10s
+    # Above --shutdown-timeout (10 s), for the final checkpoints.
+    stop_grace_period: 15s
   postgres:
     profiles: ["postgres"]
-    image: postgres:15
+    image: postgres:17
     environment:
       POSTGRES_USER: gimbald
       POSTGRES_PASSWORD: gimbald

@@ -19,8 +19,18 @@ if "cargo build --release --locked" not in runs:
 users = [c for c in cmds if c.cmd == "USER"]
 if not users or users[-1].value[0].split(":")[0] in ("0", "root"):
     errors.append("runtime stage must run as a non-root user")
-if not any(c.cmd == "HEALTHCHECK" and "/healthz" in " ".join(c.value) for c in cmds):
-    errors.append("HEALTHCHECK on /healthz missing")
+if not any(c.cmd == "HEALTHCHECK" and "healthcheck" in " ".join(c.value) for c in cmds):
+    errors.append("HEALTHCHECK must run `gimbald healthcheck`")
+if "curl" in runs:
+    errors.append("the runtime image needs no curl (the binary checks its own health)")
+if not any(c.cmd == "LABEL" and "org.opencontainers.image" in " ".join(c.value) for c in cmds):
+    errors.append("OCI labels missing")
+run_flags = " ".join(" ".join(c.flags) for c in cmds if c.cmd == "RUN")
+if "--mount=type=cache" not in run_flags:
+    errors.append("the build should use BuildKit cache mounts")
+import os
+if not os.path.exists(".dockerignore") or "target/" not in open(".dockerignore").read():
+    errors.append(".dockerignore must keep target/ out of the build context")
 envs = " ".join(" ".join(c.value) for c in cmds if c.cmd == "ENV")
 if "0.0.0.0:8080" not in envs:
     errors.append("must listen on 0.0.0.0 inside the container")
@@ -34,6 +44,14 @@ if svc["build"]["dockerfile"] != "docker/Dockerfile":
     errors.append("compose must build docker/Dockerfile")
 if not any(str(v).endswith(":/var/lib/gimbald") for v in svc.get("volumes", [])):
     errors.append("compose must mount a volume on /var/lib/gimbald")
+if not all(str(p).startswith("127.0.0.1:") for p in svc.get("ports", [])):
+    errors.append("compose must publish on loopback only")
+if "ALL" not in svc.get("cap_drop", []):
+    errors.append("compose must drop every capability")
+if "no-new-privileges:true" not in svc.get("security_opt", []):
+    errors.append("compose must set no-new-privileges")
+if "mem_limit" not in svc:
+    errors.append("compose must limit memory")
 for e in errors:
     print("docker check:", e, file=sys.stderr)
 print(f"docker/Dockerfile: {len(cmds)} instructions, {len(froms)} stages; compose: ok" if not errors else "")

@@ -18,7 +18,12 @@ const EXIT_FAILURE: u8 = 1;
 #[command(version, about)]
 struct Args {
     /// Address to listen on.
-    #[arg(long, env = "GIMBALD_LISTEN", default_value = "127.0.0.1:8080")]
+    #[arg(
+        long,
+        env = "GIMBALD_LISTEN",
+        default_value = "127.0.0.1:8080",
+        global = true
+    )]
     listen: SocketAddr,
     /// Cap on live sessions.
     #[arg(long, env = "GIMBALD_MAX_SESSIONS", default_value_t = gimbald::session::DEFAULT_MAX_SESSIONS)]
@@ -36,12 +41,7 @@ struct Args {
     #[arg(long, env = "GIMBALD_MAX_STORE_MB")]
     max_store_mb: Option<u64>,
     /// Keep sessions in PostgreSQL instead (postgres://user:password@host:port/database).
-    #[arg(
-        long,
-        env = "GIMBALD_DATABASE_URL",
-        conflicts_with = "ephemeral",
-        global = true
-    )]
+    #[arg(long, env = "GIMBALD_DATABASE_URL", global = true)]
     database_url: Option<String>,
     /// Keep sessions in memory only: everything is lost when the process stops.
     #[arg(long, env = "GIMBALD_EPHEMERAL")]
@@ -73,6 +73,9 @@ struct Args {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Exit 0 when the server at --listen answers GET /healthz with 200 (for container
+    /// HEALTHCHECKs: the image has no curl).
+    Healthcheck,
     /// Manage API tokens in the store (beside a running server or not; it sees changes
     /// within 2 s).
     Token {
@@ -99,6 +102,32 @@ enum TokenAction {
         /// The token's id (the 8 hex digits `list` shows).
         id: String,
     },
+}
+
+/// GET /healthz on the listen address (an unspecified address means this host), 2 s timeout.
+fn healthcheck(listen: SocketAddr) -> Result<(), String> {
+    use std::io::{Read, Write};
+    let mut addr = listen;
+    if addr.ip().is_unspecified() {
+        addr.set_ip(match addr {
+            SocketAddr::V4(_) => std::net::Ipv4Addr::LOCALHOST.into(),
+            SocketAddr::V6(_) => std::net::Ipv6Addr::LOCALHOST.into(),
+        });
+    }
+    let timeout = std::time::Duration::from_secs(2);
+    let mut s =
+        std::net::TcpStream::connect_timeout(&addr, timeout).map_err(|e| format!("{addr}: {e}"))?;
+    s.set_read_timeout(Some(timeout))
+        .map_err(|e| e.to_string())?;
+    s.write_all(b"GET /healthz HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n\r\n")
+        .map_err(|e| e.to_string())?;
+    let mut head = [0u8; 12];
+    s.read_exact(&mut head).map_err(|e| e.to_string())?;
+    if &head[..9] == b"HTTP/1.1 " && &head[9..12] == b"200" {
+        Ok(())
+    } else {
+        Err(format!("answer: {}", String::from_utf8_lossy(&head)))
+    }
 }
 
 /// Run a `token` command against the store.
@@ -179,6 +208,15 @@ async fn main() -> ExitCode {
         eprintln!("gimbald: --shutdown-timeout must be a number of seconds >= 0");
         return ExitCode::from(EXIT_FAILURE);
     }
+    if let Some(Command::Healthcheck) = args.command {
+        return match healthcheck(args.listen) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("gimbald healthcheck: {e}");
+                ExitCode::from(EXIT_FAILURE)
+            }
+        };
+    }
     if let Some(Command::Token { action }) = args.command {
         let location = match args.database_url {
             Some(url) => Location::Postgres(url),
@@ -194,6 +232,10 @@ async fn main() -> ExitCode {
                 ExitCode::from(EXIT_STORE)
             }
         };
+    }
+    if args.ephemeral && args.database_url.is_some() {
+        eprintln!("gimbald: --ephemeral and --database-url exclude each other");
+        return ExitCode::from(EXIT_FAILURE);
     }
     let store = if args.ephemeral {
         tracing::warn!("--ephemeral: sessions are kept in memory only and lost at exit");

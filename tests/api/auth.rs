@@ -248,3 +248,19 @@ async fn only_admins_manage_tokens() {
     assert_eq!(list.len(), 2, "{}", r.text);
     assert!(!r.text.contains(&t), "a secret leaked into the list");
 }
+
+#[tokio::test]
+async fn no_auth_refuses_an_address_other_machines_can_reach() {
+    let settings = gimbald::server::Settings {
+        listen: std::net::SocketAddr::from(([0, 0, 0, 0], 0)),
+        max_sessions: 4,
+        store: None,
+        auth: false,
+        cors_origins: Vec::new(),
+        shutdown_timeout: gimbald::server::DEFAULT_SHUTDOWN_TIMEOUT,
+    };
+    let e = gimbald::server::Application::build(&settings)
+        .await
+        .expect_err("--no-auth on 0.0.0.0 must not start");
+    assert!(e.to_string().contains("loopback"), "{e}");
+}

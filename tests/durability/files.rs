@@ -303,3 +303,82 @@ async fn an_online_backup_is_a_store_that_restores_the_same_sessions() {
     remove(&dir);
     remove(&backup);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn token_commands_work_beside_a_running_server_and_healthcheck_reports_it() {
+    use crate::harness::{WITH_AUTH, run_command};
+    let _serial = crate::SERIAL.lock().await;
+    let dir = temp_dir("tokens");
+    let server = Server::start(&Backend::Dir(dir.clone()), &[WITH_AUTH]).await;
+    let d = dir.to_str().unwrap();
+    // The first start wrote an admin token, readable by its owner only.
+    let admin = std::fs::read_to_string(dir.join("admin-token")).unwrap();
+    let admin = admin.trim();
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let mode = std::fs::metadata(dir.join("admin-token"))
+            .unwrap()
+            .permissions()
+            .mode();
+        assert_eq!(mode & 0o777, 0o600, "{mode:o}");
+    }
+    let get = |token: String| {
+        let url = format!("http://{}/v1/sessions", server.addr);
+        async move {
+            reqwest::Client::new()
+                .get(url)
+                .bearer_auth(token)
+                .send()
+                .await
+                .unwrap()
+                .status()
+        }
+    };
+    assert_eq!(get(admin.to_string()).await, reqwest::StatusCode::OK);
+    let (code, token, err) =
+        run_command(&["token", "create", "--tenant", "lab-a", "--data-dir", d]);
+    assert_eq!(code, Some(0), "{err}");
+    let token = token.trim().to_string();
+    assert!(token.starts_with("gmb_"), "{token}");
+    // The server picks it up within its refresh period (2 s).
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(6);
+    while get(token.clone()).await != reqwest::StatusCode::OK {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "new token not accepted"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(200)).await;
+    }
+    let (code, list, _) = run_command(&["token", "list", "--data-dir", d]);
+    assert_eq!(code, Some(0));
+    let id = &token[4..12];
+    assert!(
+        list.contains(id) && list.contains("lab-a") && !list.contains(&token),
+        "{list}"
+    );
+    let (code, _, err) = run_command(&["token", "revoke", id, "--data-dir", d]);
+    assert_eq!(code, Some(0), "{err}");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(6);
+    while get(token.clone()).await != reqwest::StatusCode::UNAUTHORIZED {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "revoked token still accepted"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(200)).await;
+    }
+    let (code, _, err) = run_command(&["token", "revoke", id, "--data-dir", d]);
+    assert_eq!(code, Some(2), "revoking twice: {err}");
+    // The container's HEALTHCHECK.
+    let listen = server.addr.to_string();
+    assert_eq!(
+        run_command(&["healthcheck", "--listen", &listen]).0,
+        Some(0)
+    );
+    drop(server);
+    assert_eq!(
+        run_command(&["healthcheck", "--listen", &listen]).0,
+        Some(1)
+    );
+    remove(&dir);
+}

@@ -72,6 +72,24 @@ fn free_port() -> u16 {
         .port()
 }
 
+/// Pass among a server's flags to keep authentication on (the harness turns it off otherwise).
+pub const WITH_AUTH: &str = "<with-auth>";
+
+/// Run the binary with `args` (a command such as `token list`); its exit code and stdout.
+pub fn run_command(args: &[&str]) -> (Option<i32>, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_gimbald"))
+        .args(args)
+        .env_remove("GIMBALD_DATA_DIR")
+        .env_remove("GIMBALD_DATABASE_URL")
+        .output()
+        .expect("run gimbald");
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
 /// A running gimbald process.
 pub struct Server {
     child: Option<Child>,
@@ -112,9 +130,13 @@ impl Server {
             Backend::Dir(d) => cmd.arg("--data-dir").arg(d),
             Backend::Postgres(u) => cmd.arg("--database-url").arg(u),
         };
-        // Authentication is tested in tests/api (tenants) and by the contract run.
-        cmd.arg("--no-auth")
-            .args(extra)
+        // Authentication is tested in tests/api (tenants), by the contract run and by the
+        // token-command test (which asks for it with WITH_AUTH).
+        let with_auth = extra.contains(&WITH_AUTH);
+        if !with_auth {
+            cmd.arg("--no-auth");
+        }
+        cmd.args(extra.iter().filter(|a| **a != WITH_AUTH))
             .env("GIMBALD_LOG", "gimbald=info")
             .env_remove("GIMBALD_DATA_DIR")
             .env_remove("GIMBALD_DATABASE_URL")
