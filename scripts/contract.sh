@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The contract run: start the release binary on a free loopback port, run schemathesis 4 with
 # every check and a fixed seed against its OpenAPI document (settings in schemathesis.toml),
-# then generate a Python client from api/openapi.json and drive the server with it.
+# then generate a Python client from api/openapi.json and drive the server with it, and read
+# /metrics with Prometheus's Python parser.
 # Usage: scripts/contract.sh [EXAMPLES_PER_OPERATION]   (default 100; ~5,000 cases in all)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -9,9 +10,10 @@ N="${1:-100}"
 BIN="${CARGO_TARGET_DIR:-target}/release/gimbald"
 VENV="${TMPDIR:-/tmp}/gimbald-contract-venv"
 [ -x "$BIN" ] || cargo build --release --locked --bin gimbald
-if [ ! -x "$VENV/bin/schemathesis" ] || [ ! -x "$VENV/bin/openapi-python-client" ]; then
+if [ ! -x "$VENV/bin/schemathesis" ] || [ ! -x "$VENV/bin/openapi-python-client" ] \
+  || ! "$VENV/bin/python" -c 'import prometheus_client' 2>/dev/null; then
   python3 -m venv "$VENV"
-  "$VENV/bin/pip" install -q schemathesis openapi-python-client
+  "$VENV/bin/pip" install -q schemathesis openapi-python-client prometheus_client
 fi
 PORT=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
 LOG="${TMPDIR:-/tmp}/gimbald-contract.log"
@@ -44,3 +46,4 @@ OUT=$(mktemp -d)
   --meta none >/dev/null
 PYTHONPATH="$OUT" GIMBALD_TOKEN="$TOKEN" "$VENV/bin/python" scripts/generated_client.py \
   "http://127.0.0.1:$PORT" "$OUT/client"
+"$VENV/bin/python" scripts/metrics_check.py "http://127.0.0.1:$PORT" "$TOKEN"

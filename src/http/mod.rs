@@ -10,6 +10,7 @@ pub mod contract;
 pub mod credentials;
 pub mod extract;
 pub mod geometry;
+pub mod metrics;
 pub mod openapi;
 pub mod restore;
 pub mod sessions;
@@ -115,14 +116,20 @@ pub fn app(state: AppState) -> Router {
     let authenticate = axum::middleware::from_fn_with_state(state.clone(), auth::authenticate);
     let cors = cors(&state.cors_origins);
     let ready = readyz_route(state.clone());
+    metrics::handle();
+    let scrape = Router::new()
+        .route("/metrics", axum::routing::get(metrics::scrape))
+        .with_state(state.clone());
     router
         .with_state(state)
         .merge(ready)
+        .merge(scrape)
         .merge(swagger_ui())
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(authenticate)
         .layer(axum::middleware::from_fn(problem_request_id))
+        .layer(axum::middleware::from_fn(metrics::record))
         .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
         .layer(cors)
         .layer(access_log())

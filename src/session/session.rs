@@ -475,6 +475,9 @@ impl Session {
             }
             d.history.evicted() - before
         };
+        if draft.recorded > 0 {
+            metrics::counter!("gimbald_simulated_steps_total").increment(draft.recorded);
+        }
         then(&out);
         self.publish_now();
         Ok((out, evicted))

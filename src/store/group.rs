@@ -87,3 +87,13 @@ pub fn acknowledge(group: Vec<Pending>, outcome: &Result<(), StoreError>) {
         let _ = p.ack.send(outcome.clone());
     }
 }
+
+/// Record a group commit's latency and size in the metrics.
+pub fn observe(started: std::time::Instant, entries: usize, ok: bool) {
+    metrics::histogram!("gimbald_store_commit_seconds").record(started.elapsed().as_secs_f64());
+    if ok {
+        metrics::counter!("gimbald_store_commit_entries_total").increment(entries as u64);
+    } else {
+        metrics::counter!("gimbald_store_commit_failures_total").increment(1);
+    }
+}

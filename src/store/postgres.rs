@@ -178,12 +178,14 @@ async fn writer(
             }
         }
         if !group.is_empty() {
+            let t0 = std::time::Instant::now();
             let outcome = match client.as_mut() {
                 Some(c) => commit(c, &group).await,
                 None => Err(StoreError(
                     "PostgreSQL is unreachable (reconnecting)".into(),
                 )),
             };
+            super::group::observe(t0, group.len(), outcome.is_ok());
             if let Err(e) = &outcome {
                 tracing::warn!("store write of {} entries failed: {e}", group.len());
             }

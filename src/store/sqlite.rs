@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use rusqlite::{Connection, OptionalExtension, Transaction, params};
 use tokio::sync::{mpsc, oneshot};
 
-use super::group::{Control, Pending, Request, TokenOp, TokenReply, acknowledge, drain};
+use super::group::{Control, Pending, Request, TokenOp, TokenReply, acknowledge, drain, observe};
 use super::open::{Loaded, OpenError, assemble};
 use super::schema::{self, KEY_CLEAN, KEY_VERSION, MIGRATIONS};
 use crate::auth::TokenRecord;
@@ -285,7 +285,9 @@ fn writer(
     while let Some(first) = requests.blocking_recv() {
         let (group, close) = drain(first, &mut requests);
         if !group.is_empty() {
+            let t0 = std::time::Instant::now();
             let outcome = commit(&mut conn, &group);
+            observe(t0, group.len(), outcome.is_ok());
             if let Err(e) = &outcome {
                 tracing::warn!("store write of {} entries failed: {e}", group.len());
             }

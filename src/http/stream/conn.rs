@@ -50,6 +50,10 @@ impl<W: Sink<Message> + Unpin> Writer<W> {
     /// Send a state frame with the next sequence number and the pending drop count.
     pub async fn frame(&mut self, f: frame::StateFrame) -> bool {
         let msg = f.encode(self.seq, self.dropped, self.format);
+        metrics::counter!("gimbald_stream_frames_sent_total").increment(1);
+        if self.dropped > 0 {
+            metrics::counter!("gimbald_stream_frames_dropped_total").increment(self.dropped);
+        }
         self.seq += 1;
         self.dropped = 0;
         self.send(msg).await
