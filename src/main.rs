@@ -58,6 +58,26 @@ struct Args {
     /// closed and the process exits.
     #[arg(long, env = "GIMBALD_SHUTDOWN_TIMEOUT", default_value_t = 10.0)]
     shutdown_timeout: f64,
+    /// Sessions a tenant may hold (non-admin tokens).
+    #[arg(long, env = "GIMBALD_QUOTA_SESSIONS", default_value_t = 64)]
+    quota_sessions: usize,
+    /// History samples a tenant's sessions may keep in all (136 bytes each).
+    #[arg(
+        long,
+        env = "GIMBALD_QUOTA_HISTORY_SAMPLES",
+        default_value_t = 2_000_000
+    )]
+    quota_history_samples: u64,
+    /// Sessions a tenant may run at once.
+    #[arg(long, env = "GIMBALD_QUOTA_RUNNING", default_value_t = 16)]
+    quota_running: usize,
+    /// Requests per second a tenant may make (sustained; bursts of twice that).
+    #[arg(long, env = "GIMBALD_QUOTA_RATE", default_value_t = 200.0)]
+    quota_rate: f64,
+    /// A JSON file of per-tenant quotas: {"lab-a": {"sessions": 8, "rate": 50, ...}}; fields
+    /// left out take the defaults above.
+    #[arg(long, env = "GIMBALD_TENANT_QUOTAS")]
+    tenant_quotas: Option<PathBuf>,
     /// Log format: `text` (colored on a terminal) or `json` (one object per line).
     #[arg(long, env = "GIMBALD_LOG_FORMAT", default_value = "text", value_parser = ["text", "json"])]
     log_format: String,
@@ -102,6 +122,30 @@ enum TokenAction {
         /// The token's id (the 8 hex digits `list` shows).
         id: String,
     },
+}
+
+/// Per-tenant quotas from a JSON file; missing fields take `defaults`.
+fn read_tenant_quotas(
+    path: &std::path::Path,
+    defaults: gimbald::http::quota::Quotas,
+) -> Result<std::collections::HashMap<String, gimbald::http::quota::Quotas>, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| e.to_string())?;
+    let raw: std::collections::HashMap<String, serde_json::Value> =
+        serde_json::from_str(&text).map_err(|e| e.to_string())?;
+    let mut out = std::collections::HashMap::new();
+    for (tenant, v) in raw {
+        gimbald::auth::valid_tenant(&tenant)?;
+        let mut merged = serde_json::to_value(defaults).map_err(|e| e.to_string())?;
+        if let (Some(m), Some(o)) = (merged.as_object_mut(), v.as_object()) {
+            for (k, x) in o {
+                m.insert(k.clone(), x.clone());
+            }
+        }
+        let q: gimbald::http::quota::Quotas =
+            serde_json::from_value(merged).map_err(|e| format!("{tenant}: {e}"))?;
+        out.insert(tenant, q);
+    }
+    Ok(out)
 }
 
 /// GET /healthz on the listen address (an unspecified address means this host), 2 s timeout.
@@ -248,6 +292,27 @@ async fn main() -> ExitCode {
             max_bytes: args.max_store_mb.map(|mb| mb << 20),
         })
     };
+    if !(args.quota_rate.is_finite() && args.quota_rate > 0.0) {
+        eprintln!("gimbald: --quota-rate must be a positive number of requests per second");
+        return ExitCode::from(EXIT_FAILURE);
+    }
+    let quotas = gimbald::http::quota::Quotas {
+        sessions: args.quota_sessions,
+        history_samples: args.quota_history_samples,
+        running: args.quota_running,
+        rate: args.quota_rate,
+        burst: 2.0 * args.quota_rate,
+    };
+    let tenant_quotas = match &args.tenant_quotas {
+        None => Default::default(),
+        Some(path) => match read_tenant_quotas(path, quotas) {
+            Ok(q) => q,
+            Err(e) => {
+                eprintln!("gimbald: {}: {e}", path.display());
+                return ExitCode::from(EXIT_FAILURE);
+            }
+        },
+    };
     let settings = Settings {
         listen: args.listen,
         max_sessions: args.max_sessions,
@@ -255,6 +320,8 @@ async fn main() -> ExitCode {
         auth: !args.no_auth,
         cors_origins: args.cors_origins,
         shutdown_timeout: std::time::Duration::from_secs_f64(args.shutdown_timeout),
+        quotas,
+        tenant_quotas,
     };
     let app = match Application::build(&settings).await {
         Ok(app) => app,

@@ -30,6 +30,10 @@ pub struct Settings {
     /// After SIGTERM, how long in-flight requests may take before the remaining connections
     /// are closed.
     pub shutdown_timeout: std::time::Duration,
+    /// Quotas of tenants without their own.
+    pub quotas: http::quota::Quotas,
+    /// Per-tenant quotas.
+    pub tenant_quotas: std::collections::HashMap<String, http::quota::Quotas>,
 }
 
 /// Default of [`Settings::shutdown_timeout`].
@@ -73,6 +77,7 @@ pub struct Application {
     admin_token: Option<String>,
     cors_origins: Vec<String>,
     shutdown_timeout: std::time::Duration,
+    limits: Arc<http::quota::Limits>,
 }
 
 impl Application {
@@ -129,6 +134,10 @@ impl Application {
             admin_token,
             cors_origins: settings.cors_origins.clone(),
             shutdown_timeout: settings.shutdown_timeout,
+            limits: Arc::new(http::quota::Limits::new(
+                settings.quotas,
+                settings.tenant_quotas.clone(),
+            )),
         })
     }
 
@@ -157,6 +166,7 @@ impl Application {
             registry: self.registry,
             auth: self.auth,
             cors_origins: self.cors_origins,
+            limits: self.limits,
         });
         let deadline = self.shutdown_timeout;
         // No Nagle delay for small frames (with the client's delayed ACKs it would hold a frame

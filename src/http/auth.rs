@@ -64,6 +64,18 @@ pub async fn authenticate(State(state): State<AppState>, mut req: Request, next:
     match who {
         Some(p) => {
             tracing::Span::current().record("tenant", p.tenant.as_str());
+            if let Err(wait) = state.limits.admit(&p) {
+                let mut r = ApiError::new(
+                    ProblemType::QuotaExceeded,
+                    "request rate: this tenant's requests per second are used up",
+                )
+                .into_response();
+                let secs = wait.ceil().max(1.0) as u64;
+                if let Ok(v) = axum::http::HeaderValue::from_str(&secs.to_string()) {
+                    r.headers_mut().insert(axum::http::header::RETRY_AFTER, v);
+                }
+                return r;
+            }
             req.extensions_mut().insert(p);
             next.run(req).await
         }

@@ -12,6 +12,7 @@ pub mod extract;
 pub mod geometry;
 pub mod metrics;
 pub mod openapi;
+pub mod quota;
 pub mod restore;
 pub mod sessions;
 pub mod state;

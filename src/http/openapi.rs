@@ -58,6 +58,12 @@ fn security(doc: &mut Value) {
                 continue;
             }
             if path.starts_with("/v1/") {
+                op["responses"]["429"] = json!({
+                    "description": "A tenant quota is used up (the request rate, or the quota \
+                                    the detail names); retry after `Retry-After`",
+                    "content": {"application/problem+json": {
+                        "schema": {"$ref": "#/components/schemas/Problem"}}}
+                });
                 op["responses"]["401"] = json!({
                     "description": "No token, or an unknown or revoked one",
                     "content": {"application/problem+json": {

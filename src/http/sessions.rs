@@ -52,7 +52,14 @@ pub async fn create_session(
 ) -> Result<Response, ApiError> {
     let config = body.parse()?;
     let request = body.with_seed(config.seed);
-    let session = state.registry.create(config, request, &who.tenant).await?;
+    let limit = state.limits.of(&who).map(|q| crate::session::OwnerLimit {
+        sessions: q.sessions,
+        history_samples: q.history_samples,
+    });
+    let session = state
+        .registry
+        .create(config, request, &who.tenant, limit)
+        .await?;
     let view = SessionView::of(&session)?;
     let location = format!("/v1/sessions/{}", session.id);
     Ok((
@@ -221,6 +228,37 @@ pub async fn put_reference(
     Ok(ApiJson(SessionView::of(&session)?))
 }
 
+/// Refuse to start one more run when `who`'s tenant already runs its quota (REST and stream
+/// commands; re-rating a running session is not a new run).
+pub(super) fn check_running_quota(
+    registry: &crate::session::Registry,
+    limits: &super::quota::Limits,
+    who: &Principal,
+    session: &Session,
+) -> Result<(), ApiError> {
+    let Some(q) = limits.of(who) else {
+        return Ok(());
+    };
+    if session.run_info().running {
+        return Ok(());
+    }
+    let running = registry
+        .list()
+        .iter()
+        .filter(|s| s.owner == session.owner && s.run_info().running)
+        .count();
+    if running >= q.running {
+        return Err(ApiError::new(
+            ProblemType::QuotaExceeded,
+            format!(
+                "running sessions: this tenant runs {running} of its {} at once; pause one first",
+                q.running
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// Parse a controller and apply it to a live session (REST and stream commands).
 pub(super) async fn set_controller(
     session: &Arc<Session>,
@@ -285,6 +323,7 @@ pub async fn run_session(
     ApiJson(body): ApiJson<RunRequest>,
 ) -> Result<ApiJson<StateView>, ApiError> {
     let session = lookup(&state, &who, &id)?;
+    check_running_quota(&state.registry, &state.limits, &who, &session)?;
     session.run(body.rate.into(), body.until).await?;
     Ok(ApiJson(StateView::of(&session.snapshot())?))
 }

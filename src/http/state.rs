@@ -14,4 +14,6 @@ pub struct AppState {
     pub auth: Arc<Auth>,
     /// Origins allowed to call the API from a browser besides gimbald's own pages.
     pub cors_origins: Vec<String>,
+    /// Per-tenant quotas.
+    pub limits: Arc<super::quota::Limits>,
 }

@@ -66,6 +66,9 @@ pub enum SessionError {
     /// The session is running; pause it first.
     #[error("session is running; pause it before stepping it by hand")]
     Running,
+    /// A tenant quota would be exceeded (which one, and by how much); nothing was changed.
+    #[error("quota exceeded: {0}")]
+    Quota(String),
     /// The store could not make the mutation durable; nothing was committed.
     #[error("{0}; the session is unchanged (reads still work); retry later")]
     Storage(#[from] StoreError),

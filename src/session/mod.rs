@@ -46,6 +46,6 @@ pub use journal::{
     StoredSession,
 };
 pub use publish::Published;
-pub use registry::Registry;
+pub use registry::{OwnerLimit, Registry};
 pub use run::{MAX_RATE, MIN_RATE, RUN_TICK, RunInfo, RunRate};
 pub use session::{Replay, Restored, Session, Snapshot, StepAmount, StepOutcome};

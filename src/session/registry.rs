@@ -17,6 +17,17 @@ struct Map {
     sessions: HashMap<Uuid, Arc<Session>>,
     /// Creations admitted under the cap whose journal write is still in flight.
     reserved: usize,
+    /// The same, per owner: sessions and history samples.
+    reserved_by: HashMap<String, (usize, u64)>,
+}
+
+/// What one owner may hold (a tenant's quota).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct OwnerLimit {
+    /// Live sessions.
+    pub sessions: usize,
+    /// History samples over its sessions (sum of their capacities).
+    pub history_samples: u64,
 }
 
 /// The map of live sessions. The std mutex guards only map operations (insert, remove, look
@@ -73,7 +84,9 @@ impl Registry {
         config: SessionConfig,
         request: serde_json::Value,
         owner: &str,
+        limit: Option<OwnerLimit>,
     ) -> Result<Arc<Session>, SessionError> {
+        let samples = config.history_capacity as u64;
         let session = Arc::new(self.build(Uuid::new_v4(), config, owner)?);
         {
             let mut map = self.map();
@@ -82,7 +95,30 @@ impl Registry {
                     max: self.max_sessions,
                 });
             }
+            if let Some(l) = limit {
+                let (mut n, mut h) = map.reserved_by.get(owner).copied().unwrap_or_default();
+                for s in map.sessions.values().filter(|s| s.owner == owner) {
+                    n += 1;
+                    h += s.config.history_capacity as u64;
+                }
+                if n >= l.sessions {
+                    return Err(SessionError::Quota(format!(
+                        "sessions: this tenant has {n} of its {} sessions; delete one first",
+                        l.sessions
+                    )));
+                }
+                if h + samples > l.history_samples {
+                    return Err(SessionError::Quota(format!(
+                        "history samples: this tenant's sessions keep {h} of its {} samples, and \
+                         this one asks for {samples}; lower history_capacity or delete a session",
+                        l.history_samples
+                    )));
+                }
+            }
             map.reserved += 1;
+            let r = map.reserved_by.entry(owner.to_string()).or_default();
+            r.0 += 1;
+            r.1 += samples;
         }
         let written = match &self.journal {
             Some(j) => {
@@ -97,6 +133,13 @@ impl Registry {
         };
         let mut map = self.map();
         map.reserved -= 1;
+        if let Some(r) = map.reserved_by.get_mut(owner) {
+            r.0 -= 1;
+            r.1 -= samples;
+            if r.0 == 0 {
+                map.reserved_by.remove(owner);
+            }
+        }
         written?;
         session.publish_now();
         map.sessions.insert(session.id, session.clone());

@@ -258,6 +258,8 @@ async fn no_auth_refuses_an_address_other_machines_can_reach() {
         auth: false,
         cors_origins: Vec::new(),
         shutdown_timeout: gimbald::server::DEFAULT_SHUTDOWN_TIMEOUT,
+        quotas: Default::default(),
+        tenant_quotas: Default::default(),
     };
     let e = gimbald::server::Application::build(&settings)
         .await

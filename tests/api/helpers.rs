@@ -77,7 +77,14 @@ async fn start(
     max_sessions: usize,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> (SocketAddr, tokio::task::JoinHandle<std::io::Result<()>>) {
-    let (addr, handle, _) = start_with(max_sessions, false, DEFAULT_DEADLINE, shutdown).await;
+    let (addr, handle, _) = start_with(
+        max_sessions,
+        false,
+        DEFAULT_DEADLINE,
+        Default::default(),
+        shutdown,
+    )
+    .await;
     (addr, handle)
 }
 
@@ -88,6 +95,7 @@ async fn start_with(
     max_sessions: usize,
     auth: bool,
     deadline: Duration,
+    quotas: gimbald::http::quota::Quotas,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> (
     SocketAddr,
@@ -103,6 +111,8 @@ async fn start_with(
         auth,
         cors_origins: Vec::new(),
         shutdown_timeout: deadline,
+        quotas,
+        tenant_quotas: Default::default(),
     };
     let app = Application::build(&settings).await.expect("bind");
     let addr = app.local_addr().unwrap();
@@ -141,11 +151,17 @@ impl TestApp {
 
     /// A server with authentication on, and its first admin token (this handle sends it).
     pub async fn spawn_with_auth() -> (Self, String) {
+        Self::spawn_with_quotas(Default::default()).await
+    }
+
+    /// [`TestApp::spawn_with_auth`] with these tenant quotas.
+    pub async fn spawn_with_quotas(quotas: gimbald::http::quota::Quotas) -> (Self, String) {
         let guard = Self::shared().await;
         let (addr, _, token) = start_with(
             DEFAULT_MAX_SESSIONS,
             true,
             DEFAULT_DEADLINE,
+            quotas,
             std::future::pending(),
         )
         .await;
@@ -199,9 +215,15 @@ impl TestApp {
     pub async fn spawn_stoppable_with_deadline(deadline: Duration) -> (Self, Stop) {
         let guard = Self::shared().await;
         let (stop, rx) = tokio::sync::oneshot::channel::<()>();
-        let (addr, handle, _) = start_with(DEFAULT_MAX_SESSIONS, false, deadline, async move {
-            let _ = rx.await;
-        })
+        let (addr, handle, _) = start_with(
+            DEFAULT_MAX_SESSIONS,
+            false,
+            deadline,
+            Default::default(),
+            async move {
+                let _ = rx.await;
+            },
+        )
         .await;
         (Self::with(addr, guard), Stop { stop, handle })
     }

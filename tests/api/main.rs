@@ -8,5 +8,6 @@ mod geometry;
 mod helpers;
 mod openapi;
 mod problems;
+mod quotas;
 mod sessions;
 mod stream;

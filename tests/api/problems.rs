@@ -26,11 +26,12 @@ const UNREACHABLE: [(&str, &str); 3] = [
 ];
 
 /// Problem types produced by the tests of a real store (this suite runs in memory), and where.
-const ELSEWHERE: [(&str, &str); 4] = [
+const ELSEWHERE: [(&str, &str); 5] = [
     ("storage-unavailable", "tests/durability/storage.rs"),
     ("unauthorized", "tests/api/auth.rs"),
     ("forbidden", "tests/api/auth.rs"),
     ("not-ready", "tests/durability/storage.rs"),
+    ("quota-exceeded", "tests/api/quotas.rs"),
 ];
 
 #[tokio::test]

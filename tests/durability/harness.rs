@@ -339,6 +339,8 @@ impl Oracle {
             auth: false,
             cors_origins: Vec::new(),
             shutdown_timeout: gimbald::server::DEFAULT_SHUTDOWN_TIMEOUT,
+            quotas: Default::default(),
+            tenant_quotas: Default::default(),
         };
         let app = gimbald::server::Application::build(&settings)
             .await

@@ -59,7 +59,18 @@ pub fn error_frame(id: &Value, e: &ApiError) -> Message {
 }
 
 /// Execute one command frame and answer it.
-pub async fn execute(session: &Arc<Session>, text: &str) -> Message {
+/// Who sends commands on a stream, and what limits them.
+#[derive(Debug, Clone)]
+pub struct Caller {
+    /// The sessions (for the running quota).
+    pub registry: Arc<crate::session::Registry>,
+    /// Quotas.
+    pub limits: Arc<crate::http::quota::Limits>,
+    /// The stream's principal.
+    pub who: crate::auth::Principal,
+}
+
+pub async fn execute(session: &Arc<Session>, caller: &Caller, text: &str) -> Message {
     let mut v: Value = match serde_json::from_str(text) {
         Ok(v) => v,
         Err(e) => {
@@ -91,7 +102,15 @@ pub async fn execute(session: &Arc<Session>, text: &str) -> Message {
                 set_reference(session, reference.as_ref()).await?
             }
             Command::SetController { controller } => set_controller(session, &controller).await?,
-            Command::Run { rate, until } => session.run(rate.into(), until).await?,
+            Command::Run { rate, until } => {
+                crate::http::sessions::check_running_quota(
+                    &caller.registry,
+                    &caller.limits,
+                    &caller.who,
+                    session,
+                )?;
+                session.run(rate.into(), until).await?
+            }
             Command::Pause => session.pause().await?,
             Command::Step { duration, steps } => {
                 let amount = match (duration, steps) {

@@ -120,13 +120,18 @@ pub async fn stream_session(
     let pace = q.pace()?;
     let ws = ws.map_err(|r| ApiError::new(ProblemType::WebsocketRequired, r.body_text()))?;
     let registry = state.registry.clone();
+    let caller = command::Caller {
+        registry: state.registry.clone(),
+        limits: state.limits.clone(),
+        who,
+    };
     let format = q.format;
     let ws = ws
         .max_message_size(MAX_MESSAGE_BYTES)
         .max_frame_size(MAX_MESSAGE_BYTES);
     Ok(ws.on_upgrade(move |socket| {
         let (tx, rx) = socket.split();
-        serve(tx, rx, session, registry, pace, format)
+        serve(tx, rx, session, registry, caller, pace, format)
     }))
 }
 
@@ -159,6 +164,7 @@ pub async fn serve<W, R, E>(
     mut rx: R,
     session: Arc<Session>,
     registry: Arc<Registry>,
+    caller: command::Caller,
     pace: Pace,
     format: StreamFormat,
 ) where
@@ -171,7 +177,9 @@ pub async fn serve<W, R, E>(
     let reader = tokio::spawn(async move {
         while let Some(msg) = rx.next().await {
             let reply = match msg {
-                Ok(Message::Text(t)) => command::execute(&reader_session, t.as_str()).await,
+                Ok(Message::Text(t)) => {
+                    command::execute(&reader_session, &caller, t.as_str()).await
+                }
                 Ok(Message::Binary(_)) => command::error_frame(
                     &Value::Null,
                     &ApiError::new(ProblemType::BadRequest, "commands are JSON text frames"),

@@ -67,6 +67,8 @@ problem_types! {
     MethodNotAllowed = ("method-not-allowed", METHOD_NOT_ALLOWED, "Method not allowed"),
     /// The session cap is reached.
     SessionCapacity = ("session-capacity", CONFLICT, "Session limit reached"),
+    /// A tenant quota is used up (which one is in the detail); retry after `Retry-After`.
+    QuotaExceeded = ("quota-exceeded", TOO_MANY_REQUESTS, "Quota exceeded"),
     /// The request conflicts with the session's current state (e.g. a feedback controller on a
     /// session without a reference, or a run `until` a time already past).
     SessionConflict = ("session-conflict", CONFLICT, "Conflicts with the session's state"),
@@ -185,7 +187,10 @@ impl IntoResponse for ApiError {
             body,
         )
             .into_response();
-        if self.status() == StatusCode::SERVICE_UNAVAILABLE {
+        if matches!(
+            self.status(),
+            StatusCode::SERVICE_UNAVAILABLE | StatusCode::TOO_MANY_REQUESTS
+        ) {
             r.headers_mut()
                 .insert(header::RETRY_AFTER, header::HeaderValue::from_static("1"));
         }
@@ -261,6 +266,7 @@ impl From<SessionError> for ApiError {
             SessionError::Worker(_) => ProblemType::Internal,
             SessionError::Running => ProblemType::SessionRunning,
             SessionError::Storage(_) => ProblemType::StorageUnavailable,
+            SessionError::Quota(_) => ProblemType::QuotaExceeded,
         };
         Self::new(kind, detail)
     }

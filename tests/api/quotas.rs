@@ -1,0 +1,140 @@
+//! Tenant quotas through the real server: each quota's answer (429 `quota-exceeded` with
+//! `Retry-After`, naming the quota), nothing changed by a refused request, one tenant's quota
+//! not touching another's, and admins unlimited.
+
+use reqwest::{Method, StatusCode};
+use serde_json::{Value, json};
+
+use crate::helpers::{Reply, TestApp, assert_problem, fig10_inertia};
+
+fn body(history: usize) -> Value {
+    json!({"inertia": fig10_inertia(), "integrator": {"method": "rk4", "dt": 0.001},
+           "history_capacity": history})
+}
+
+async fn token(admin: &TestApp, tenant: &str) -> String {
+    let r = admin
+        .request(
+            Method::POST,
+            "/v1/tokens",
+            Some("application/json"),
+            json!({"tenant": tenant}).to_string(),
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::CREATED, "{}", r.text);
+    r.body["token"].as_str().unwrap().to_string()
+}
+
+fn over(r: &Reply, which: &str) {
+    let v = assert_problem(r, StatusCode::TOO_MANY_REQUESTS, "quota-exceeded");
+    assert!(v["detail"].as_str().unwrap().starts_with(which), "{v}");
+}
+
+#[tokio::test]
+async fn session_and_history_quotas_refuse_and_change_nothing() {
+    let q = gimbald::http::quota::Quotas {
+        sessions: 3,
+        history_samples: 1000,
+        ..Default::default()
+    };
+    let (admin, _) = TestApp::spawn_with_quotas(q).await;
+    let a = admin.with_token(Some(&token(&admin, "lab-a").await));
+    let b = admin.with_token(Some(&token(&admin, "lab-b").await));
+    // History: 600 + 500 > 1000.
+    assert_eq!(
+        a.create_session(&body(600)).await.status,
+        StatusCode::CREATED
+    );
+    let r = a.create_session(&body(500)).await;
+    over(&r, "quota exceeded: history samples");
+    assert!(r.content_type.contains("problem+json"));
+    // Sessions: the third fits (600 + 200 + 200), the fourth does not.
+    assert_eq!(
+        a.create_session(&body(200)).await.status,
+        StatusCode::CREATED
+    );
+    assert_eq!(
+        a.create_session(&body(200)).await.status,
+        StatusCode::CREATED
+    );
+    let r = a.create_session(&body(1)).await;
+    over(&r, "quota exceeded: sessions");
+    assert_eq!(
+        a.list_sessions().await.body["sessions"]
+            .as_array()
+            .unwrap()
+            .len(),
+        3
+    );
+    // Another tenant is not touched by A's quota; admins have none.
+    assert_eq!(
+        b.create_session(&body(600)).await.status,
+        StatusCode::CREATED
+    );
+    for _ in 0..5 {
+        assert_eq!(
+            admin.create_session(&body(1000)).await.status,
+            StatusCode::CREATED
+        );
+    }
+}
+
+#[tokio::test]
+async fn the_running_quota_counts_runs_not_rerates() {
+    let q = gimbald::http::quota::Quotas {
+        running: 1,
+        ..Default::default()
+    };
+    let (admin, _) = TestApp::spawn_with_quotas(q).await;
+    let a = admin.with_token(Some(&token(&admin, "lab-a").await));
+    let s1 = a.create(&body(100)).await;
+    let s2 = a.create(&body(100)).await;
+    assert_eq!(
+        a.run(&s1, &json!({"rate": 1.0})).await.status,
+        StatusCode::OK
+    );
+    // Re-rating the running one is fine; a second run is not.
+    assert_eq!(
+        a.run(&s1, &json!({"rate": 2.0})).await.status,
+        StatusCode::OK
+    );
+    let r = a.run(&s2, &json!({"rate": 1.0})).await;
+    over(&r, "running sessions");
+    assert_eq!(a.get_session(&s2).await.body["state"]["running"], false);
+    a.pause(&s1).await;
+    assert_eq!(
+        a.run(&s2, &json!({"rate": 1.0})).await.status,
+        StatusCode::OK
+    );
+}
+
+#[tokio::test]
+async fn the_request_rate_is_a_token_bucket_per_tenant() {
+    let q = gimbald::http::quota::Quotas {
+        rate: 5.0,
+        burst: 10.0,
+        ..Default::default()
+    };
+    let (admin, _) = TestApp::spawn_with_quotas(q).await;
+    let a = admin.with_token(Some(&token(&admin, "lab-a").await));
+    let b = admin.with_token(Some(&token(&admin, "lab-b").await));
+    let mut statuses = Vec::new();
+    for _ in 0..12 {
+        statuses.push(a.list_sessions().await.status);
+    }
+    // The burst of 10 passes (a few more may refill during the loop), then 429s.
+    let ok = statuses.iter().filter(|s| **s == StatusCode::OK).count();
+    assert!((10..12).contains(&ok), "{statuses:?}");
+    let r = a.list_sessions().await;
+    over(&r, "request rate");
+    let r = a.client.get(a.url("/v1/sessions")).send().await.unwrap();
+    let wait: u64 = r.headers()["retry-after"]
+        .to_str()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!((1..=2).contains(&wait), "{wait}");
+    // B is not slowed by A; the service routes are not rate limited.
+    assert_eq!(b.list_sessions().await.status, StatusCode::OK);
+    assert_eq!(a.healthz().await.status, StatusCode::OK);
+}
