@@ -78,6 +78,13 @@ struct Args {
     /// left out take the defaults above.
     #[arg(long, env = "GIMBALD_TENANT_QUOTAS")]
     tenant_quotas: Option<PathBuf>,
+    /// Most connections served at once (one more is answered 503 and closed).
+    #[arg(long, env = "GIMBALD_MAX_CONNECTIONS", default_value_t = 4096)]
+    max_connections: usize,
+    /// Seconds a client has to send a request's headers (after connecting, or between requests
+    /// on a kept-alive connection).
+    #[arg(long, env = "GIMBALD_HEADER_READ_TIMEOUT", default_value_t = 10.0)]
+    header_read_timeout: f64,
     /// Log format: `text` (colored on a terminal) or `json` (one object per line).
     #[arg(long, env = "GIMBALD_LOG_FORMAT", default_value = "text", value_parser = ["text", "json"])]
     log_format: String,
@@ -322,6 +329,12 @@ async fn main() -> ExitCode {
         shutdown_timeout: std::time::Duration::from_secs_f64(args.shutdown_timeout),
         quotas,
         tenant_quotas,
+        edges: gimbald::server::Edges {
+            max_connections: args.max_connections,
+            header_read_timeout: std::time::Duration::from_secs_f64(
+                args.header_read_timeout.clamp(0.1, 3600.0),
+            ),
+        },
     };
     let app = match Application::build(&settings).await {
         Ok(app) => app,

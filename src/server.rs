@@ -34,6 +34,27 @@ pub struct Settings {
     pub quotas: http::quota::Quotas,
     /// Per-tenant quotas.
     pub tenant_quotas: std::collections::HashMap<String, http::quota::Quotas>,
+    /// The edges of the listener: connection cap and header-read timeout.
+    pub edges: Edges,
+}
+
+/// Limits of the listener.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Edges {
+    /// Most connections served at once; one more is answered 503 `overloaded` and closed.
+    pub max_connections: usize,
+    /// A client must send a request's whole header within this time of connecting, or of its
+    /// last response on a kept-alive connection (slowloris, idle connections).
+    pub header_read_timeout: std::time::Duration,
+}
+
+impl Default for Edges {
+    fn default() -> Self {
+        Self {
+            max_connections: 4096,
+            header_read_timeout: std::time::Duration::from_secs(10),
+        }
+    }
 }
 
 /// Default of [`Settings::shutdown_timeout`].
@@ -78,6 +99,7 @@ pub struct Application {
     cors_origins: Vec<String>,
     shutdown_timeout: std::time::Duration,
     limits: Arc<http::quota::Limits>,
+    edges: Edges,
 }
 
 impl Application {
@@ -138,6 +160,7 @@ impl Application {
                 settings.quotas,
                 settings.tenant_quotas.clone(),
             )),
+            edges: settings.edges,
         })
     }
 
@@ -157,7 +180,6 @@ impl Application {
         self,
         shutdown: impl Future<Output = ()> + Send + 'static,
     ) -> std::io::Result<()> {
-        use axum::serve::ListenerExt;
         let registry = self.registry.clone();
         let last_word = self.registry.clone();
         let store = self.store.clone();
@@ -169,40 +191,7 @@ impl Application {
             limits: self.limits,
         });
         let deadline = self.shutdown_timeout;
-        // No Nagle delay for small frames (with the client's delayed ACKs it would hold a frame
-        // for up to 40 ms), and a bounded kernel send buffer so a stalled client's backlog stays
-        // small (its frames are then skipped and counted as dropped).
-        let listener = self.listener.tap_io(|tcp| {
-            if let Err(e) = tcp.set_nodelay(true) {
-                tracing::debug!("cannot set TCP_NODELAY: {e}");
-            }
-            if let Err(e) = socket2::SockRef::from(&*tcp).set_send_buffer_size(SEND_BUFFER_BYTES) {
-                tracing::debug!("cannot set SO_SNDBUF: {e}");
-            }
-        });
-        let (stopping_tx, stopping_rx) = tokio::sync::oneshot::channel::<()>();
-        let serving = axum::serve(listener, app).with_graceful_shutdown(async move {
-            shutdown.await;
-            // Runs stop and streams close with a close frame before the server drains.
-            registry.shutdown();
-            let _ = stopping_tx.send(());
-        });
-        // Draining waits for in-flight requests, but not past the deadline: a stalled or
-        // half-open client cannot hold the process (its connection is dropped).
-        let served = tokio::select! {
-            r = std::future::IntoFuture::into_future(serving) => r,
-            _ = async {
-                if stopping_rx.await.is_ok() {
-                    tokio::time::sleep(deadline).await;
-                } else {
-                    std::future::pending::<()>().await;
-                }
-            } => {
-                tracing::warn!(seconds = deadline.as_secs_f64(),
-                    "shutdown deadline passed; closing the remaining connections");
-                Ok(())
-            }
-        };
+        let served = serve(self.listener, app, registry, shutdown, deadline, self.edges).await;
         // A clean stop: every run has stopped, so a last checkpoint of each session loses
         // nothing; then the store records that it was closed cleanly.
         if let Some(store) = store {
@@ -216,6 +205,115 @@ impl Application {
         }
         served
     }
+}
+
+/// The accept loop: HTTP/1.1 with upgrades (websockets), a header-read timeout that also ends
+/// idle kept-alive connections, a cap on open connections, TCP_NODELAY and a bounded send
+/// buffer per connection. On `shutdown`, stop accepting, tell the runs and streams
+/// (`registry.shutdown()`), let connections finish their requests for at most `deadline`, then
+/// drop the rest.
+async fn serve(
+    listener: TcpListener,
+    app: axum::Router,
+    registry: Arc<Registry>,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+    deadline: std::time::Duration,
+    edges: Edges,
+) -> std::io::Result<()> {
+    use hyper_util::rt::{TokioIo, TokioTimer};
+    let max = edges.max_connections.clamp(1, u32::MAX as usize);
+    let slots = Arc::new(tokio::sync::Semaphore::new(max));
+    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    tokio::pin!(shutdown);
+    loop {
+        let (tcp, _peer) = tokio::select! {
+            _ = &mut shutdown => break,
+            r = listener.accept() => match r {
+                Ok(c) => c,
+                Err(e) => {
+                    // Out of descriptors and the like: wait a little instead of spinning.
+                    tracing::warn!("accept failed: {e}");
+                    tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+                    continue;
+                }
+            },
+        };
+        // No Nagle delay for small frames (with the client's delayed ACKs it would hold a frame
+        // for up to 40 ms), and a bounded kernel send buffer so a stalled client's backlog stays
+        // small (its frames are then skipped and counted as dropped).
+        if let Err(e) = tcp.set_nodelay(true) {
+            tracing::debug!("cannot set TCP_NODELAY: {e}");
+        }
+        if let Err(e) = socket2::SockRef::from(&tcp).set_send_buffer_size(SEND_BUFFER_BYTES) {
+            tracing::debug!("cannot set SO_SNDBUF: {e}");
+        }
+        let Ok(permit) = slots.clone().try_acquire_owned() else {
+            tokio::spawn(refuse(tcp));
+            continue;
+        };
+        let service = hyper_util::service::TowerToHyperService::new(app.clone());
+        let mut stop = stop_rx.clone();
+        tokio::spawn(async move {
+            let conn = hyper::server::conn::http1::Builder::new()
+                .timer(TokioTimer::new())
+                .header_read_timeout(edges.header_read_timeout)
+                .max_buf_size(MAX_HEADER_BYTES)
+                .max_headers(HTTP_MAX_HEADERS)
+                .serve_connection(TokioIo::new(tcp), service)
+                .with_upgrades();
+            tokio::pin!(conn);
+            let stopping = async move {
+                let _ = stop.wait_for(|s| *s).await;
+            };
+            tokio::select! {
+                _ = conn.as_mut() => {}
+                _ = stopping => {
+                    conn.as_mut().graceful_shutdown();
+                    let _ = conn.await;
+                }
+            }
+            drop(permit);
+        });
+    }
+    // Runs stop and streams close with a close frame before the server drains.
+    registry.shutdown();
+    let _ = stop_tx.send(true);
+    let all = u32::try_from(max).unwrap_or(u32::MAX);
+    if tokio::time::timeout(deadline, slots.acquire_many(all))
+        .await
+        .is_err()
+    {
+        tracing::warn!(
+            seconds = deadline.as_secs_f64(),
+            open = max - slots.available_permits(),
+            "shutdown deadline passed; dropping the remaining connections"
+        );
+    }
+    Ok(())
+}
+
+/// Largest request head (request line and headers), bytes, and most headers the HTTP layer
+/// parses: beyond them it answers a bare 431. Within them, the API answers 431
+/// `headers-too-large` (problem+json) for more than [`http::MAX_HEADERS`].
+pub const MAX_HEADER_BYTES: usize = 64 * 1024;
+/// See [`MAX_HEADER_BYTES`].
+pub const HTTP_MAX_HEADERS: usize = 1000;
+
+/// Answer a connection over the cap with a 503 and close it.
+async fn refuse(mut tcp: tokio::net::TcpStream) {
+    use tokio::io::AsyncWriteExt;
+    let body = r#"{"type":"/problems/overloaded","title":"Overloaded","status":503,"detail":"too many open connections; retry later"}"#;
+    let head = format!(
+        "HTTP/1.1 503 Service Unavailable\r\ncontent-type: application/problem+json\r\n\
+         retry-after: 1\r\nconnection: close\r\ncontent-length: {}\r\n\r\n",
+        body.len()
+    );
+    let _ = tokio::time::timeout(std::time::Duration::from_secs(1), async {
+        let _ = tcp.write_all(head.as_bytes()).await;
+        let _ = tcp.write_all(body.as_bytes()).await;
+        let _ = tcp.shutdown().await;
+    })
+    .await;
 }
 
 /// Load the tokens; when there are none at all (a new store, or an ephemeral server), create an

@@ -33,6 +33,9 @@ use utoipa_swagger_ui::SwaggerUi;
 pub use state::AppState;
 pub use wire::{ApiError, Problem, ProblemType};
 
+/// Most request headers the API takes (one more is 431 `headers-too-large`).
+pub const MAX_HEADERS: usize = 100;
+
 /// Largest accepted request body, bytes.
 pub const MAX_BODY_BYTES: usize = 2 * 1024 * 1024;
 
@@ -129,6 +132,7 @@ pub fn app(state: AppState) -> Router {
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(authenticate)
+        .layer(axum::middleware::from_fn(header_count))
         .layer(axum::middleware::from_fn(problem_request_id))
         .layer(axum::middleware::from_fn(metrics::record))
         .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
@@ -185,6 +189,23 @@ fn access_log() -> tower_http::trace::TraceLayer<
                 .level(tracing::Level::INFO)
                 .latency_unit(tower_http::LatencyUnit::Micros),
         )
+}
+
+/// Refuse requests with more than [`MAX_HEADERS`] headers (the HTTP layer takes one more, so
+/// this answer, not a bare 431, is what a client sees).
+async fn header_count(
+    req: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> axum::response::Response {
+    use axum::response::IntoResponse;
+    if req.headers().len() > MAX_HEADERS {
+        return ApiError::new(
+            ProblemType::HeadersTooLarge,
+            format!("at most {MAX_HEADERS} request headers"),
+        )
+        .into_response();
+    }
+    next.run(req).await
 }
 
 /// Put the request id into every problem body, so a user's report names the log line.

@@ -260,6 +260,7 @@ async fn no_auth_refuses_an_address_other_machines_can_reach() {
         shutdown_timeout: gimbald::server::DEFAULT_SHUTDOWN_TIMEOUT,
         quotas: Default::default(),
         tenant_quotas: Default::default(),
+        edges: Default::default(),
     };
     let e = gimbald::server::Application::build(&settings)
         .await

@@ -158,3 +158,85 @@ async fn a_half_sent_request_cannot_hold_shutdown_past_its_deadline() {
     );
     drop(conn);
 }
+
+fn edges(max_connections: usize, header_read_timeout_ms: u64) -> gimbald::server::Edges {
+    gimbald::server::Edges {
+        max_connections,
+        header_read_timeout: Duration::from_millis(header_read_timeout_ms),
+    }
+}
+
+/// Wait until the server closes `conn` (a read returns 0 or an error); how long it took.
+async fn closed_within(conn: &mut tokio::net::TcpStream, limit: Duration) -> Option<Duration> {
+    use tokio::io::AsyncReadExt;
+    let t0 = Instant::now();
+    let mut buf = vec![0u8; 4096];
+    loop {
+        match tokio::time::timeout_at((t0 + limit).into(), conn.read(&mut buf)).await {
+            Err(_) => return None,
+            Ok(Ok(0)) | Ok(Err(_)) => return Some(t0.elapsed()),
+            Ok(Ok(_)) => continue,
+        }
+    }
+}
+
+#[tokio::test]
+async fn slowloris_and_idle_connections_are_closed_by_the_header_read_timeout() {
+    let app = TestApp::spawn_with_edges(edges(64, 500)).await;
+    // Slowloris: a header that never ends.
+    let mut slow = tokio::net::TcpStream::connect(app.addr).await.unwrap();
+    slow.write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\nX-A: a")
+        .await
+        .unwrap();
+    let t = closed_within(&mut slow, Duration::from_secs(5)).await;
+    assert!(t.is_some_and(|t| t >= Duration::from_millis(400)), "{t:?}");
+    // Idle: connected, never sends anything.
+    let mut idle = tokio::net::TcpStream::connect(app.addr).await.unwrap();
+    let t = closed_within(&mut idle, Duration::from_secs(5)).await;
+    assert!(t.is_some(), "an idle connection stayed open");
+    // Kept alive after a request, then idle.
+    let mut kept = tokio::net::TcpStream::connect(app.addr).await.unwrap();
+    kept.write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")
+        .await
+        .unwrap();
+    let t = closed_within(&mut kept, Duration::from_secs(5)).await;
+    assert!(t.is_some(), "a kept-alive idle connection stayed open");
+    // The server still serves.
+    assert_eq!(app.healthz().await.status, StatusCode::OK);
+}
+
+#[tokio::test]
+async fn connections_over_the_cap_get_503_overloaded_and_the_server_recovers() {
+    use tokio::io::AsyncReadExt;
+    let app = TestApp::spawn_with_edges(edges(4, 5_000)).await;
+    let mut held = Vec::new();
+    for _ in 0..4 {
+        held.push(tokio::net::TcpStream::connect(app.addr).await.unwrap());
+    }
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let mut extra = tokio::net::TcpStream::connect(app.addr).await.unwrap();
+    let mut answer = String::new();
+    let _ = tokio::time::timeout(Duration::from_secs(5), extra.read_to_string(&mut answer)).await;
+    assert!(answer.starts_with("HTTP/1.1 503"), "{answer}");
+    assert!(
+        answer.contains("/problems/overloaded") && answer.contains("retry-after: 1"),
+        "{answer}"
+    );
+    drop(held);
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    assert_eq!(app.healthz().await.status, StatusCode::OK);
+}
+
+#[tokio::test]
+async fn too_many_headers_get_a_problem_431() {
+    let app = TestApp::spawn().await;
+    let mut rb = app.client.get(app.url("/v1/sessions"));
+    for k in 0..200 {
+        rb = rb.header(format!("x-h{k}"), "v");
+    }
+    let r = rb.send().await.unwrap();
+    assert_eq!(r.status(), StatusCode::REQUEST_HEADER_FIELDS_TOO_LARGE);
+    assert_eq!(r.headers()["content-type"], "application/problem+json");
+    let v: serde_json::Value = r.json().await.unwrap();
+    assert_eq!(v["type"], "/problems/headers-too-large", "{v}");
+}

@@ -82,6 +82,7 @@ async fn start(
         false,
         DEFAULT_DEADLINE,
         Default::default(),
+        Default::default(),
         shutdown,
     )
     .await;
@@ -96,6 +97,7 @@ async fn start_with(
     auth: bool,
     deadline: Duration,
     quotas: gimbald::http::quota::Quotas,
+    edges: gimbald::server::Edges,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> (
     SocketAddr,
@@ -113,6 +115,7 @@ async fn start_with(
         shutdown_timeout: deadline,
         quotas,
         tenant_quotas: Default::default(),
+        edges,
     };
     let app = Application::build(&settings).await.expect("bind");
     let addr = app.local_addr().unwrap();
@@ -162,6 +165,7 @@ impl TestApp {
             true,
             DEFAULT_DEADLINE,
             quotas,
+            Default::default(),
             std::future::pending(),
         )
         .await;
@@ -211,6 +215,21 @@ impl TestApp {
         (Self::with(addr, guard), Stop { stop, handle })
     }
 
+    /// A server with these listener edges (connection cap, header-read timeout).
+    pub async fn spawn_with_edges(edges: gimbald::server::Edges) -> Self {
+        let guard = Self::shared().await;
+        let (addr, _, _) = start_with(
+            DEFAULT_MAX_SESSIONS,
+            false,
+            DEFAULT_DEADLINE,
+            Default::default(),
+            edges,
+            std::future::pending(),
+        )
+        .await;
+        Self::with(addr, guard)
+    }
+
     /// A stoppable server whose shutdown deadline is `deadline`.
     pub async fn spawn_stoppable_with_deadline(deadline: Duration) -> (Self, Stop) {
         let guard = Self::shared().await;
@@ -219,6 +238,7 @@ impl TestApp {
             DEFAULT_MAX_SESSIONS,
             false,
             deadline,
+            Default::default(),
             Default::default(),
             async move {
                 let _ = rx.await;

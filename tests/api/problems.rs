@@ -26,12 +26,14 @@ const UNREACHABLE: [(&str, &str); 3] = [
 ];
 
 /// Problem types produced by the tests of a real store (this suite runs in memory), and where.
-const ELSEWHERE: [(&str, &str); 5] = [
+const ELSEWHERE: [(&str, &str); 7] = [
     ("storage-unavailable", "tests/durability/storage.rs"),
     ("unauthorized", "tests/api/auth.rs"),
     ("forbidden", "tests/api/auth.rs"),
     ("not-ready", "tests/durability/storage.rs"),
     ("quota-exceeded", "tests/api/quotas.rs"),
+    ("overloaded", "tests/api/edges.rs"),
+    ("headers-too-large", "tests/api/edges.rs"),
 ];
 
 #[tokio::test]

@@ -341,6 +341,7 @@ impl Oracle {
             shutdown_timeout: gimbald::server::DEFAULT_SHUTDOWN_TIMEOUT,
             quotas: Default::default(),
             tenant_quotas: Default::default(),
+            edges: Default::default(),
         };
         let app = gimbald::server::Application::build(&settings)
             .await

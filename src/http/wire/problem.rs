@@ -74,6 +74,8 @@ problem_types! {
     SessionConflict = ("session-conflict", CONFLICT, "Conflicts with the session's state"),
     /// The session is running and the operation needs it paused.
     SessionRunning = ("session-running", CONFLICT, "Session is running"),
+    /// More request headers than the API takes.
+    HeadersTooLarge = ("headers-too-large", REQUEST_HEADER_FIELDS_TOO_LARGE, "Request headers too large"),
     /// The body is larger than the limit.
     PayloadTooLarge = ("payload-too-large", PAYLOAD_TOO_LARGE, "Payload too large"),
     /// The body is not `application/json`.
@@ -93,6 +95,8 @@ problem_types! {
     /// The store could not make a mutation durable (disk full, database unreachable); the
     /// session is unchanged and reads still work. Retry after `Retry-After` seconds.
     StorageUnavailable = ("storage-unavailable", SERVICE_UNAVAILABLE, "Storage unavailable"),
+    /// Too many open connections; retry after `Retry-After`.
+    Overloaded = ("overloaded", SERVICE_UNAVAILABLE, "Overloaded"),
     /// The server is stopping, or its store is unreachable (`GET /readyz`).
     NotReady = ("not-ready", SERVICE_UNAVAILABLE, "Not ready"),
     /// A bug: never the client's fault.
