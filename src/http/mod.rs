@@ -227,7 +227,8 @@ async fn problem_request_id(
         return resp;
     };
     let (parts, body) = resp.into_parts();
-    let Ok(bytes) = axum::body::to_bytes(body, 64 * 1024).await else {
+    // Problem bodies are made here, with details capped (wire::problem): small.
+    let Ok(bytes) = axum::body::to_bytes(body, 1 << 20).await else {
         return axum::response::Response::from_parts(parts, axum::body::Body::empty());
     };
     let body = match serde_json::from_slice::<serde_json::Value>(&bytes) {

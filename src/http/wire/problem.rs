@@ -173,10 +173,24 @@ impl ApiError {
             kind: format!("/problems/{}", self.kind.slug()),
             title: self.kind.title().to_string(),
             status: self.kind.status().as_u16(),
-            detail: self.detail.clone(),
+            detail: capped(&self.detail),
             request_id: None,
         }
     }
+}
+
+/// Longest `detail`, bytes: a message quoting a huge input is cut (at a character boundary).
+pub const MAX_DETAIL_BYTES: usize = 4096;
+
+fn capped(detail: &str) -> String {
+    if detail.len() <= MAX_DETAIL_BYTES {
+        return detail.to_string();
+    }
+    let mut end = MAX_DETAIL_BYTES;
+    while !detail.is_char_boundary(end) {
+        end -= 1;
+    }
+    format!("{} ... ({} bytes in all)", &detail[..end], detail.len())
 }
 
 impl IntoResponse for ApiError {
