@@ -13,6 +13,7 @@ pub mod restore;
 pub mod sessions;
 pub mod state;
 pub mod stream;
+pub mod web;
 pub mod wire;
 
 use std::sync::Arc;
@@ -109,6 +110,7 @@ pub fn app(registry: Arc<Registry>) -> Router {
     contract::install(openapi_value);
     let (router, _) = api_router().split_for_parts();
     router
+        .merge(web::router())
         .with_state(AppState { registry })
         .merge(swagger_ui())
         .fallback(not_found)

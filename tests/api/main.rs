@@ -8,3 +8,4 @@ mod openapi;
 mod problems;
 mod sessions;
 mod stream;
+mod web;
