@@ -1,0 +1,104 @@
+// Every request the viewer makes goes through this module: the REST calls, the websocket
+// stream URL and the OpenAPI document. When the service requires credentials, they are added
+// here (see `credentials` below) and nowhere else.
+//
+// URLs are relative to the service root that the page names in <meta name="gimbald-root">, so
+// the viewer also works behind a reverse proxy that serves gimbald under a path prefix.
+
+const rootMeta = document.querySelector('meta[name="gimbald-root"]');
+const root = new URL(rootMeta ? rootMeta.content : "/", location.href);
+
+/**
+ * Credentials for the service, applied to every request. Auth is off today, so this is empty;
+ * a bearer token or a stream ticket goes here.
+ */
+const credentials = {
+  /** Extra headers of every REST request (e.g. {authorization: "Bearer ..."}). */
+  headers: {},
+  /** Extra query parameters of the stream URL (browsers cannot set websocket headers). */
+  streamQuery: {},
+};
+
+/** Set the credentials (used by a sign-in flow once the service has one). */
+export function setCredentials({ headers = {}, streamQuery = {} } = {}) {
+  credentials.headers = { ...headers };
+  credentials.streamQuery = { ...streamQuery };
+}
+
+/** Absolute URL of a path under the service root ("v1/sessions" or "/v1/sessions"). */
+export function url(path) {
+  return new URL(path.replace(/^\//, ""), root);
+}
+
+/** A failed request: the RFC 9457 problem the server answered with. */
+export class ApiError extends Error {
+  constructor(status, problem) {
+    super(problem?.detail || problem?.title || `HTTP ${status}`);
+    this.status = status;
+    this.problem = problem || {};
+  }
+}
+
+async function request(method, path, body, { signal } = {}) {
+  const headers = { accept: "application/json", ...credentials.headers };
+  const init = { method, headers, signal, cache: "no-store" };
+  if (body !== undefined) {
+    headers["content-type"] = "application/json";
+    init.body = JSON.stringify(body);
+  }
+  const r = await fetch(url(path), init);
+  if (r.status === 204) return null;
+  const text = await r.text();
+  let data = null;
+  try {
+    data = text ? JSON.parse(text) : null;
+  } catch {
+    data = { detail: text };
+  }
+  if (!r.ok) throw new ApiError(r.status, data);
+  return data;
+}
+
+const enc = encodeURIComponent;
+
+export const api = {
+  listSessions: (opts) => request("GET", "v1/sessions", undefined, opts),
+  getSession: (id, opts) => request("GET", `v1/sessions/${enc(id)}`, undefined, opts),
+  createSession: (body) => request("POST", "v1/sessions", body),
+  deleteSession: (id) => request("DELETE", `v1/sessions/${enc(id)}`),
+  getState: (id, opts) => request("GET", `v1/sessions/${enc(id)}/state`, undefined, opts),
+  /** Samples with t > since (all kept samples without `since`). */
+  trajectory: (id, since, opts) =>
+    request(
+      "GET",
+      `v1/sessions/${enc(id)}/trajectory` + (since === undefined ? "" : `?since=${since}`),
+      undefined,
+      opts,
+    ),
+  trajectoryCsvUrl: (id) => url(`v1/sessions/${enc(id)}/trajectory?format=csv`).href,
+  step: (id, body) => request("POST", `v1/sessions/${enc(id)}/step`, body),
+  run: (id, body) => request("POST", `v1/sessions/${enc(id)}/run`, body),
+  pause: (id) => request("POST", `v1/sessions/${enc(id)}/pause`),
+  putController: (id, controller) =>
+    request("PUT", `v1/sessions/${enc(id)}/controller`, controller),
+  putReference: (id, reference) => request("PUT", `v1/sessions/${enc(id)}/reference`, reference),
+  distance: (body, opts) => request("POST", "v1/geometry/distance", body, opts),
+  cutLocus: (body, opts) => request("POST", "v1/geometry/cut-locus", body, opts),
+  injectivityRadius: (body, opts) => request("POST", "v1/geometry/injectivity-radius", body, opts),
+  curvature: (body, opts) => request("POST", "v1/geometry/curvature", body, opts),
+  openapi: () => request("GET", "openapi.json"),
+};
+
+/** The websocket URL of a session's stream at `hz` frames per second. */
+export function streamUrl(id, hz) {
+  const u = url(`v1/sessions/${enc(id)}/stream`);
+  u.protocol = u.protocol === "https:" ? "wss:" : "ws:";
+  u.searchParams.set("hz", String(hz));
+  for (const [k, v] of Object.entries(credentials.streamQuery)) u.searchParams.set(k, v);
+  return u.href;
+}
+
+/** The service-root-relative link of a page ("sessions/ID", "geometry", ""). */
+export function pageUrl(path) {
+  return url(path).href;
+}
