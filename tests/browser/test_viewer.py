@@ -127,6 +127,14 @@ def test_live_view_advances_and_pausing_stops_it(page, server, rest):
     assert text(page, "stream-status") == "open"
     assert "frames/s" in text(page, "stream-health")
 
+    # The plots' own pause freezes what they show while the session runs on.
+    page.click("[data-testid=plots-pause]")
+    frozen = page.eval("document.querySelector('[data-testid=plot-angles]').dataset.points")
+    time.sleep(0.8)
+    assert page.eval("document.querySelector('[data-testid=plot-angles]').dataset.points") == frozen
+    page.click("[data-testid=plots-pause]")
+    page.wait_for(f"document.querySelector('[data-testid=plot-angles]').dataset.points !== '{frozen}'", what="plots following again")
+
     page.click("[data-testid=btn-pause]")
     page.wait_for("document.querySelector('[data-testid=run-state]').dataset.running === 'false'", what="paused")
     st = rest.state(s["id"])
@@ -140,6 +148,15 @@ def test_live_view_advances_and_pausing_stops_it(page, server, rest):
     page.click("[data-testid=btn-step]")  # 0.5 s by default
     page.wait_for(f"+document.querySelector('[data-testid=sim-time]').textContent > {t_paused + 0.4}", what="a step")
     assert abs(sim_time(page) - rest.state(s["id"])["t"]) < 1e-3 + 1e-9
+
+
+def test_torque_plot_shows_the_torque_limits(page, server, rest):
+    s = pid_session(rest, name="saturated", plant={"torque_limit": [0.5, 0.8]})
+    limits = rest.ok("GET", f"/v1/sessions/{s['id']}")["plant"]["torque_limit"]
+    open_session(page, server, s["id"])
+    page.wait_for("+document.querySelector('[data-testid=plot-torques]').dataset.points > 5")
+    y = page.eval("(s => ({min: s.min, max: s.max}))(window.gimbaldViewer.plots.torques.plot.scales.y)")
+    assert y["min"] <= -max(limits) and y["max"] >= max(limits), f"y range {y} shows the limits {limits}"
 
 
 def test_click_on_the_chart_sets_the_reference(page, server, rest):
@@ -336,6 +353,14 @@ def test_stream_reconnects_and_fills_the_gap(page, server, rest):
     # The close was the viewer's own: no console error.
 
 
+def test_deleting_the_session_ends_the_stream(page, server, rest):
+    s = pid_session(rest, name="to be deleted")
+    open_session(page, server, s["id"])
+    rest.ok("DELETE", f"/v1/sessions/{s['id']}")
+    page.wait_for("document.querySelector('[data-testid=stream-status]').dataset.state === 'deleted'", what="deleted")
+    assert "deleted" in text(page, "command-status")
+
+
 def test_keeps_up_with_60_hz_in_bounded_memory(page, server, rest, capsys):
     s = pid_session(rest, name="sixty")
     open_session(page, server, s["id"], hz=60)
@@ -384,7 +409,10 @@ def test_phone_width_and_dark_theme(browser, server, rest, shots):
         assert 200 <= box["width"] <= 390
         bg = page.eval("getComputedStyle(document.body).backgroundColor")
         assert bg != "rgb(246, 247, 249)", "dark theme follows the system"
-        page.screenshot(shots / "session-phone-dark.png")
+        page.screenshot(shots / "session-phone-dark.png", full=False)
+        page.eval("window.scrollTo(0, document.querySelector('[data-testid=chart-flat]').getBoundingClientRect().top + window.scrollY - 60)")
+        time.sleep(0.5)
+        page.screenshot(shots / "session-phone-dark-chart.png", full=False)
         assert not page.errors and not page.failed, (page.errors, page.failed)
     finally:
         page.close()
@@ -438,6 +466,6 @@ def test_screenshot_of_a_session_view(page, server, rest, shots):
     page.click("[data-testid=create-session]")
     sid = page.wait_for("document.querySelector('#create-status').dataset.sessionId")
     open_session(page, server, sid)
-    page.wait_for("+document.querySelector('[data-testid=sim-time]').textContent > 9", timeout=30, what="9 s of the maneuver")
+    page.wait_for("+document.querySelector('[data-testid=sim-time]').textContent > 13.2", timeout=40, what="13 s of the maneuver")
     page.wait_for("document.querySelector('[data-testid=geodesic-count]').textContent !== '–'")
     page.screenshot(shots / "session.png")

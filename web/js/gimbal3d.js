@@ -15,7 +15,7 @@ import {
   Line,
   LineBasicMaterial,
   Mesh,
-  MeshStandardMaterial,
+  MeshLambertMaterial,
   TorusGeometry,
   Vector3,
 } from "../vendor/three/three.min.js";
@@ -27,7 +27,7 @@ const ARROW = 2.1;
 
 /** A solid arrow along +x from the origin (a shaft and a head), recolourable and turnable. */
 function arrow(color, length) {
-  const mat = new MeshStandardMaterial({ color: new Color(color), roughness: 0.4 });
+  const mat = new MeshLambertMaterial({ color: new Color(color) });
   const g = new Group();
   const head = 0.28;
   const shaft = new Mesh(new CylinderGeometry(0.035, 0.035, length - head, 12), mat);
@@ -51,11 +51,11 @@ export class GimbalView {
     const scene = this.view.scene;
     const c = colors();
     this.mats = {
-      base: new MeshStandardMaterial({ color: 0x777777, metalness: 0.3, roughness: 0.6 }),
-      outer: new MeshStandardMaterial({ color: new Color(c.theta), metalness: 0.2, roughness: 0.5 }),
-      inner: new MeshStandardMaterial({ color: new Color(c.phi), metalness: 0.2, roughness: 0.45 }),
-      lens: new MeshStandardMaterial({ color: 0x222222, metalness: 0.1, roughness: 0.2 }),
-      ring: new MeshStandardMaterial({ color: new Color(c.phi), metalness: 0.2, roughness: 0.5 }),
+      base: new MeshLambertMaterial({ color: 0x777777 }),
+      outer: new MeshLambertMaterial({ color: new Color(c.theta) }),
+      inner: new MeshLambertMaterial({ color: new Color(c.phi) }),
+      lens: new MeshLambertMaterial({ color: 0x222222 }),
+      ring: new MeshLambertMaterial({ color: new Color(c.phi) }),
     };
 
     // Base: pedestal and post, with a mark along theta = 0.

@@ -73,7 +73,7 @@ async function setupForm() {
   // The legacy `input` field duplicates `controller`; leave it out of the form.
   const host = $("#schema-form");
   replace(host, form.el);
-  for (const fs of host.querySelectorAll('[data-path="input?"]')) fs.closest(".sf-optional").hidden = true;
+  for (const fs of host.querySelectorAll('[data-path$="input?"]')) fs.closest(".sf-optional").hidden = true;
   form.el.addEventListener("input", showJson);
   form.el.addEventListener("change", showJson);
   usePreset(PRESETS[0], false);

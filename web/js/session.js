@@ -505,9 +505,10 @@ async function start() {
   stream = new Stream(id, {
     hz,
     onFrame,
-    onStatus: () => {
+    onStatus: (st) => {
       lastHealthAt = 0;
       showHealth(performance.now());
+      if (st.state === "deleted") note("This session was deleted: the stream has ended.", true);
     },
     onResume,
   });

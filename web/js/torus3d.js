@@ -8,7 +8,6 @@ import {
   BufferAttribute,
   BufferGeometry,
   Color,
-  DoubleSide,
   Float32BufferAttribute,
   Group,
   Line,
@@ -42,7 +41,7 @@ export class TorusView {
     this.surfaceGeo = this.buildSurface();
     this.surface = new Mesh(
       this.surfaceGeo,
-      new MeshLambertMaterial({ vertexColors: true, side: DoubleSide, transparent: true, opacity: 0.92 }),
+      new MeshLambertMaterial({ vertexColors: true }),
     );
     this.view.scene.add(this.surface);
 

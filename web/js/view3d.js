@@ -17,14 +17,21 @@ import { h } from "./dom.js";
 import { colors, onThemeChange } from "./theme.js";
 
 /** Most renders per second of a view when WebGL runs in software. */
-const SOFTWARE_FPS = 20;
+const SOFTWARE_FPS = 15;
 
-function isSoftware(renderer) {
-  const gl = renderer.getContext();
-  const info = gl.getExtension("WEBGL_debug_renderer_info");
-  const name = String(gl.getParameter(info ? info.UNMASKED_RENDERER_WEBGL : gl.RENDERER));
-  return /swiftshader|llvmpipe|software|softpipe/i.test(name);
-}
+/** Whether WebGL runs in software here (asked once, of a throwaway context). */
+const SOFTWARE = (() => {
+  try {
+    const gl = document.createElement("canvas").getContext("webgl2");
+    if (!gl) return false;
+    const info = gl.getExtension("WEBGL_debug_renderer_info");
+    const name = String(gl.getParameter(info ? info.UNMASKED_RENDERER_WEBGL : gl.RENDERER));
+    gl.getExtension("WEBGL_lose_context")?.loseContext();
+    return /swiftshader|llvmpipe|software|softpipe/i.test(name);
+  } catch {
+    return false;
+  }
+})();
 
 export class View3D {
   /**
@@ -38,7 +45,7 @@ export class View3D {
     this.dirty = true;
     this.frames = 0;
     try {
-      this.renderer = new WebGLRenderer({ antialias: true, powerPreference: "low-power" });
+      this.renderer = new WebGLRenderer({ antialias: !SOFTWARE, powerPreference: "low-power" });
     } catch (e) {
       this.renderer = null;
       host.append(h("p", { class: "no-webgl" }, "3D view unavailable: this browser has no WebGL."));
@@ -69,9 +76,10 @@ export class View3D {
     this.scene.add(sun);
     new ResizeObserver(() => this.resize()).observe(host);
     this.resize();
-    // A software WebGL (no GPU) pays for every frame on the CPU: render at most SOFTWARE_FPS
-    // there, so the stream, the chart and the plots keep their full rate.
-    this.software = isSoftware(this.renderer);
+    // A software WebGL (no GPU) pays for every frame on the CPU: no multisampling, and at
+    // most SOFTWARE_FPS renders a second, so the stream, the chart and the plots keep their
+    // full rate.
+    this.software = SOFTWARE;
     this.minInterval = this.software ? 1000 / SOFTWARE_FPS : 0; // ms between renders
     this.lastRender = 0;
     this.onScreen = true;
