@@ -311,6 +311,13 @@ def test_geometry_playground_matches_the_server(page, server, rest, shots):
     box = page.rect("[data-testid=chart-flat]")
     page.click_at(box["x"] + 0.8 * box["width"], box["y"] + 0.2 * box["height"])
     page.wait_for("+document.querySelector('[data-testid=point-p-theta]').value > 1.5", what="a click moved p")
+    settled = "document.querySelector('[data-testid=geometry-results]').dataset.generation == window.gimbaldGeometry.generation"
+    page.wait_for(settled, what="the answers for the new p")
+    p2 = {"theta": float(page.eval("document.querySelector('[data-testid=point-p-theta]').value")),
+          "phi": float(page.eval("document.querySelector('[data-testid=point-p-phi]').value"))}
+    want2 = rest.ok("POST", "/v1/geometry/distance", {"inertia": ANISO, "from": p2, "to": q})
+    # The inputs show p to 6 decimals; the distance moves at most sqrt(a_max) per radian.
+    assert abs(float(text(page, "distance")) - want2["distance"]) < 1e-5
     page.screenshot(shots / "geometry.png")
 
 
@@ -436,8 +443,10 @@ def test_controls_are_labelled(page, server, rest):
 @pytest.mark.skipif(bool(__import__("os").environ.get("GIMBALD_WEB_DIR")), reason="GIMBALD_WEB_DIR serves uncompressed, uncached files")
 def test_assets_are_compressed_and_cached(page, server, rest, capsys):
     s = pid_session(rest, name="weight")
+    page.send("Network.setCacheDisabled", {"cacheDisabled": True})  # a first visit: everything on the wire
     open_session(page, server, s["id"])
     time.sleep(1)
+    page.send("Network.setCacheDisabled", {"cacheDisabled": False})
     statics = {u: r for u, r in page.responses.items() if "/static/" in u}
     assert statics, "assets come from /static/"
     for u, r in statics.items():
@@ -449,8 +458,12 @@ def test_assets_are_compressed_and_cached(page, server, rest, capsys):
     assert html["headers"]["cache-control"] == "no-cache"
     assert "default-src 'self'" in html["headers"]["content-security-policy"]
     weight = sum(n for u, n in page.encoded_bytes.items() if u.startswith(server) and "/v1/" not in u and "openapi" not in u)
+    api = sum(n for u, n in page.encoded_bytes.items() if "/v1/" in u or "openapi" in u)
     with capsys.disabled():
-        print(f"\nsession page weight on the wire: {weight / 1024:.0f} KiB (assets and page, compressed)")
+        print(
+            f"\nsession page on the wire, first visit: {weight / 1024:.0f} KiB of page and assets (compressed), "
+            f"{api / 1024:.0f} KiB of API answers (the OpenAPI document, history, geometry)"
+        )
     # A second load revalidates the page and takes every asset from the cache.
     before = len(page.requests)
     page.goto(f"{server}/sessions/{s['id']}?hz=60")
@@ -466,6 +479,6 @@ def test_screenshot_of_a_session_view(page, server, rest, shots):
     page.click("[data-testid=create-session]")
     sid = page.wait_for("document.querySelector('#create-status').dataset.sessionId")
     open_session(page, server, sid)
-    page.wait_for("+document.querySelector('[data-testid=sim-time]').textContent > 13.2", timeout=40, what="13 s of the maneuver")
+    page.wait_for("+document.querySelector('[data-testid=sim-time]').textContent > 12.5", timeout=40, what="12.5 s of the maneuver")
     page.wait_for("document.querySelector('[data-testid=geodesic-count]').textContent !== '–'")
     page.screenshot(shots / "session.png")

@@ -160,10 +160,16 @@ function syncInputs() {
 
 // ---- the server's answers -------------------------------------------------------------
 
+/** The injectivity radius depends on the inertia only: one request per inertia. */
+const injectivity = new Map();
+
 let timer = null;
 function update() {
+  // A new generation at once, so answers still in flight for the old points are dropped.
+  generation += 1;
+  const gen = generation;
   clearTimeout(timer);
-  timer = setTimeout(compute, 120);
+  timer = setTimeout(() => compute(gen), 120);
   chart.setMarkers([
     { ...p, cls: "mark-p", label: "p" },
     { ...q, cls: "mark-q", label: "q" },
@@ -174,8 +180,7 @@ function row(label, value, testid) {
   return [h("dt", {}, label), h("dd", { "data-testid": testid }, value)];
 }
 
-async function compute() {
-  const gen = ++generation;
+async function compute(gen) {
   status.textContent = "Computing…";
   status.className = "status";
   const inr = { ...inertia };
@@ -184,10 +189,12 @@ async function compute() {
   const from = { theta: wrapPi(p.theta), phi: wrapPi(p.phi) };
   const to = { theta: wrapPi(q.theta), phi: wrapPi(q.phi) };
   try {
+    const key = JSON.stringify(inr);
+    if (!injectivity.has(key)) injectivity.set(key, api.injectivityRadius({ inertia: inr }));
     const [d, c, i] = await Promise.all([
       api.distance({ inertia: inr, from, to, path_points: 160 }),
       api.cutLocus({ inertia: inr, point: from, points_per_branch: 128 }),
-      api.injectivityRadius({ inertia: inr }),
+      injectivity.get(key),
     ]);
     if (gen !== generation) return;
     const paths = d.geodesics.map((g) => g.path || []);
@@ -231,9 +238,11 @@ async function compute() {
     if (gen !== generation) return;
     results.append(...row("K at p", num(K.gaussian_curvature, 6), "curvature-at-p"));
     status.textContent = "";
+    results.dataset.generation = String(gen);
     $("#inertia-note").textContent =
       inr.jz === inr.jx ? "jz = jx: the torus is flat." : `K ranges over the colour band; |jz − jx| = ${num(Math.abs(inr.jz - inr.jx), 3)}.`;
   } catch (e) {
+    injectivity.delete(JSON.stringify(inr));
     if (gen !== generation) return;
     status.textContent = `The server could not answer: ${e.message}`;
     status.className = "status error";

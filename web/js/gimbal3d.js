@@ -46,7 +46,7 @@ function arrow(color, length) {
 
 export class GimbalView {
   constructor(host) {
-    this.view = new View3D(host, { eye: [3.4, -4.1, 2.4], target: [0, 0, -0.3] });
+    this.view = new View3D(host, { eye: [4.1, -4.9, 2.9], target: [0, 0, 0] });
     if (!this.view.ok) return;
     const scene = this.view.scene;
     const c = colors();
