@@ -110,7 +110,7 @@ pub fn app(registry: Arc<Registry>) -> Router {
     contract::install(openapi_value);
     let (router, _) = api_router().split_for_parts();
     router
-        .merge(web::router())
+        .merge(web::router(openapi_json()))
         .with_state(AppState { registry })
         .merge(swagger_ui())
         .fallback(not_found)

@@ -9,7 +9,8 @@
 //! - `GET /static/{build}/{path}`: the assets. `build` is a hash of every embedded asset, so an
 //!   asset URL names exactly one content and is cached for a year (`immutable`); a page is
 //!   revalidated on every load (`no-cache` with an `ETag`) and names the current build. Other
-//!   builds are 404.
+//!   builds are 404. `static/{build}/openapi.json` is the service's OpenAPI document among
+//!   them (the forms are built from it), so it too travels compressed and cached.
 //!
 //! Each asset is compressed once per process, on first use (brotli and gzip, kept only where
 //! they save a tenth), and
@@ -148,12 +149,19 @@ fn build_id() -> String {
         h.write(&[0]);
         h.write(bytes);
     }
+    // The API document is served among the assets too, so it is part of the build.
+    h.write(OPENAPI.get().map_or(&[][..], |s| s.as_bytes()));
     format!("{:016x}", h.finish())
 }
 
+/// The OpenAPI document (what `/openapi.json` serves), given to [`router`]: the viewer builds
+/// its forms from it, and fetches it as an asset (`static/<build>/openapi.json`), compressed
+/// and cached like the others (152 KB, 18 KB gzipped).
+static OPENAPI: OnceLock<String> = OnceLock::new();
+
 fn build() -> Built {
     let build = build_id();
-    let assets = FILES
+    let mut assets: Vec<(&'static str, Encoded)> = FILES
         .iter()
         .map(|(path, bytes)| {
             (
@@ -162,6 +170,12 @@ fn build() -> Built {
             )
         })
         .collect();
+    if let Some(spec) = OPENAPI.get() {
+        assets.push((
+            "openapi.json",
+            Encoded::new("application/json", Bytes::from(spec.clone())),
+        ));
+    }
     let pages = [Page::Index, Page::Session, Page::Geometry, Page::NotFound]
         .into_iter()
         .map(|p| {
@@ -461,7 +475,7 @@ async fn asset(Path((build, path)): Path<(String, String)>, headers: HeaderMap) 
     let Some((name, e)) = b.assets.iter().find(|(p, _)| *p == path) else {
         return ApiError::not_found("no such asset").into_response();
     };
-    if let Some(dir) = dev_dir() {
+    if let Some(dir) = dev_dir().filter(|_| *name != "openapi.json") {
         return match std::fs::read(dir.join(name)) {
             Ok(bytes) => Encoded::plain(e.content_type, bytes).respond(&headers, "no-cache"),
             Err(_) => ApiError::not_found("no such asset").into_response(),
@@ -471,8 +485,10 @@ async fn asset(Path((build, path)): Path<(String, String)>, headers: HeaderMap) 
         .await
 }
 
-/// The viewer's routes, to merge into the application router.
-pub fn router() -> Router<AppState> {
+/// The viewer's routes, to merge into the application router; `openapi` is the service's
+/// OpenAPI document (the same in every router of a process: the first one given is kept).
+pub fn router(openapi: String) -> Router<AppState> {
+    let _ = OPENAPI.set(openapi);
     Router::new()
         .route("/", get(index))
         .route("/geometry", get(geometry))

@@ -32,7 +32,12 @@ async fn pages_answer_browsers_and_other_clients_get_the_404_problem() {
         let h = r.headers();
         assert!(h["content-type"].to_str().unwrap().starts_with("text/html"));
         assert_eq!(h["cache-control"], "no-cache");
-        assert!(h["content-security-policy"].to_str().unwrap().contains("default-src 'self'"));
+        assert!(
+            h["content-security-policy"]
+                .to_str()
+                .unwrap()
+                .contains("default-src 'self'")
+        );
         assert!(h.contains_key("etag"));
 
         let r = get(&app, path, &[("accept", "application/json")]).await;
@@ -48,11 +53,19 @@ async fn pages_answer_browsers_and_other_clients_get_the_404_problem() {
     assert_eq!(r.status(), StatusCode::OK);
     let body = r.text().await.unwrap();
     assert!(body.contains("data-testid=\"sim-time\""));
-    assert!(body.contains("../static/"), "a page one level down loads ../static/");
+    assert!(
+        body.contains("../static/"),
+        "a page one level down loads ../static/"
+    );
     for missing in ["00000000-0000-0000-0000-000000000000", "not-a-uuid"] {
         let r = get(&app, &format!("/sessions/{missing}"), &[("accept", HTML)]).await;
         assert_eq!(r.status(), StatusCode::NOT_FOUND);
-        assert!(r.headers()["content-type"].to_str().unwrap().starts_with("text/html"));
+        assert!(
+            r.headers()["content-type"]
+                .to_str()
+                .unwrap()
+                .starts_with("text/html")
+        );
     }
     let r = get(&app, &format!("/sessions/{id}"), &[]).await;
     assert_eq!(r.status(), StatusCode::NOT_FOUND);
@@ -72,7 +85,11 @@ async fn pages_revalidate_with_their_etag() {
 #[tokio::test]
 async fn assets_are_compressed_cached_by_build_and_revalidate() {
     let app = TestApp::spawn().await;
-    let html = get(&app, "/", &[("accept", HTML)]).await.text().await.unwrap();
+    let html = get(&app, "/", &[("accept", HTML)])
+        .await
+        .text()
+        .await
+        .unwrap();
     let prefix = static_prefix(&html);
     let css = format!("/{prefix}/css/app.css");
 
@@ -85,15 +102,36 @@ async fn assets_are_compressed_cached_by_build_and_revalidate() {
     assert!(!h.contains_key("content-encoding"));
     let size = plain.bytes().await.unwrap().len();
 
-    for (accept, encoding) in [("gzip, deflate, br", "br"), ("gzip", "gzip"), ("br;q=0, gzip", "gzip")] {
+    for (accept, encoding) in [
+        ("gzip, deflate, br", "br"),
+        ("gzip", "gzip"),
+        ("br;q=0, gzip", "gzip"),
+    ] {
         let r = get(&app, &css, &[("accept-encoding", accept)]).await;
         assert_eq!(r.headers()["content-encoding"], encoding, "{accept}");
         let etag = r.headers()["etag"].to_str().unwrap().to_string();
         assert_ne!(etag, h["etag"].to_str().unwrap(), "one ETag per encoding");
-        assert!(r.bytes().await.unwrap().len() < size, "{encoding} is smaller");
-        let again = get(&app, &css, &[("accept-encoding", accept), ("if-none-match", &etag)]).await;
+        assert!(
+            r.bytes().await.unwrap().len() < size,
+            "{encoding} is smaller"
+        );
+        let again = get(
+            &app,
+            &css,
+            &[("accept-encoding", accept), ("if-none-match", &etag)],
+        )
+        .await;
         assert_eq!(again.status(), StatusCode::NOT_MODIFIED);
     }
+
+    // The OpenAPI document among the assets is the service's own.
+    let copy = get(&app, &format!("/{prefix}/openapi.json"), &[]).await;
+    assert_eq!(
+        copy.headers()["cache-control"],
+        "public, max-age=31536000, immutable"
+    );
+    let served = get(&app, "/openapi.json", &[]).await.text().await.unwrap();
+    assert_eq!(copy.text().await.unwrap(), served);
 
     for bad in [
         "/static/0000000000000000/css/app.css".to_string(),

@@ -457,12 +457,12 @@ def test_assets_are_compressed_and_cached(page, server, rest, capsys):
     html = page.responses[f"{server}/sessions/{s['id']}?hz=60"]
     assert html["headers"]["cache-control"] == "no-cache"
     assert "default-src 'self'" in html["headers"]["content-security-policy"]
-    weight = sum(n for u, n in page.encoded_bytes.items() if u.startswith(server) and "/v1/" not in u and "openapi" not in u)
-    api = sum(n for u, n in page.encoded_bytes.items() if "/v1/" in u or "openapi" in u)
+    weight = sum(n for u, n in page.encoded_bytes.items() if u.startswith(server) and "/v1/" not in u)
+    api = sum(n for u, n in page.encoded_bytes.items() if "/v1/" in u)
     with capsys.disabled():
         print(
             f"\nsession page on the wire, first visit: {weight / 1024:.0f} KiB of page and assets (compressed), "
-            f"{api / 1024:.0f} KiB of API answers (the OpenAPI document, history, geometry)"
+            f"{api / 1024:.0f} KiB of API answers (session, history, geometry)"
         )
     # A second load revalidates the page and takes every asset from the cache.
     before = len(page.requests)

@@ -7,6 +7,9 @@
 
 const rootMeta = document.querySelector('meta[name="gimbald-root"]');
 const root = new URL(rootMeta ? rootMeta.content : "/", location.href);
+// This build's assets, among them a compressed, cached copy of the OpenAPI document.
+const staticMeta = document.querySelector('meta[name="gimbald-static"]');
+const assets = staticMeta ? new URL(staticMeta.content.replace(/\/?$/, "/"), location.href) : null;
 
 /**
  * Credentials for the service, applied to every request. Auth is off today, so this is empty;
@@ -39,14 +42,14 @@ export class ApiError extends Error {
   }
 }
 
-async function request(method, path, body, { signal } = {}) {
+async function request(method, path, body, { signal, target, cache = "no-store" } = {}) {
   const headers = { accept: "application/json", ...credentials.headers };
-  const init = { method, headers, signal, cache: "no-store" };
+  const init = { method, headers, signal, cache };
   if (body !== undefined) {
     headers["content-type"] = "application/json";
     init.body = JSON.stringify(body);
   }
-  const r = await fetch(url(path), init);
+  const r = await fetch(target || url(path), init);
   if (r.status === 204) return null;
   const text = await r.text();
   let data = null;
@@ -86,7 +89,11 @@ export const api = {
   cutLocus: (body, opts) => request("POST", "v1/geometry/cut-locus", body, opts),
   injectivityRadius: (body, opts) => request("POST", "v1/geometry/injectivity-radius", body, opts),
   curvature: (body, opts) => request("POST", "v1/geometry/curvature", body, opts),
-  openapi: () => request("GET", "openapi.json"),
+  /** The OpenAPI document: this build's cached copy, or the service's own. */
+  openapi: () =>
+    assets
+      ? request("GET", null, undefined, { target: new URL("openapi.json", assets), cache: "default" })
+      : request("GET", "openapi.json"),
 };
 
 /** The websocket URL of a session's stream at `hz` frames per second. */

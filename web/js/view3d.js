@@ -17,7 +17,7 @@ import { h } from "./dom.js";
 import { colors, onThemeChange } from "./theme.js";
 
 /** Most renders per second of a view when WebGL runs in software. */
-const SOFTWARE_FPS = 15;
+const SOFTWARE_FPS = 10;
 
 /** Whether WebGL runs in software here (asked once, of a throwaway context). */
 const SOFTWARE = (() => {
