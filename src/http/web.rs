@@ -13,9 +13,8 @@
 //!   them (the forms are built from it), so it too travels compressed and cached.
 //!
 //! Each asset is compressed once per process, on first use (brotli and gzip, kept only where
-//! they save a tenth), and
-//! served in the best encoding the client accepts, with `Vary: Accept-Encoding` and one `ETag`
-//! per encoding; `If-None-Match` gets a 304. Pages carry a Content-Security-Policy that allows
+//! they save a tenth), and served in the best encoding the client accepts, with
+//! `Vary: Accept-Encoding` and one `ETag` per encoding; `If-None-Match` gets a 304. Pages carry a Content-Security-Policy that allows
 //! only this origin (scripts, styles, images, fetches and the websocket streams).
 //!
 //! Development: with `GIMBALD_WEB_DIR=web` in the environment the same asset names are read
@@ -29,12 +28,13 @@ use std::sync::{LazyLock, OnceLock};
 
 use axum::Router;
 use axum::body::Bytes;
-use axum::extract::{Path, State};
+use axum::extract::State;
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
 use uuid::Uuid;
 
+use super::extract::ApiPath;
 use super::state::AppState;
 use super::wire::ApiError;
 
@@ -451,7 +451,7 @@ async fn geometry(headers: HeaderMap) -> Response {
 
 async fn session(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
     headers: HeaderMap,
 ) -> Response {
     if !wants_html(&headers) {
@@ -467,7 +467,7 @@ async fn session(
     }
 }
 
-async fn asset(Path((build, path)): Path<(String, String)>, headers: HeaderMap) -> Response {
+async fn asset(ApiPath((build, path)): ApiPath<(String, String)>, headers: HeaderMap) -> Response {
     let b = built();
     if build != b.build {
         return ApiError::not_found("no such asset in this build").into_response();
