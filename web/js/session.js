@@ -175,17 +175,24 @@ function onFrame(f) {
   dirty = true;
 }
 
-async function onResume(lastT) {
-  resuming = [];
+/** Take the history after `since`, then the frames that arrived meanwhile (held back). */
+async function fillFrom(since) {
+  resuming = resuming || [];
   try {
-    await backfill(lastT);
+    await backfill(since);
   } catch (e) {
-    note(`Could not fetch the samples missed while disconnected: ${e.message}`, true);
+    note(`Could not fetch the recorded samples: ${e.message}`, true);
   }
   const held = resuming;
   resuming = null;
   for (const f of held) take(f);
   dirty = true;
+}
+
+/** After a reconnect: the samples missed while disconnected, then the live frames again. */
+function onResume(lastT) {
+  resuming = [];
+  return fillFrom(lastT);
 }
 
 // ---- geometry overlays ----------------------------------------------------------------
@@ -498,10 +505,9 @@ async function start() {
     cutInfo.textContent = "(geometry overlays need every inertia parameter in [0.01, 100])";
   }
   latest = null;
-  const t = session.state.t;
-  await backfill(Math.max(0, t - 20) - 1e-9).catch(() => {});
-  if (!latest) take(session.state);
-  dirty = true;
+  // Open the stream first and hold its frames while the recent history loads, so the plots
+  // and the trail have no gap between the two.
+  resuming = [];
   stream = new Stream(id, {
     hz,
     onFrame,
@@ -512,6 +518,9 @@ async function start() {
     },
     onResume,
   });
+  await fillFrom(Math.max(0, session.state.t - 20) - 1e-9);
+  if (!latest) take(session.state);
+  dirty = true;
   buildControls().catch((e) => note(`Could not build the controls: ${e.message}`, true));
   requestAnimationFrame(loop);
 }
