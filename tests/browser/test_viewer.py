@@ -416,6 +416,8 @@ def test_phone_width_and_dark_theme(browser, server, rest, shots):
         assert 200 <= box["width"] <= 390
         bg = page.eval("getComputedStyle(document.body).backgroundColor")
         assert bg != "rgb(246, 247, 249)", "dark theme follows the system"
+        page.eval("window.scrollTo(0, 0)")
+        time.sleep(0.3)
         page.screenshot(shots / "session-phone-dark.png", full=False)
         page.eval("window.scrollTo(0, document.querySelector('[data-testid=chart-flat]').getBoundingClientRect().top + window.scrollY - 60)")
         time.sleep(0.5)
