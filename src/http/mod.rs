@@ -18,6 +18,7 @@ pub mod sessions;
 pub mod state;
 pub mod stream;
 pub mod tokens;
+pub mod web;
 pub mod wire;
 
 use axum::Router;
@@ -125,6 +126,7 @@ pub fn app(state: AppState) -> Router {
         .route("/metrics", axum::routing::get(metrics::scrape))
         .with_state(state.clone());
     router
+        .merge(web::router(openapi_json()))
         .with_state(state)
         .merge(ready)
         .merge(scrape)

@@ -11,3 +11,4 @@ mod problems;
 mod quotas;
 mod sessions;
 mod stream;
+mod web;
