@@ -18,23 +18,6 @@ fn pid_session() -> Value {
     })
 }
 
-/// A token for `tenant`, made by the admin handle.
-async fn token(admin: &TestApp, tenant: &str) -> (String, String) {
-    let r = admin
-        .request(
-            Method::POST,
-            "/v1/tokens",
-            Some("application/json"),
-            json!({"tenant": tenant}).to_string(),
-        )
-        .await;
-    assert_eq!(r.status, StatusCode::CREATED, "{}", r.text);
-    (
-        r.body["token"].as_str().unwrap().to_string(),
-        r.body["id"].as_str().unwrap().to_string(),
-    )
-}
-
 fn ids(list: &Value) -> Vec<String> {
     let mut v: Vec<String> = list["sessions"]
         .as_array()
@@ -66,8 +49,8 @@ async fn ws_status(app: &TestApp, id: &str, token: Option<&str>, query: &str) ->
 #[tokio::test]
 async fn tenants_see_and_touch_only_their_own_sessions() {
     let (admin, _) = TestApp::spawn_with_auth().await;
-    let (ta, _) = token(&admin, "lab-a").await;
-    let (tb, _) = token(&admin, "lab-b").await;
+    let (ta, _) = admin.make_token("lab-a").await;
+    let (tb, _) = admin.make_token("lab-b").await;
     let a = admin.with_token(Some(&ta));
     let b = admin.with_token(Some(&tb));
     let sa = a.create(&pid_session()).await;
@@ -134,7 +117,7 @@ async fn tenants_see_and_touch_only_their_own_sessions() {
 #[tokio::test]
 async fn no_token_a_wrong_one_or_a_revoked_one_is_401_on_every_v1_route() {
     let (admin, _) = TestApp::spawn_with_auth().await;
-    let (t, tid) = token(&admin, "class").await;
+    let (t, tid) = admin.make_token("class").await;
     let user = admin.with_token(Some(&t));
     let id = user.create(&pid_session()).await;
     let none = admin.with_token(None);
@@ -179,8 +162,8 @@ async fn no_token_a_wrong_one_or_a_revoked_one_is_401_on_every_v1_route() {
 #[tokio::test]
 async fn stream_tickets_work_once_and_only_for_their_tenant() {
     let (admin, _) = TestApp::spawn_with_auth().await;
-    let (ta, _) = token(&admin, "lab-a").await;
-    let (tb, _) = token(&admin, "lab-b").await;
+    let (ta, _) = admin.make_token("lab-a").await;
+    let (tb, _) = admin.make_token("lab-b").await;
     let a = admin.with_token(Some(&ta));
     let b = admin.with_token(Some(&tb));
     let sa = a.create(&pid_session()).await;
@@ -219,7 +202,7 @@ async fn stream_tickets_work_once_and_only_for_their_tenant() {
 #[tokio::test]
 async fn only_admins_manage_tokens() {
     let (admin, _) = TestApp::spawn_with_auth().await;
-    let (t, _) = token(&admin, "lab-a").await;
+    let (t, _) = admin.make_token("lab-a").await;
     let user = admin.with_token(Some(&t));
     let r = user
         .request(

@@ -175,6 +175,23 @@ impl TestApp {
         (app, token)
     }
 
+    /// A new token for `tenant` (this handle must send an admin token): its secret and id.
+    pub async fn make_token(&self, tenant: &str) -> (String, String) {
+        let r = self
+            .request(
+                Method::POST,
+                "/v1/tokens",
+                Some("application/json"),
+                json!({"tenant": tenant}).to_string(),
+            )
+            .await;
+        assert_eq!(r.status, StatusCode::CREATED, "{}", r.text);
+        (
+            r.body["token"].as_str().unwrap().to_string(),
+            r.body["id"].as_str().unwrap().to_string(),
+        )
+    }
+
     /// Another handle on the same server, sending `token` (or none).
     pub fn with_token(&self, token: Option<&str>) -> Self {
         Self {

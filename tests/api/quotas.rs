@@ -2,7 +2,7 @@
 //! `Retry-After`, naming the quota), nothing changed by a refused request, one tenant's quota
 //! not touching another's, and admins unlimited.
 
-use reqwest::{Method, StatusCode};
+use reqwest::StatusCode;
 use serde_json::{Value, json};
 
 use crate::helpers::{Reply, TestApp, assert_problem, fig10_inertia};
@@ -10,19 +10,6 @@ use crate::helpers::{Reply, TestApp, assert_problem, fig10_inertia};
 fn body(history: usize) -> Value {
     json!({"inertia": fig10_inertia(), "integrator": {"method": "rk4", "dt": 0.001},
            "history_capacity": history})
-}
-
-async fn token(admin: &TestApp, tenant: &str) -> String {
-    let r = admin
-        .request(
-            Method::POST,
-            "/v1/tokens",
-            Some("application/json"),
-            json!({"tenant": tenant}).to_string(),
-        )
-        .await;
-    assert_eq!(r.status, StatusCode::CREATED, "{}", r.text);
-    r.body["token"].as_str().unwrap().to_string()
 }
 
 fn over(r: &Reply, which: &str) {
@@ -38,8 +25,8 @@ async fn session_and_history_quotas_refuse_and_change_nothing() {
         ..Default::default()
     };
     let (admin, _) = TestApp::spawn_with_quotas(q).await;
-    let a = admin.with_token(Some(&token(&admin, "lab-a").await));
-    let b = admin.with_token(Some(&token(&admin, "lab-b").await));
+    let a = admin.with_token(Some(&admin.make_token("lab-a").await.0));
+    let b = admin.with_token(Some(&admin.make_token("lab-b").await.0));
     // History: 600 + 500 > 1000.
     assert_eq!(
         a.create_session(&body(600)).await.status,
@@ -86,7 +73,7 @@ async fn the_running_quota_counts_runs_not_rerates() {
         ..Default::default()
     };
     let (admin, _) = TestApp::spawn_with_quotas(q).await;
-    let a = admin.with_token(Some(&token(&admin, "lab-a").await));
+    let a = admin.with_token(Some(&admin.make_token("lab-a").await.0));
     let s1 = a.create(&body(100)).await;
     let s2 = a.create(&body(100)).await;
     assert_eq!(
@@ -116,8 +103,8 @@ async fn the_request_rate_is_a_token_bucket_per_tenant() {
         ..Default::default()
     };
     let (admin, _) = TestApp::spawn_with_quotas(q).await;
-    let a = admin.with_token(Some(&token(&admin, "lab-a").await));
-    let b = admin.with_token(Some(&token(&admin, "lab-b").await));
+    let a = admin.with_token(Some(&admin.make_token("lab-a").await.0));
+    let b = admin.with_token(Some(&admin.make_token("lab-b").await.0));
     let mut statuses = Vec::new();
     for _ in 0..12 {
         statuses.push(a.list_sessions().await.status);
