@@ -57,6 +57,23 @@ impl Default for Edges {
     }
 }
 
+impl Default for Settings {
+    /// An in-memory server on a free loopback port, authentication on, default limits.
+    fn default() -> Self {
+        Self {
+            listen: SocketAddr::from(([127, 0, 0, 1], 0)),
+            max_sessions: crate::session::DEFAULT_MAX_SESSIONS,
+            store: None,
+            auth: true,
+            cors_origins: Vec::new(),
+            shutdown_timeout: DEFAULT_SHUTDOWN_TIMEOUT,
+            quotas: http::quota::Quotas::default(),
+            tenant_quotas: std::collections::HashMap::new(),
+            edges: Edges::default(),
+        }
+    }
+}
+
 /// Default of [`Settings::shutdown_timeout`].
 pub const DEFAULT_SHUTDOWN_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(10);
 

@@ -31,11 +31,6 @@ pub struct Auth {
 }
 
 impl Auth {
-    /// Authentication off.
-    pub fn disabled() -> Self {
-        Self::new(false, None)
-    }
-
     /// Authentication on or off, with tokens kept in `store`.
     pub fn new(enabled: bool, store: Option<Arc<Store>>) -> Self {
         Self {

@@ -11,9 +11,6 @@ use serde::{Deserialize, Serialize};
 
 use crate::auth::Principal;
 
-/// Memory of one history sample, bytes (a `Sample` with its control fields, in the ring buffer).
-pub const BYTES_PER_SAMPLE: u64 = 136;
-
 /// The limits of one tenant.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

@@ -57,11 +57,6 @@ impl Registry {
         }
     }
 
-    /// True when mutations are journaled.
-    pub fn is_durable(&self) -> bool {
-        self.journal.is_some()
-    }
-
     /// Tell every run and stream that the server is stopping.
     pub fn shutdown(&self) {
         self.shutdown.send_replace(true);
@@ -234,15 +229,6 @@ impl Registry {
         let mut v = self.list();
         v.retain(|s| who.may_use(&s.owner));
         v
-    }
-
-    /// Number of sessions a tenant owns.
-    pub fn count_owned(&self, tenant: &str) -> usize {
-        self.map()
-            .sessions
-            .values()
-            .filter(|s| s.owner == tenant)
-            .count()
     }
 
     /// Remove a session `who` may see.

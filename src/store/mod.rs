@@ -28,7 +28,6 @@ pub use open::{Loaded, Location, OpenError};
 #[derive(Debug)]
 pub struct Store {
     queue: mpsc::UnboundedSender<Request>,
-    location: Location,
     _lock: Option<DirLock>,
 }
 
@@ -67,17 +66,8 @@ impl Store {
             }
             Location::Postgres(url) => (None, postgres::start(url, serve, requests).await?),
         };
-        let store = Arc::new(Store {
-            queue,
-            location,
-            _lock: lock,
-        });
+        let store = Arc::new(Store { queue, _lock: lock });
         Ok((store, loaded))
-    }
-
-    /// Where it is.
-    pub fn location(&self) -> &Location {
-        &self.location
     }
 
     async fn tokens_op(&self, op: TokenOp) -> Result<TokenReply, StoreError> {

@@ -237,13 +237,8 @@ async fn no_auth_refuses_an_address_other_machines_can_reach() {
     let settings = gimbald::server::Settings {
         listen: std::net::SocketAddr::from(([0, 0, 0, 0], 0)),
         max_sessions: 4,
-        store: None,
         auth: false,
-        cors_origins: Vec::new(),
-        shutdown_timeout: gimbald::server::DEFAULT_SHUTDOWN_TIMEOUT,
-        quotas: Default::default(),
-        tenant_quotas: Default::default(),
-        edges: Default::default(),
+        ..Default::default()
     };
     let e = gimbald::server::Application::build(&settings)
         .await

@@ -143,18 +143,12 @@ async fn a_half_sent_request_cannot_hold_shutdown_past_its_deadline() {
         .await
         .unwrap();
     tokio::time::sleep(Duration::from_millis(100)).await;
-    let t0 = Instant::now();
     stop.stop.send(()).unwrap();
     let r = tokio::time::timeout(deadline * 5, stop.handle).await;
     assert!(
         r.is_ok(),
         "the server was still running {:?} after the stop",
         deadline * 5
-    );
-    assert!(
-        t0.elapsed() >= deadline.mul_f64(0.9) || t0.elapsed() < deadline,
-        "{:?}",
-        t0.elapsed()
     );
     drop(conn);
 }

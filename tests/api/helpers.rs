@@ -105,17 +105,14 @@ async fn start_with(
     Option<String>,
 ) {
     let settings = Settings {
-        listen: SocketAddr::from(([127, 0, 0, 1], 0)),
         max_sessions,
         // In-process tests are ephemeral; durability is tested on the real binary in
         // tests/durability.
-        store: None,
         auth,
-        cors_origins: Vec::new(),
         shutdown_timeout: deadline,
         quotas,
-        tenant_quotas: Default::default(),
         edges,
+        ..Default::default()
     };
     let app = Application::build(&settings).await.expect("bind");
     let addr = app.local_addr().unwrap();

@@ -333,15 +333,9 @@ pub struct Oracle {
 impl Oracle {
     pub async fn start() -> Oracle {
         let settings = gimbald::server::Settings {
-            listen: SocketAddr::from(([127, 0, 0, 1], 0)),
             max_sessions: 100_000,
-            store: None,
             auth: false,
-            cors_origins: Vec::new(),
-            shutdown_timeout: gimbald::server::DEFAULT_SHUTDOWN_TIMEOUT,
-            quotas: Default::default(),
-            tenant_quotas: Default::default(),
-            edges: Default::default(),
+            ..Default::default()
         };
         let app = gimbald::server::Application::build(&settings)
             .await
