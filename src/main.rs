@@ -71,6 +71,19 @@ struct Args {
     /// Sessions a tenant may run at once.
     #[arg(long, env = "GIMBALD_QUOTA_RUNNING", default_value_t = 16)]
     quota_running: usize,
+    /// Heavy jobs (long steps, geometry, analysis, large downloads) a tenant may have running
+    /// or waiting at once.
+    #[arg(long, env = "GIMBALD_QUOTA_HEAVY_JOBS", default_value_t = 2)]
+    quota_heavy_jobs: usize,
+    /// Heavy jobs running at once over all tenants (default: one per CPU core).
+    #[arg(long, env = "GIMBALD_HEAVY_SLOTS")]
+    heavy_slots: Option<usize>,
+    /// Heavy requests that may wait for a slot at once (one more is 503 `overloaded`).
+    #[arg(long, env = "GIMBALD_HEAVY_QUEUE", default_value_t = 64)]
+    heavy_queue: usize,
+    /// Seconds a heavy request may wait for a slot before it is answered 503 `overloaded`.
+    #[arg(long, env = "GIMBALD_HEAVY_WAIT", default_value_t = 2.0)]
+    heavy_wait: f64,
     /// Requests per second a tenant may make (sustained; bursts of twice that).
     #[arg(long, env = "GIMBALD_QUOTA_RATE", default_value_t = 200.0)]
     quota_rate: f64,
@@ -307,6 +320,7 @@ async fn main() -> ExitCode {
         sessions: args.quota_sessions,
         history_samples: args.quota_history_samples,
         running: args.quota_running,
+        heavy_jobs: args.quota_heavy_jobs,
         rate: args.quota_rate,
         burst: 2.0 * args.quota_rate,
     };
@@ -334,6 +348,13 @@ async fn main() -> ExitCode {
             header_read_timeout: std::time::Duration::from_secs_f64(
                 args.header_read_timeout.clamp(0.1, 3600.0),
             ),
+        },
+        gate: gimbald::http::gate::GateSettings {
+            slots: args
+                .heavy_slots
+                .unwrap_or(gimbald::http::gate::GateSettings::default().slots),
+            queue: args.heavy_queue,
+            wait: std::time::Duration::from_secs_f64(args.heavy_wait.clamp(0.0, 3600.0)),
         },
     };
     let app = match Application::build(&settings).await {

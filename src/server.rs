@@ -36,6 +36,8 @@ pub struct Settings {
     pub tenant_quotas: std::collections::HashMap<String, http::quota::Quotas>,
     /// The edges of the listener: connection cap and header-read timeout.
     pub edges: Edges,
+    /// The admission gate for heavy work.
+    pub gate: http::gate::GateSettings,
 }
 
 /// Limits of the listener.
@@ -70,6 +72,7 @@ impl Default for Settings {
             quotas: http::quota::Quotas::default(),
             tenant_quotas: std::collections::HashMap::new(),
             edges: Edges::default(),
+            gate: http::gate::GateSettings::default(),
         }
     }
 }
@@ -117,6 +120,7 @@ pub struct Application {
     shutdown_timeout: std::time::Duration,
     limits: Arc<http::quota::Limits>,
     edges: Edges,
+    gate: Arc<http::gate::Gate>,
 }
 
 impl Application {
@@ -178,6 +182,7 @@ impl Application {
                 settings.tenant_quotas.clone(),
             )),
             edges: settings.edges,
+            gate: http::gate::Gate::new(settings.gate),
         })
     }
 
@@ -206,6 +211,8 @@ impl Application {
             auth: self.auth,
             cors_origins: self.cors_origins,
             limits: self.limits,
+            gate: self.gate,
+            operations: Default::default(),
         });
         let deadline = self.shutdown_timeout;
         let served = serve(self.listener, app, registry, shutdown, deadline, self.edges).await;

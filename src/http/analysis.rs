@@ -1,5 +1,6 @@
 //! `POST /v1/analysis/equilibria`: critical points of a controller's potential on T2.
 
+use axum::Extension;
 use axum::extract::State as AxState;
 
 use super::extract::ApiJson;
@@ -7,6 +8,7 @@ use super::state::AppState;
 use super::wire::analysis::{EquilibriaRequest, EquilibriaResponse};
 use super::wire::{ApiError, Problem};
 use crate::analysis::{AnalysisOptions, controller_equilibria};
+use crate::auth::Principal;
 
 /// Critical points of the control potential.
 ///
@@ -21,15 +23,19 @@ use crate::analysis::{AnalysisOptions, controller_equilibria};
         (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid parameters", body = Problem, content_type = "application/problem+json"),
+        (status = 429, description = "The tenant's heavy-jobs quota is used up; retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "No admission-gate slot in time; retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn equilibria(
-    AxState(_state): AxState<AppState>,
+    AxState(state): AxState<AppState>,
+    Extension(who): Extension<Principal>,
     ApiJson(body): ApiJson<EquilibriaRequest>,
 ) -> Result<ApiJson<EquilibriaResponse>, ApiError> {
     let inertia = body.inertia.parse()?;
     let controller = body.controller.spec().build(&inertia)?;
     let reference = body.reference.build(&mut Vec::new())?;
     let (r, _) = reference.sample_with_preimage(0.0, [0.0, 0.0]);
+    let _permit = state.heavy(&who).await?;
     let report = tokio::task::spawn_blocking(move || {
         controller_equilibria(controller.as_ref(), &r, &AnalysisOptions::default())
     })

@@ -65,6 +65,7 @@ pub async fn authenticate(State(state): State<AppState>, mut req: Request, next:
         Some(p) => {
             tracing::Span::current().record("tenant", p.tenant.as_str());
             if let Err(wait) = state.limits.admit(&p) {
+                super::gate::rejected("rate");
                 let mut r = ApiError::new(
                     ProblemType::QuotaExceeded,
                     "request rate: this tenant's requests per second are used up",

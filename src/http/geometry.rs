@@ -1,19 +1,25 @@
 //! `/v1/geometry/*`: exact geometry of the double-gimbal torus (docs/theory.md sections 4-7 and 10).
-//! CPU-heavy work runs on the blocking pool; request sizes are capped.
+//! CPU-heavy work runs on the blocking pool behind the admission gate; request sizes are capped.
 
+use axum::Extension;
 use axum::extract::State as AxState;
 
 use super::extract::ApiJson;
 use super::state::AppState;
 use super::wire::geometry::*;
 use super::wire::{ApiError, MAX_ANGLE, Pair, Problem, bounded};
+use crate::auth::Principal;
 use crate::geometry;
 use crate::model::{Inertia, christoffel, gaussian_curvature};
 use crate::torus::{Config, wrap_2pi};
 
-async fn blocking<T: Send + 'static>(
+/// Run `f` on the blocking pool once the admission gate lets `who` in.
+async fn heavy<T: Send + 'static>(
+    state: &AppState,
+    who: &Principal,
     f: impl FnOnce() -> Result<T, ApiError> + Send + 'static,
 ) -> Result<T, ApiError> {
+    let _permit = state.heavy(who).await?;
     tokio::task::spawn_blocking(f).await?
 }
 
@@ -53,15 +59,18 @@ fn family(f: geometry::minimal::Family) -> FamilyView {
         (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid parameters", body = Problem, content_type = "application/problem+json"),
+        (status = 429, description = "The tenant's heavy-jobs quota is used up; retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "No admission-gate slot in time; retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn distance(
-    AxState(_s): AxState<AppState>,
+    AxState(s): AxState<AppState>,
+    Extension(who): Extension<Principal>,
     ApiJson(b): ApiJson<DistanceRequest>,
 ) -> Result<ApiJson<DistanceResponse>, ApiError> {
     let inertia = b.inertia.parse_geometry()?;
     let (p, r) = (b.from.config("from")?, b.to.config("to")?);
     let n = path_points(b.path_points)?;
-    blocking(move || {
+    heavy(&s, &who, move || {
         let m = geometry::minimal::minimal_geodesics(&inertia, p, r)?;
         let mut geodesics = Vec::with_capacity(m.geodesics.len());
         for g in &m.geodesics {
@@ -103,14 +112,17 @@ pub async fn distance(
         (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid parameters", body = Problem, content_type = "application/problem+json"),
+        (status = 429, description = "The tenant's heavy-jobs quota is used up; retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "No admission-gate slot in time; retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn log(
-    AxState(_s): AxState<AppState>,
+    AxState(s): AxState<AppState>,
+    Extension(who): Extension<Principal>,
     ApiJson(b): ApiJson<LogRequest>,
 ) -> Result<ApiJson<LogResponse>, ApiError> {
     let inertia = b.inertia.parse_geometry()?;
     let (q, r) = (b.from.config("from")?, b.to.config("to")?);
-    blocking(move || {
+    heavy(&s, &who, move || {
         let l = geometry::log::log(&inertia, q, r)?;
         Ok(ApiJson(LogResponse {
             velocity: Vector::of(l.velocity),
@@ -134,9 +146,12 @@ pub async fn log(
         (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid parameters", body = Problem, content_type = "application/problem+json"),
+        (status = 429, description = "The tenant's heavy-jobs quota is used up; retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "No admission-gate slot in time; retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn geodesic(
-    AxState(_s): AxState<AppState>,
+    AxState(s): AxState<AppState>,
+    Extension(who): Extension<Principal>,
     ApiJson(b): ApiJson<GeodesicRequest>,
 ) -> Result<ApiJson<GeodesicResponse>, ApiError> {
     let inertia = b.inertia.parse_geometry()?;
@@ -157,7 +172,7 @@ pub async fn geodesic(
     )?;
     bounded("duration", b.duration, 0.0, MAX_GEODESIC_DURATION)?;
     let t = b.duration;
-    blocking(move || {
+    heavy(&s, &who, move || {
         let e = geometry::exp::exp(&inertia, q, v, t)?;
         let path = if n >= 2 {
             let pts = geometry::exp::exp_path(&inertia, q, v, t, n)?;
@@ -204,9 +219,12 @@ pub async fn geodesic(
         (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid parameters", body = Problem, content_type = "application/problem+json"),
+        (status = 429, description = "The tenant's heavy-jobs quota is used up; retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "No admission-gate slot in time; retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn parallel_transport(
-    AxState(_s): AxState<AppState>,
+    AxState(s): AxState<AppState>,
+    Extension(who): Extension<Principal>,
     ApiJson(b): ApiJson<TransportRequest>,
 ) -> Result<ApiJson<TransportResponse>, ApiError> {
     let inertia = b.inertia.parse_geometry()?;
@@ -236,7 +254,7 @@ pub async fn parallel_transport(
         ));
     }
     let along = b.along;
-    blocking(move || {
+    heavy(&s, &who, move || {
         let t = match along {
             Along::Path => geometry::transport::transport_along_path(&inertia, &path, v),
             Along::Geodesic => {
@@ -263,9 +281,12 @@ pub async fn parallel_transport(
         (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid parameters", body = Problem, content_type = "application/problem+json"),
+        (status = 429, description = "The tenant's heavy-jobs quota is used up; retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "No admission-gate slot in time; retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn cut_locus(
-    AxState(_s): AxState<AppState>,
+    AxState(s): AxState<AppState>,
+    Extension(who): Extension<Principal>,
     ApiJson(b): ApiJson<CutLocusRequest>,
 ) -> Result<ApiJson<CutLocusResponse>, ApiError> {
     let inertia = b.inertia.parse_geometry()?;
@@ -276,7 +297,7 @@ pub async fn cut_locus(
             "points_per_branch must be in [2, {MAX_POINTS_PER_BRANCH}]"
         )));
     }
-    blocking(move || {
+    heavy(&s, &who, move || {
         let c = geometry::cut_locus::cut_locus(&inertia, p, n)?;
         use geometry::cut_locus::BranchKind::*;
         let branches = c
@@ -324,13 +345,16 @@ pub async fn cut_locus(
         (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid parameters", body = Problem, content_type = "application/problem+json"),
+        (status = 429, description = "The tenant's heavy-jobs quota is used up; retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "No admission-gate slot in time; retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn injectivity_radius(
-    AxState(_s): AxState<AppState>,
+    AxState(s): AxState<AppState>,
+    Extension(who): Extension<Principal>,
     ApiJson(b): ApiJson<InjectivityRequest>,
 ) -> Result<ApiJson<InjectivityResponse>, ApiError> {
     let inertia = b.inertia.parse_geometry()?;
-    blocking(move || {
+    heavy(&s, &who, move || {
         let r = geometry::injectivity::injectivity_radius(&inertia)?;
         Ok(ApiJson(InjectivityResponse {
             injectivity_radius: r.injectivity_radius,

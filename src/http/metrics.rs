@@ -80,6 +80,24 @@ fn describe() {
         "gimbald_store_commit_failures_total",
         "Group commits that failed"
     );
+    describe_counter!(
+        "gimbald_rejections_total",
+        "Requests refused by a quota or the admission gate, by reason (sessions, \
+         history_samples, running, heavy_jobs, rate, queue_full, queue_deadline)"
+    );
+    describe_gauge!(
+        "gimbald_heavy_queue_depth",
+        "Heavy requests waiting for an admission-gate slot"
+    );
+    describe_gauge!(
+        "gimbald_heavy_running",
+        "Heavy jobs holding an admission-gate slot"
+    );
+    describe_histogram!(
+        "gimbald_heavy_wait_seconds",
+        metrics::Unit::Seconds,
+        "Time heavy requests waited for an admission-gate slot"
+    );
     describe_gauge!(
         "gimbald_process_resident_memory_bytes",
         metrics::Unit::Bytes,
@@ -154,6 +172,9 @@ pub async fn scrape(State(state): State<AppState>) -> Response {
         }
         *known = live.keys().cloned().collect();
     }
+    let (running, waiting) = state.gate.load();
+    metrics::gauge!("gimbald_heavy_running").set(running as f64);
+    metrics::gauge!("gimbald_heavy_queue_depth").set(waiting as f64);
     let (rss, fds) = process();
     if let Some(v) = rss {
         metrics::gauge!("gimbald_process_resident_memory_bytes").set(v);

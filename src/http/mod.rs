@@ -8,10 +8,14 @@ pub mod analysis;
 pub mod auth;
 pub mod contract;
 pub mod credentials;
+pub mod download;
 pub mod extract;
+pub mod gate;
 pub mod geometry;
+pub mod jobs;
 pub mod metrics;
 pub mod openapi;
+pub mod operations;
 pub mod quota;
 pub mod restore;
 pub mod sessions;
@@ -61,6 +65,10 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(sessions::create_session, sessions::list_sessions))
         .routes(routes!(sessions::get_session, sessions::delete_session))
         .routes(routes!(sessions::step_session))
+        .routes(routes!(
+            operations::get_operation,
+            operations::cancel_operation
+        ))
         .routes(routes!(sessions::run_session))
         .routes(routes!(sessions::pause_session))
         .routes(routes!(stream::stream_session))

@@ -1,5 +1,5 @@
-//! Per-tenant quotas: sessions, history samples (the memory budget), running sessions and a
-//! request rate (a token bucket per tenant). They apply to non-admin tokens; admins (operators)
+//! Per-tenant quotas: sessions, history samples (the memory budget), running sessions, heavy
+//! jobs at once (enforced by the [admission gate](super::gate)) and a request rate (a token bucket per tenant). They apply to non-admin tokens; admins (operators)
 //! and servers with authentication off have none. Over a quota: 429 `quota-exceeded` with
 //! `Retry-After`, saying which quota; nothing stored changes.
 
@@ -21,6 +21,8 @@ pub struct Quotas {
     pub history_samples: u64,
     /// Sessions running at once.
     pub running: usize,
+    /// Heavy jobs (long steps, geometry, analysis, large downloads) running or waiting at once.
+    pub heavy_jobs: usize,
     /// Requests per second (sustained).
     pub rate: f64,
     /// Requests in a burst above the rate.
@@ -34,6 +36,7 @@ impl Default for Quotas {
             // 2,000,000 x 136 B = 272 MB of history at most per tenant.
             history_samples: 2_000_000,
             running: 16,
+            heavy_jobs: 2,
             rate: 200.0,
             burst: 400.0,
         }

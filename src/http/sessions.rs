@@ -9,8 +9,9 @@ use uuid::Uuid;
 
 use super::extract::{ApiJson, ApiPath, ApiQuery};
 use super::state::AppState;
+use super::wire::operation::OperationView;
 use super::wire::session::*;
-use super::wire::state::{CsvParts, SampleView, StateView};
+use super::wire::state::StateView;
 use super::wire::{ApiError, ControllerSpec, Problem, ProblemType, ReferenceSpec};
 use crate::auth::Principal;
 use crate::session::{Change, Session};
@@ -134,41 +135,42 @@ pub async fn delete_session(
 /// `steps` (output intervals). Each interval is recorded as one history sample; a step that
 /// pushes samples out of the history ring buffer says so in `evicted` and `warnings`. The step
 /// runs on a copy and is committed whole, so a failed step leaves the session unchanged.
+///
+/// A step of more than 10,000 intervals is heavy work (admission gate, the tenant's heavy-jobs
+/// quota). If it is still computing after 2 s, or the request has `Prefer: respond-async`, the
+/// answer is 202 with `Location: /v1/operations/{id}`: follow it there (progress, ETA, then the
+/// same answer as `result`) or cancel it with `DELETE`.
 #[utoipa::path(post, path = "/v1/sessions/{id}/step", tag = "sessions", request_body = StepRequest,
     params(("id" = String, Path, description = "Session id (UUID)")),
     responses(
         (status = 200, description = "The new state", body = StepResponse),
+        (status = 202, description = "Followed as an operation (long, or `Prefer: respond-async`)", body = OperationView,
+            headers(("location" = String, description = "The operation's URL"))),
         (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "The session is running", body = Problem, content_type = "application/problem+json"),
         (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid request, simulation failure or work limit exceeded; session unchanged", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "The store could not make the change durable; session unchanged, retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
+        (status = 429, description = "A quota (heavy jobs, request rate) is used up; retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The store could not make the change durable, or no admission-gate slot in time; session unchanged, retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn step_session(
     AxState(state): AxState<AppState>,
     Extension(who): Extension<Principal>,
     ApiPath(id): ApiPath<String>,
+    headers: axum::http::HeaderMap,
     ApiJson(body): ApiJson<StepRequest>,
-) -> Result<ApiJson<StepResponse>, ApiError> {
+) -> Result<Response, ApiError> {
     let session = lookup(&state, &who, &id)?;
-    let out = session.step(body.amount()).await?;
-    let mut warnings = Vec::new();
-    if out.evicted > 0 {
-        warnings.push(format!(
-            "this step evicted {} samples from the history (capacity {}); raise history_capacity \
-             or download the trajectory more often",
-            out.evicted, session.config.history_capacity
-        ));
+    let amount = body.amount();
+    let intervals = session.intervals(amount)?;
+    let respond_async = super::operations::prefers_async(&headers);
+    if !respond_async && intervals <= super::operations::HEAVY_STEP_INTERVALS {
+        let out = session.step(amount).await?;
+        return Ok(ApiJson(super::operations::step_response(&session, out)?).into_response());
     }
-    Ok(ApiJson(StepResponse {
-        state: StateView::of(&out.snapshot)?,
-        intervals: out.intervals,
-        evicted: out.evicted,
-        warnings,
-        work: out.work.into(),
-    }))
+    super::operations::step(&state, &who, session, amount, intervals, respond_async).await
 }
 
 /// Replace the controller of a live session.
@@ -248,6 +250,7 @@ pub(super) fn check_running_quota(
         .filter(|s| s.owner == session.owner && s.run_info().running)
         .count();
     if running >= q.running {
+        super::gate::rejected("running");
         return Err(ApiError::new(
             ProblemType::QuotaExceeded,
             format!(
@@ -373,7 +376,10 @@ pub async fn get_state(
 /// Samples oldest first (`since` resumes after a given time). JSON has the samples, the evicted
 /// count and the live changes; CSV (`format=csv`) has one row per sample with the same fields
 /// flattened (`torque_theta`, `reference_phi`, ...), only the columns the session has, every
-/// number written as a float, and a `Content-Disposition` file name.
+/// number written as a float, and a `Content-Disposition` file name. The body is streamed
+/// (chunked) as it is encoded; a download of more than 10,000 samples is heavy work (admission
+/// gate, heavy-jobs quota). If a running session's history wraps past a slow download, the
+/// body ends early with an error instead of having a hole.
 #[utoipa::path(get, path = "/v1/sessions/{id}/trajectory", tag = "sessions",
     params(("id" = String, Path, description = "Session id (UUID)"), TrajectoryQuery),
     responses(
@@ -381,6 +387,8 @@ pub async fn get_state(
             content((Trajectory = "application/json"), (String = "text/csv"))),
         (status = 400, description = "Bad query", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
+        (status = 429, description = "A quota (heavy jobs, request rate) is used up; retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "No admission-gate slot in time; retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn get_trajectory(
     AxState(state): AxState<AppState>,
@@ -389,55 +397,24 @@ pub async fn get_trajectory(
     ApiQuery(q): ApiQuery<TrajectoryQuery>,
 ) -> Result<Response, ApiError> {
     let session = lookup(&state, &who, &id)?;
-    let inertia = session.config.inertia;
-    let (samples, evicted) = session.history_since(q.since);
-    let views: Vec<SampleView> = samples
-        .iter()
-        .map(|s| SampleView::of(&inertia, s))
-        .collect();
-    if views
-        .iter()
-        .any(|v| !(v.energy.is_finite() && v.clairaut_momentum.is_finite()))
-    {
-        return Err(ApiError::non_finite("a sample's energy or momentum"));
-    }
-    Ok(match q.format {
-        TrajectoryFormat::Json => {
-            let events = session
-                .control_echo()
-                .1
-                .iter()
-                .map(EventView::from)
-                .collect();
-            axum::Json(Trajectory {
-                samples: views,
-                evicted,
-                events,
-            })
-            .into_response()
-        }
-        TrajectoryFormat::Csv => {
-            let parts = CsvParts::of(&views);
-            let mut out = String::with_capacity(256 + views.len() * 200);
-            out.push_str(&SampleView::csv_header(parts));
-            out.push('\n');
-            for v in &views {
-                v.csv_row(parts, &mut out);
-            }
-            let name = csv_file_name(session.config.name.as_deref(), session.id);
-            (
-                [
-                    (header::CONTENT_TYPE, "text/csv; charset=utf-8".to_string()),
-                    (
-                        header::CONTENT_DISPOSITION,
-                        format!("attachment; filename=\"{name}.csv\""),
-                    ),
-                ],
-                out,
-            )
-                .into_response()
-        }
-    })
+    let window = session.history_window(q.since);
+    let heavy = if window.1 - window.0 > super::download::HEAVY_SAMPLES {
+        Some(super::download::Heavy {
+            permit: state.heavy(&who).await?,
+            gate: state.gate.clone(),
+            tenant: who.tenant.clone(),
+        })
+    } else {
+        None
+    };
+    let encoding = match q.format {
+        TrajectoryFormat::Json => super::download::Encoding::Json,
+        TrajectoryFormat::Csv => super::download::Encoding::Csv,
+    };
+    let name = csv_file_name(session.config.name.as_deref(), session.id);
+    Ok(super::download::trajectory(
+        session, window, encoding, name, heavy,
+    ))
 }
 
 /// A file name from the session's name (letters, digits, `-`, `_`, `.` kept; others `_`), or

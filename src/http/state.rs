@@ -16,4 +16,20 @@ pub struct AppState {
     pub cors_origins: Vec<String>,
     /// Per-tenant quotas.
     pub limits: Arc<super::quota::Limits>,
+    /// The admission gate for heavy work.
+    pub gate: Arc<super::gate::Gate>,
+    /// Long work in progress or recently finished.
+    pub operations: Arc<super::jobs::Operations>,
+}
+
+impl AppState {
+    /// A slot of the admission gate for `who`'s heavy job, under the tenant's quota.
+    pub async fn heavy(
+        &self,
+        who: &crate::auth::Principal,
+    ) -> Result<super::gate::Permit, super::wire::ApiError> {
+        self.gate
+            .enter(&who.tenant, self.limits.of(who).map(|q| q.heavy_jobs))
+            .await
+    }
 }

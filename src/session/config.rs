@@ -22,6 +22,11 @@ pub const DEFAULT_MAX_SESSIONS: usize = 256;
 /// Longest wall time one hand step request may compute before it is refused (422
 /// `work-limit`, session unchanged).
 pub const MAX_STEP_WALL_TIME: std::time::Duration = std::time::Duration::from_secs(5);
+/// Longest wall time a step followed as an operation (202 `Location: /v1/operations/...`)
+/// may compute before it is refused.
+pub const MAX_OPERATION_WALL_TIME: std::time::Duration = std::time::Duration::from_secs(900);
+/// How often a long step's progress is published to the session's streams.
+pub const PROGRESS_PERIOD: std::time::Duration = std::time::Duration::from_millis(100);
 /// Most events kept per session (oldest dropped first).
 pub const MAX_EVENTS: usize = 1000;
 

@@ -69,9 +69,26 @@ pub enum SessionError {
     /// A tenant quota would be exceeded (which one, and by how much); nothing was changed.
     #[error("quota exceeded: {0}")]
     Quota(String),
+    /// The step was stopped before it finished; nothing was committed.
+    #[error("{0}; session unchanged")]
+    Cancelled(Cancel),
     /// The store could not make the mutation durable; nothing was committed.
     #[error("{0}; the session is unchanged (reads still work); retry later")]
     Storage(#[from] StoreError),
+}
+
+/// What stopped a step before it finished.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum Cancel {
+    /// Its operation was cancelled (`DELETE /v1/operations/{id}`).
+    #[error("cancelled")]
+    Asked,
+    /// The session was deleted meanwhile.
+    #[error("the session was deleted during the step")]
+    Deleted,
+    /// The server is stopping.
+    #[error("the server is shutting down")]
+    Stopping,
 }
 
 /// An invalid value in a step or run request.

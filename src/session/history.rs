@@ -23,10 +23,15 @@ impl History {
         }
     }
 
-    /// Append one sample, evicting the oldest when full.
+    /// Append one sample, evicting the oldest when full. The buffer grows by doubling but
+    /// never past `capacity` samples, so a full history takes capacity x 136 bytes.
     pub fn push(&mut self, s: Sample) {
-        if self.samples.len() == self.capacity {
+        let len = self.samples.len();
+        if len == self.capacity {
             self.samples.pop_front();
+        } else if len == self.samples.capacity() {
+            self.samples
+                .reserve_exact(len.max(16).min(self.capacity - len));
         }
         self.samples.push_back(s);
         self.recorded += 1;
@@ -55,6 +60,25 @@ impl History {
     pub fn since(&self, since: f64) -> Vec<Sample> {
         let start = self.samples.partition_point(|s| s.t <= since);
         self.samples.range(start..).cloned().collect()
+    }
+
+    /// The absolute index (counting every sample ever recorded) of the first kept sample with
+    /// t > `since` (all kept when `None`).
+    pub fn first_since(&self, since: Option<f64>) -> u64 {
+        let start = since.map_or(0, |s| self.samples.partition_point(|x| x.t <= s));
+        self.evicted() + start as u64
+    }
+
+    /// Copy of up to `max` samples from absolute index `from` on; `None` when some of them
+    /// were evicted meanwhile.
+    pub fn chunk(&self, from: u64, max: usize) -> Option<Vec<Sample>> {
+        let evicted = self.evicted();
+        if from < evicted {
+            return None;
+        }
+        let start = ((from - evicted) as usize).min(self.samples.len());
+        let end = start.saturating_add(max).min(self.samples.len());
+        Some(self.samples.range(start..end).cloned().collect())
     }
 
     /// Copy of the kept samples, oldest first.
@@ -95,5 +119,33 @@ mod tests {
             vec![7.0, 8.0, 9.0]
         );
         assert_eq!((h.recorded(), h.evicted()), (15, 12));
+    }
+
+    #[test]
+    fn a_full_history_allocates_its_capacity_not_the_next_power_of_two() {
+        // The documented memory budget: 136 bytes a sample.
+        assert_eq!(std::mem::size_of::<Sample>(), 136);
+        let mut h = History::new(150_000);
+        for k in 0..150_000 {
+            h.push(s(k as f64));
+        }
+        // Doubling alone would reach 262,144 slots.
+        assert!(h.samples.capacity() < 151_000, "{}", h.samples.capacity());
+    }
+
+    #[test]
+    fn chunks_are_addressed_by_absolute_index_and_gaps_are_seen() {
+        let mut h = History::new(4);
+        for k in 0..6 {
+            h.push(s(k as f64));
+        }
+        // Kept: t = 2..5, absolute indices 2..6.
+        assert_eq!(h.first_since(None), 2);
+        assert_eq!(h.first_since(Some(3.0)), 4);
+        let c = h.chunk(3, 2).unwrap();
+        assert_eq!(c.iter().map(|x| x.t).collect::<Vec<_>>(), vec![3.0, 4.0]);
+        assert_eq!(h.chunk(6, 10).unwrap().len(), 0);
+        h.push(s(6.0));
+        assert!(h.chunk(2, 1).is_none(), "index 2 was evicted by the push");
     }
 }

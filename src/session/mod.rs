@@ -7,7 +7,7 @@
 //!
 //! Files, one job each: `registry` (the map of sessions and its cap), `session` (one session
 //! and its single commit path), `run` (the run state) and `runner` (the task that advances a
-//! running session), `publish` (the latest state for streams), `history` (the ring buffer of
+//! running session), `publish` (the latest state for streams), `progress` (how far a long step has got), `history` (the ring buffer of
 //! samples), `journal` (what a store makes durable, and how a session is rebuilt from it),
 //! `config` and `error` (the types the others share).
 //!
@@ -26,6 +26,7 @@ mod config;
 mod error;
 mod history;
 pub mod journal;
+mod progress;
 mod publish;
 mod registry;
 mod run;
@@ -36,15 +37,17 @@ mod session;
 
 pub use config::{
     Change, ChangeKind, Control, ControlEcho, DEFAULT_HISTORY_CAPACITY, DEFAULT_MAX_SESSIONS,
-    Event, MAX_EVENTS, MAX_HISTORY_CAPACITY, MAX_INTERNAL_STEPS_PER_REQUEST, MAX_STEP_WALL_TIME,
-    MAX_STEPS_PER_REQUEST, SessionConfig,
+    Event, MAX_EVENTS, MAX_HISTORY_CAPACITY, MAX_INTERNAL_STEPS_PER_REQUEST,
+    MAX_OPERATION_WALL_TIME, MAX_STEP_WALL_TIME, MAX_STEPS_PER_REQUEST, PROGRESS_PERIOD,
+    SessionConfig,
 };
-pub use error::{RequestError, SessionError, WorkLimit};
+pub use error::{Cancel, RequestError, SessionError, WorkLimit};
 pub use history::History;
 pub use journal::{
     CHECKPOINT_BOUND, CHECKPOINT_INTERVAL, Entry, Journal, JournalFuture, Op, Record, StoreError,
     StoredSession,
 };
+pub use progress::{Progress, ProgressReport};
 pub use publish::Published;
 pub use registry::{OwnerLimit, Registry};
 pub use run::{MAX_RATE, MIN_RATE, RUN_TICK, RunInfo, RunRate};

@@ -97,12 +97,16 @@ impl Registry {
                     h += s.config.history_capacity as u64;
                 }
                 if n >= l.sessions {
+                    metrics::counter!("gimbald_rejections_total", "reason" => "sessions")
+                        .increment(1);
                     return Err(SessionError::Quota(format!(
                         "sessions: this tenant has {n} of its {} sessions; delete one first",
                         l.sessions
                     )));
                 }
                 if h + samples > l.history_samples {
+                    metrics::counter!("gimbald_rejections_total", "reason" => "history_samples")
+                        .increment(1);
                     return Err(SessionError::Quota(format!(
                         "history samples: this tenant's sessions keep {h} of its {} samples, and \
                          this one asks for {samples}; lower history_capacity or delete a session",

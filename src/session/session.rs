@@ -2,17 +2,20 @@
 //! path every mutation goes through ([`Session::mutate`]).
 
 use std::collections::VecDeque;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 
 use uuid::Uuid;
 
 use super::config::{
     Change, ChangeKind, Control, ControlEcho, Event, MAX_EVENTS, MAX_INTERNAL_STEPS_PER_REQUEST,
-    MAX_STEP_WALL_TIME, MAX_STEPS_PER_REQUEST, SessionConfig,
+    MAX_OPERATION_WALL_TIME, MAX_STEP_WALL_TIME, MAX_STEPS_PER_REQUEST, PROGRESS_PERIOD,
+    SessionConfig,
 };
-use super::error::{RequestError, SessionError, WorkLimit};
+use super::error::{Cancel, RequestError, SessionError, WorkLimit};
 use super::history::History;
 use super::journal::{Entry, Journal, Op, Record};
+use super::progress::{Progress, ProgressReport};
 use super::publish::Published;
 use super::run::{BATCH_BUDGET, RunControl, RunInfo};
 use crate::sim::{Sample, SimError, Simulation, StepStats};
@@ -109,6 +112,10 @@ pub struct Session {
     pub(super) journal: Option<Arc<dyn Journal>>,
     /// Set when the session was rebuilt from a store.
     pub restored: Option<Restored>,
+    /// A delete is waiting for the step lock: a long step in progress gives up.
+    abandoning: AtomicBool,
+    /// Progress of the long step in progress, if any, for streams.
+    pub(super) progress: tokio::sync::watch::Sender<Option<ProgressReport>>,
 }
 
 /// A consistent copy of a session's current state.
@@ -155,9 +162,12 @@ pub enum StepAmount {
 enum Budget {
     /// Stop and keep what was done.
     Partial,
-    /// Fail the whole batch.
-    Refuse,
+    /// Fail the whole batch (its budget in whole seconds, for the message).
+    Refuse(u64),
 }
+
+/// What a long step calls between intervals: progress, cancellation.
+pub(super) type Hook<'a> = dyn FnMut(u64, f64) -> Result<(), SessionError> + Send + 'a;
 
 /// A private copy of what a mutation may change; committed whole or not at all.
 #[derive(Debug)]
@@ -180,17 +190,21 @@ impl Draft {
         &mut self,
         n: u64,
         deadline: Option<(std::time::Instant, Budget)>,
+        hook: Option<&mut Hook<'_>>,
     ) -> Result<StepStats, SessionError> {
-        self.advance_limited(n, deadline, true)
+        self.advance_limited(n, deadline, true, hook)
     }
 
     /// [`Draft::advance`], with the per-request work limit only when `limited` (a replay
-    /// redoes, in one go, intervals that were accepted across many requests).
+    /// redoes, in one go, intervals that were accepted across many requests). `hook` is called
+    /// with the intervals done and the time reached whenever the clock is read; an error from
+    /// it ends the batch with that error (nothing is committed).
     fn advance_limited(
         &mut self,
         n: u64,
         deadline: Option<(std::time::Instant, Budget)>,
         limited: bool,
+        mut hook: Option<&mut Hook<'_>>,
     ) -> Result<StepStats, SessionError> {
         let before = self.sim.stats();
         self.samples
@@ -199,17 +213,21 @@ impl Draft {
         // many internal steps since the last reading (one interval can hold many).
         let mut internal = before.steps + before.rejected;
         let mut internal_at_check = internal;
+        let watched = deadline.is_some() || hook.is_some();
         for i in 0..n {
-            if let Some((d, budget)) = deadline
-                && (i % 16 == 15 || internal - internal_at_check > 1024)
-            {
+            if watched && (i % 16 == 15 || internal - internal_at_check > 1024) {
                 internal_at_check = internal;
-                if std::time::Instant::now() > d {
+                if let Some(h) = hook.as_mut() {
+                    h(i, self.sim.time())?;
+                }
+                if let Some((d, budget)) = deadline
+                    && std::time::Instant::now() > d
+                {
                     match budget {
                         Budget::Partial => break,
-                        Budget::Refuse => {
+                        Budget::Refuse(seconds) => {
                             return Err(WorkLimit::WallTime {
-                                seconds: MAX_STEP_WALL_TIME.as_secs(),
+                                seconds,
                                 t: self.sim.time(),
                             }
                             .into());
@@ -343,6 +361,8 @@ impl Session {
             shutdown,
             journal,
             restored: None,
+            abandoning: AtomicBool::new(false),
+            progress: tokio::sync::watch::Sender::new(None),
         }
     }
 
@@ -387,7 +407,12 @@ impl Session {
 
     /// Mark the session deleted (durably first): its run stops and its streams close.
     pub(super) async fn delete(&self) -> Result<(), SessionError> {
-        let _serial = self.step_lock.lock().await;
+        // A long step in progress holds the step lock: ask it to stop (it leaves the session
+        // unchanged) rather than wait for it.
+        self.abandoning.store(true, Ordering::Relaxed);
+        let serial = self.step_lock.lock().await;
+        self.abandoning.store(false, Ordering::Relaxed);
+        let _serial = serial;
         if self.is_closed() {
             return Err(SessionError::NotFound(self.id));
         }
@@ -407,6 +432,22 @@ impl Session {
             Some(s) => d.history.since(s),
         };
         (v, d.history.evicted())
+    }
+
+    /// Where a download of the samples with t > `since` starts and ends (absolute indices,
+    /// [`History::first_since`]), and the evicted count, at this moment.
+    pub fn history_window(&self, since: Option<f64>) -> (u64, u64, u64) {
+        let d = self.lock();
+        (
+            d.history.first_since(since),
+            d.history.recorded(),
+            d.history.evicted(),
+        )
+    }
+
+    /// Up to `max` samples from absolute index `from` ([`History::chunk`]).
+    pub fn history_chunk(&self, from: u64, max: usize) -> Option<Vec<Sample>> {
+        self.lock().history.chunk(from, max)
     }
 
     /// The current control configuration in the caller's form, and the live changes so far.
@@ -511,7 +552,8 @@ impl Session {
                     return Ok(());
                 }
                 let deadline = std::time::Instant::now() + BATCH_BUDGET;
-                d.advance(n, Some((deadline, Budget::Partial))).map(|_| ())
+                d.advance(n, Some((deadline, Budget::Partial)), None)
+                    .map(|_| ())
             },
             |_| {},
         )
@@ -548,12 +590,31 @@ impl Session {
 
     /// Advance the session by hand (refused while it runs); commits only on success.
     pub async fn step(self: &Arc<Self>, amount: StepAmount) -> Result<StepOutcome, SessionError> {
+        self.step_with(amount, None).await
+    }
+
+    /// The output intervals `amount` stands for, or why it is refused.
+    pub fn intervals(&self, amount: StepAmount) -> Result<u64, SessionError> {
+        intervals_for(amount, self.time_dt().1)
+    }
+
+    /// [`Session::step`] followed by `progress` (an operation): it is updated as the step
+    /// goes, published to the session's streams every [`PROGRESS_PERIOD`], and cancels the
+    /// step when cancelled; such a step may take [`MAX_OPERATION_WALL_TIME`] instead of
+    /// [`MAX_STEP_WALL_TIME`]. Deleting the session or stopping the server also ends it.
+    /// Whatever ends it early, the session is unchanged.
+    pub async fn step_with(
+        self: &Arc<Self>,
+        amount: StepAmount,
+        progress: Option<Arc<Progress>>,
+    ) -> Result<StepOutcome, SessionError> {
         if self.run_info().running {
             return Err(SessionError::Running);
         }
-        let n = intervals_for(amount, self.time_dt().1)?;
+        let n = self.intervals(amount)?;
         let this = self.clone();
-        let (work, evicted) = self
+        let followed = progress.clone();
+        let result = self
             .mutate(
                 true,
                 Log::Op(Op::Step),
@@ -562,12 +623,48 @@ impl Session {
                     if this.run_info().running {
                         return Err(SessionError::Running);
                     }
-                    let deadline = std::time::Instant::now() + MAX_STEP_WALL_TIME;
-                    d.advance(n, Some((deadline, Budget::Refuse)))
+                    let budget = if progress.is_some() {
+                        MAX_OPERATION_WALL_TIME
+                    } else {
+                        MAX_STEP_WALL_TIME
+                    };
+                    let deadline = std::time::Instant::now() + budget;
+                    let mut published = std::time::Instant::now();
+                    let mut hook = |done: u64, t: f64| -> Result<(), SessionError> {
+                        if this.abandoning.load(Ordering::Relaxed) {
+                            return Err(SessionError::Cancelled(Cancel::Deleted));
+                        }
+                        if *this.shutdown.borrow() {
+                            return Err(SessionError::Cancelled(Cancel::Stopping));
+                        }
+                        if let Some(p) = &progress {
+                            p.update(done, t);
+                            if p.is_cancelled() {
+                                return Err(SessionError::Cancelled(Cancel::Asked));
+                            }
+                            if published.elapsed() >= PROGRESS_PERIOD {
+                                published = std::time::Instant::now();
+                                this.progress.send_replace(Some(p.report(false)));
+                            }
+                        }
+                        Ok(())
+                    };
+                    d.advance(
+                        n,
+                        Some((deadline, Budget::Refuse(budget.as_secs()))),
+                        Some(&mut hook),
+                    )
                 },
                 |_| {},
             )
-            .await?;
+            .await;
+        if let Some(p) = &followed {
+            if result.is_ok() {
+                p.update(n, self.time_dt().0);
+            }
+            self.progress.send_replace(Some(p.report(true)));
+        }
+        let (work, evicted) = result?;
         Ok(StepOutcome {
             snapshot: self.snapshot(),
             intervals: n,
@@ -642,7 +739,7 @@ pub(super) fn replay(
         };
         match step {
             Replay::Advance(n) => {
-                draft.advance_limited(n, None, false)?;
+                draft.advance_limited(n, None, false, None)?;
             }
             Replay::Change(change, echo, notes) => {
                 draft.change(&config, change, echo, notes)?;
@@ -716,6 +813,11 @@ impl Session {
     /// Resolves when the session is deleted.
     pub fn closed_signal(&self) -> tokio::sync::watch::Receiver<bool> {
         self.closed.subscribe()
+    }
+
+    /// Follow the progress of the session's long steps (operations).
+    pub fn progress_signal(&self) -> tokio::sync::watch::Receiver<Option<ProgressReport>> {
+        self.progress.subscribe()
     }
 
     /// True once deleted.

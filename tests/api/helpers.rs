@@ -199,6 +199,24 @@ impl TestApp {
         }
     }
 
+    /// A server built from `settings` and its first admin token when authentication is on (this
+    /// handle sends it). `exclusive`: no other API test runs meanwhile (timing and memory
+    /// measurements).
+    pub async fn spawn_custom(settings: Settings, exclusive: bool) -> (Self, Option<String>) {
+        let guard = if exclusive {
+            TimingGuard::Exclusive(TIMING.clone().write_owned().await)
+        } else {
+            Self::shared().await
+        };
+        let app = Application::build(&settings).await.expect("bind");
+        let addr = app.local_addr().unwrap();
+        let token = app.admin_token().map(str::to_string);
+        tokio::spawn(app.run_until_stopped(std::future::pending()));
+        let mut this = Self::with(addr, guard);
+        this.client = client_with(token.as_deref());
+        (this, token)
+    }
+
     /// A server with the default session cap.
     pub async fn spawn() -> Self {
         Self::spawn_with(DEFAULT_MAX_SESSIONS).await

@@ -68,6 +68,8 @@ pub struct Caller {
     pub limits: Arc<crate::http::quota::Limits>,
     /// The stream's principal.
     pub who: crate::auth::Principal,
+    /// The admission gate (heavy steps pass it, as over REST).
+    pub gate: Arc<crate::http::gate::Gate>,
 }
 
 pub async fn execute(session: &Arc<Session>, caller: &Caller, text: &str) -> Message {
@@ -122,6 +124,13 @@ pub async fn execute(session: &Arc<Session>, caller: &Caller, text: &str) -> Mes
                         ));
                     }
                 };
+                let _permit =
+                    if session.intervals(amount)? > crate::http::operations::HEAVY_STEP_INTERVALS {
+                        let quota = caller.limits.of(&caller.who).map(|q| q.heavy_jobs);
+                        Some(caller.gate.enter(&caller.who.tenant, quota).await?)
+                    } else {
+                        None
+                    };
                 session.step(amount).await?;
             }
         }

@@ -75,6 +75,8 @@ pub struct Signals {
     pub shutdown: tokio::sync::watch::Receiver<bool>,
     /// Session deleted.
     pub closed: tokio::sync::watch::Receiver<bool>,
+    /// Progress of the session's long steps (sent as `progress` messages).
+    pub progress: tokio::sync::watch::Receiver<Option<crate::session::ProgressReport>>,
 }
 
 /// Resolves once the flag is (or becomes) true; pends for ever if its sender is gone.
@@ -85,7 +87,7 @@ pub async fn signalled(rx: &mut tokio::sync::watch::Receiver<bool>) {
 }
 
 /// A connection's parts shared by both pacing modes, and the events every connection serves
-/// whatever its pacing: command replies, keepalive pings, server shutdown (close 1001) and
+/// whatever its pacing: command replies, operation progress, keepalive pings, server shutdown (close 1001) and
 /// session deletion (close 4000). Dropping it stops the reader task.
 pub struct Connection<W> {
     /// The sending half.
@@ -96,6 +98,7 @@ pub struct Connection<W> {
     // Made once, not per wake-up: a fresh waiter each turn costs a notify per frame.
     stopping: Pin<Box<dyn Future<Output = ()> + Send>>,
     deleted: Pin<Box<dyn Future<Output = ()> + Send>>,
+    progress: tokio::sync::watch::Receiver<Option<crate::session::ProgressReport>>,
     ping: tokio::time::Interval,
 }
 
@@ -110,13 +113,16 @@ impl<W: Sink<Message> + Unpin> Connection<W> {
         let Signals {
             mut shutdown,
             mut closed,
+            mut progress,
         } = signals;
+        progress.mark_unchanged();
         Self {
             writer,
             replies,
             reader,
             stopping: Box::pin(async move { signalled(&mut shutdown).await }),
             deleted: Box::pin(async move { signalled(&mut closed).await }),
+            progress,
             ping: tokio::time::interval_at(
                 tokio::time::Instant::now() + PING_INTERVAL,
                 PING_INTERVAL,
@@ -145,6 +151,14 @@ impl<W: Sink<Message> + Unpin> Connection<W> {
                         self.writer.close(code, reason).await;
                     }
                     return None;
+                }
+                Ok(()) = self.progress.changed() => {
+                    let report = *self.progress.borrow_and_update();
+                    if let Some(r) = report
+                        && !self.writer.send(frame::progress(&r)).await
+                    {
+                        return None;
+                    }
                 }
                 Some(reply) = self.replies.recv() => {
                     if !self.writer.send(reply).await {

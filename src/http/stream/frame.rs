@@ -138,3 +138,23 @@ pub fn close(code: u16, reason: &'static str) -> Message {
         reason: Utf8Bytes::from_static(reason),
     }))
 }
+
+/// A `progress` message: how far a long step (an operation) on the session has got. Sent as
+/// JSON text whatever the stream's format, at most every 100 ms, and once when it is over.
+pub fn progress(r: &crate::session::ProgressReport) -> Message {
+    let fraction = if r.total == 0 {
+        1.0
+    } else {
+        r.done as f64 / r.total as f64
+    };
+    let v = serde_json::json!({
+        "type": "progress",
+        "operation": r.operation.to_string(),
+        "intervals_done": r.done,
+        "intervals_total": r.total,
+        "progress": fraction,
+        "simulated_time": r.t,
+        "finished": r.finished,
+    });
+    Message::Text(Utf8Bytes::from(v.to_string()))
+}

@@ -123,6 +123,7 @@ pub async fn stream_session(
     let caller = command::Caller {
         registry: state.registry.clone(),
         limits: state.limits.clone(),
+        gate: state.gate.clone(),
         who,
     };
     let format = q.format;
@@ -199,6 +200,7 @@ pub async fn serve<W, R, E>(
     let signals = Signals {
         shutdown: registry.shutdown_signal(),
         closed: session.closed_signal(),
+        progress: session.progress_signal(),
     };
     let conn = Connection::new(writer, reply_rx, reader, signals);
     match pace {

@@ -18,6 +18,7 @@ pub mod bounds;
 pub mod controller;
 pub mod geometry;
 pub mod integer;
+pub mod operation;
 pub mod pair;
 pub mod plant;
 pub mod problem;

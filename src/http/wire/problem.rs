@@ -95,10 +95,13 @@ problem_types! {
     /// The store could not make a mutation durable (disk full, database unreachable); the
     /// session is unchanged and reads still work. Retry after `Retry-After` seconds.
     StorageUnavailable = ("storage-unavailable", SERVICE_UNAVAILABLE, "Storage unavailable"),
-    /// Too many open connections; retry after `Retry-After`.
+    /// Too many open connections, or heavy work found no slot of the admission gate in time;
+    /// retry after `Retry-After`.
     Overloaded = ("overloaded", SERVICE_UNAVAILABLE, "Overloaded"),
     /// The server is stopping, or its store is unreachable (`GET /readyz`).
     NotReady = ("not-ready", SERVICE_UNAVAILABLE, "Not ready"),
+    /// The operation was cancelled before it finished; the session is unchanged.
+    Cancelled = ("cancelled", CONFLICT, "Cancelled"),
     /// A bug: never the client's fault.
     Internal = ("internal", INTERNAL_SERVER_ERROR, "Internal error"),
 }
@@ -285,6 +288,9 @@ impl From<SessionError> for ApiError {
             SessionError::Running => ProblemType::SessionRunning,
             SessionError::Storage(_) => ProblemType::StorageUnavailable,
             SessionError::Quota(_) => ProblemType::QuotaExceeded,
+            SessionError::Cancelled(crate::session::Cancel::Asked) => ProblemType::Cancelled,
+            SessionError::Cancelled(crate::session::Cancel::Deleted) => ProblemType::NotFound,
+            SessionError::Cancelled(crate::session::Cancel::Stopping) => ProblemType::NotReady,
         };
         Self::new(kind, detail)
     }
