@@ -7,6 +7,7 @@ mod edges;
 mod geometry;
 mod helpers;
 mod openapi;
+mod operations;
 mod problems;
 mod quotas;
 mod sessions;

@@ -1,6 +1,6 @@
 //! Tenant quotas through the real server: each quota's answer (429 `quota-exceeded` with
 //! `Retry-After`, naming the quota), nothing changed by a refused request, one tenant's quota
-//! not touching another's, and admins unlimited.
+//! not touching another's, admins unlimited, and the memory budget measured as resident memory.
 
 use reqwest::StatusCode;
 use serde_json::{Value, json};
@@ -124,4 +124,105 @@ async fn the_request_rate_is_a_token_bucket_per_tenant() {
     // B is not slowed by A; the service routes are not rate limited.
     assert_eq!(b.list_sessions().await.status, StatusCode::OK);
     assert_eq!(a.healthz().await.status, StatusCode::OK);
+}
+
+/// The process's resident memory, from `/metrics` (the server runs in this test process).
+async fn rss(app: &TestApp) -> f64 {
+    let m = app
+        .request(reqwest::Method::GET, "/metrics", None, "")
+        .await
+        .text;
+    m.lines()
+        .find_map(|l| l.strip_prefix("gimbald_process_resident_memory_bytes "))
+        .expect("the RSS gauge")
+        .trim()
+        .parse()
+        .unwrap()
+}
+
+/// Step `id` by `steps` intervals, following the operation if the answer is 202.
+async fn step_through(app: &TestApp, id: &str, steps: u64) {
+    let r = app.step(id, &json!({ "steps": steps })).await;
+    match r.status {
+        StatusCode::OK => {}
+        StatusCode::ACCEPTED => {
+            let loc = format!("/v1/operations/{}", r.body["id"].as_str().unwrap());
+            loop {
+                let v = app.request(reqwest::Method::GET, &loc, None, "").await.body;
+                if v["status"] != "running" {
+                    assert_eq!(v["status"], "succeeded", "{v}");
+                    break;
+                }
+                tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+            }
+        }
+        s => panic!("{s}: {}", r.text),
+    }
+}
+
+#[tokio::test]
+async fn the_memory_budget_holds_while_a_tenant_tries_to_exceed_it() {
+    // A budget of 400,000 samples (54 MB at 136 bytes each); the tenant asks for ten sessions
+    // of 200,000 (272 MB), fills what it gets twice over and downloads it all, four at once.
+    const BUDGET: u64 = 400_000;
+    const BYTES_PER_SAMPLE: f64 = 136.0;
+    let settings = gimbald::server::Settings {
+        quotas: gimbald::http::quota::Quotas {
+            history_samples: BUDGET,
+            heavy_jobs: 8,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let (admin, _) = TestApp::spawn_custom(settings, true).await;
+    let a = admin.with_token(Some(&admin.make_token("greedy").await.0));
+    let before = rss(&admin).await;
+    let mut ids = Vec::new();
+    for _ in 0..10 {
+        let r = a.create_session(&body(200_000)).await;
+        match r.status {
+            StatusCode::CREATED => ids.push(r.body["id"].as_str().unwrap().to_string()),
+            _ => over(&r, "quota exceeded: history samples"),
+        }
+    }
+    assert_eq!(ids.len(), 2);
+    for id in &ids {
+        step_through(&a, id, 400_000).await;
+    }
+    let downloads = (0..4).map(|k| {
+        let (client, url) = (
+            a.client.clone(),
+            a.url(&format!("/v1/sessions/{}/trajectory", ids[k % 2])),
+        );
+        tokio::spawn(async move {
+            let mut r = client.get(url).send().await.unwrap();
+            assert_eq!(r.status(), StatusCode::OK);
+            assert!(r.headers().get("content-length").is_none(), "streamed");
+            let mut bytes = 0usize;
+            while let Some(c) = r.chunk().await.unwrap() {
+                bytes += c.len();
+            }
+            bytes
+        })
+    });
+    let sizes: Vec<usize> = futures_util::future::join_all(downloads)
+        .await
+        .into_iter()
+        .map(|r| r.unwrap())
+        .collect();
+    // Each body is the whole history: 200,000 samples of over 100 bytes of JSON each.
+    assert!(sizes.iter().all(|&n| n > 200_000 * 100), "{sizes:?}");
+    let after = rss(&admin).await;
+    let budget = BUDGET as f64 * BYTES_PER_SAMPLE;
+    let allowance = 64.0 * 1024.0 * 1024.0;
+    eprintln!(
+        "RSS grew {:.1} MB for a {:.1} MB history budget",
+        (after - before) / 1e6,
+        budget / 1e6
+    );
+    assert!(
+        after - before < 1.1 * budget + allowance,
+        "RSS grew {} bytes; budget {budget} + {allowance}",
+        after - before
+    );
 }
