@@ -255,17 +255,29 @@ async fn main() -> ExitCode {
         return ExitCode::SUCCESS;
     }
     let filter = tracing_subscriber::EnvFilter::try_from_env("GIMBALD_LOG")
-        .unwrap_or_else(|_| "gimbald=info,tower_http=info".into());
+        .unwrap_or_else(|_| "gimbald=info".into());
+    // Lines are written by a background thread, so a request never waits on the terminal or
+    // the log file; nothing is dropped (a full buffer makes the writer wait), and the guard
+    // flushes what is left when main returns. The thread flushes whenever it has caught up, so
+    // under load many lines go out in one write and an idle server's lines go out at once.
+    let (writer, _log_flush) = tracing_appender::non_blocking::NonBlockingBuilder::default()
+        .lossy(false)
+        .finish(std::io::BufWriter::with_capacity(
+            64 * 1024,
+            std::io::stdout(),
+        ));
     if args.log_format == "json" {
         tracing_subscriber::fmt()
             .json()
             .with_current_span(true)
             .with_env_filter(filter)
+            .with_writer(writer)
             .init();
     } else {
         tracing_subscriber::fmt()
             .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stdout()))
             .with_env_filter(filter)
+            .with_writer(writer)
             .init();
     }
     if !(args.shutdown_timeout.is_finite() && args.shutdown_timeout >= 0.0) {

@@ -206,14 +206,14 @@ impl Application {
         let last_word = self.registry.clone();
         let store = self.store.clone();
         http::credentials::spawn_refresh(self.auth.clone(), self.registry.shutdown_signal());
-        let app = http::app(http::AppState {
+        let app = http::app(http::AppState::new(http::state::Shared {
             registry: self.registry,
             auth: self.auth,
-            cors_origins: self.cors_origins,
+            cors_origins: self.cors_origins.into(),
             limits: self.limits,
             gate: self.gate,
             operations: Default::default(),
-        });
+        }));
         let deadline = self.shutdown_timeout;
         let served = serve(self.listener, app, registry, shutdown, deadline, self.edges).await;
         // A clean stop: every run has stopped, so a last checkpoint of each session loses
@@ -321,7 +321,7 @@ async fn serve(
 /// `headers-too-large` (problem+json) for more than [`http::MAX_HEADERS`].
 pub const MAX_HEADER_BYTES: usize = 64 * 1024;
 /// See [`MAX_HEADER_BYTES`].
-pub const HTTP_MAX_HEADERS: usize = 1000;
+pub const HTTP_MAX_HEADERS: usize = 256;
 
 /// Answer a connection over the cap with a 503 and close it.
 async fn refuse(mut tcp: tokio::net::TcpStream) {

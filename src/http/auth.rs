@@ -12,6 +12,10 @@ use super::state::AppState;
 use super::wire::{ApiError, ProblemType};
 use crate::auth::Principal;
 
+/// The tenant a request acted for, left in its response's extensions for the access log.
+#[derive(Debug, Clone)]
+pub struct Tenant(pub String);
+
 fn unauthorized(detail: &str) -> Response {
     let mut r = ApiError::new(ProblemType::Unauthorized, detail).into_response();
     r.headers_mut().insert(
@@ -63,7 +67,7 @@ pub async fn authenticate(State(state): State<AppState>, mut req: Request, next:
     };
     match who {
         Some(p) => {
-            tracing::Span::current().record("tenant", p.tenant.as_str());
+            let tenant = Tenant(p.tenant.clone());
             if let Err(wait) = state.limits.admit(&p) {
                 super::gate::rejected("rate");
                 let mut r = ApiError::new(
@@ -75,10 +79,13 @@ pub async fn authenticate(State(state): State<AppState>, mut req: Request, next:
                 if let Ok(v) = axum::http::HeaderValue::from_str(&secs.to_string()) {
                     r.headers_mut().insert(axum::http::header::RETRY_AFTER, v);
                 }
+                r.extensions_mut().insert(tenant);
                 return r;
             }
             req.extensions_mut().insert(p);
-            next.run(req).await
+            let mut r = next.run(req).await;
+            r.extensions_mut().insert(tenant);
+            r
         }
         None => unauthorized(
             "authentication required: send `Authorization: Bearer <token>` (a stream may use \

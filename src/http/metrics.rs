@@ -109,23 +109,112 @@ fn describe() {
     );
 }
 
-/// The middleware: count and time every request by route template.
-pub async fn record(req: Request, next: Next) -> Response {
-    let route = req
-        .extensions()
-        .get::<MatchedPath>()
-        .map_or_else(|| "(unmatched)".to_string(), |p| p.as_str().to_string());
-    let method = req.method().as_str().to_string();
+/// Method names as static strings (no allocation per request for the common ones).
+fn method_name(m: &axum::http::Method) -> metrics::SharedString {
+    use axum::http::Method;
+    match *m {
+        Method::GET => "GET".into(),
+        Method::POST => "POST".into(),
+        Method::PUT => "PUT".into(),
+        Method::DELETE => "DELETE".into(),
+        Method::HEAD => "HEAD".into(),
+        Method::OPTIONS => "OPTIONS".into(),
+        Method::PATCH => "PATCH".into(),
+        _ => m.as_str().to_string().into(),
+    }
+}
+
+/// The middleware around every route: authenticate the request ([`super::auth::authenticate`]),
+/// count and time it by route template, and write its access-log line (INFO, target `gimbald::access`): method, route template (never the concrete path with
+/// its ids), status, latency, request id and tenant; never bodies or tokens.
+pub async fn record(state: State<AppState>, req: Request, next: Next) -> Response {
+    let route = req.extensions().get::<MatchedPath>().cloned();
+    let route = route.as_ref().map_or("(unmatched)", MatchedPath::as_str);
+    let method = method_name(req.method());
+    let request_id = req.headers().get("x-request-id").cloned();
     let t0 = Instant::now();
-    let resp = next.run(req).await;
-    let status = resp.status().as_u16().to_string();
-    metrics::counter!("gimbald_http_requests_total", "route" => route.clone(),
-        "method" => method.clone(), "status" => status)
-    .increment(1);
-    metrics::histogram!("gimbald_http_request_duration_seconds", "route" => route,
-        "method" => method)
-    .record(t0.elapsed().as_secs_f64());
+    let resp = super::auth::authenticate(state, req, next).await;
+    let elapsed = t0.elapsed();
+    let status = resp.status().as_u16();
+    request_metrics(route, &method, status).record(elapsed.as_secs_f64());
+    if tracing::enabled!(target: "gimbald::access", tracing::Level::INFO) {
+        let tenant = resp
+            .extensions()
+            .get::<super::auth::Tenant>()
+            .map_or("", |t| t.0.as_str());
+        let id = request_id
+            .as_ref()
+            .and_then(|v| v.to_str().ok())
+            .unwrap_or("");
+        tracing::info!(target: "gimbald::access", method = %method, route = %route, status,
+            latency_us = elapsed.as_micros() as u64, request_id = id, tenant, "request");
+    }
     resp
+}
+
+/// The request counter and latency histogram of one route, method and status.
+#[derive(Clone)]
+struct RouteMetrics {
+    requests: metrics::Counter,
+    latency: metrics::Histogram,
+}
+
+impl RouteMetrics {
+    fn record(&self, seconds: f64) {
+        self.requests.increment(1);
+        self.latency.record(seconds);
+    }
+}
+
+type RouteKey = (metrics::SharedString, u16);
+type RouteTable = std::collections::HashMap<String, Vec<(RouteKey, RouteMetrics)>>;
+
+/// Handles by route template, then (method, status): registering a labelled metric builds and
+/// hashes its key, so each request looks its handles up here instead (a read lock).
+static ROUTES: std::sync::LazyLock<std::sync::RwLock<RouteTable>> =
+    std::sync::LazyLock::new(Default::default);
+
+fn request_metrics(route: &str, method: &metrics::SharedString, status: u16) -> RouteMetrics {
+    let find = |v: &Vec<(RouteKey, RouteMetrics)>| {
+        v.iter()
+            .find(|((m, s), _)| *s == status && m == method)
+            .map(|(_, h)| h.clone())
+    };
+    if let Some(h) = ROUTES
+        .read()
+        .unwrap_or_else(|e| e.into_inner())
+        .get(route)
+        .and_then(find)
+    {
+        return h;
+    }
+    let h = RouteMetrics {
+        requests: metrics::counter!("gimbald_http_requests_total",
+            "route" => route.to_string(), "method" => method.clone(),
+            "status" => status_label(status)),
+        latency: metrics::histogram!("gimbald_http_request_duration_seconds",
+            "route" => route.to_string(), "method" => method.clone()),
+    };
+    let mut map = ROUTES.write().unwrap_or_else(|e| e.into_inner());
+    let v = map.entry(route.to_string()).or_default();
+    if let Some(found) = find(v) {
+        return found;
+    }
+    v.push(((method.clone(), status), h.clone()));
+    h
+}
+
+/// Status codes as static strings for the common ones.
+fn status_label(s: u16) -> metrics::SharedString {
+    match s {
+        200 => "200".into(),
+        201 => "201".into(),
+        202 => "202".into(),
+        204 => "204".into(),
+        404 => "404".into(),
+        422 => "422".into(),
+        _ => s.to_string().into(),
+    }
 }
 
 /// Resident set size and open descriptors, from /proc (Linux).

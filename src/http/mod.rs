@@ -29,7 +29,6 @@ use axum::Router;
 use axum::extract::DefaultBodyLimit;
 use tower_http::cors::{AllowOrigin, CorsLayer};
 use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetRequestIdLayer};
-use tower_http::trace::TraceLayer;
 use utoipa::OpenApi;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
@@ -123,112 +122,91 @@ async fn method_not_allowed() -> ApiError {
 }
 
 /// The application router (kept apart from serving, so tests can drive it directly).
+///
+/// Layers that need the matched route (metrics and the access log, authentication) wrap each
+/// route; those that do not (request ids, the header cap, CORS) wrap the router once. Axum
+/// clones a route's whole stack for every request, so what is layered per route is kept cheap
+/// to clone (the state is a handful of `Arc`s).
 pub fn app(state: AppState) -> Router {
     contract::install(openapi_value);
     let (router, _) = api_router().split_for_parts();
-    let authenticate = axum::middleware::from_fn_with_state(state.clone(), auth::authenticate);
     let cors = cors(&state.cors_origins);
     let ready = readyz_route(state.clone());
     metrics::handle();
     let scrape = Router::new()
         .route("/metrics", axum::routing::get(metrics::scrape))
         .with_state(state.clone());
-    router
+    let routes = router
         .merge(web::router(openapi_json()))
-        .with_state(state)
+        .with_state(state.clone())
         .merge(ready)
         .merge(scrape)
         .merge(swagger_ui())
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
-        .layer(authenticate)
-        .layer(axum::middleware::from_fn(header_count))
-        .layer(axum::middleware::from_fn(problem_request_id))
-        .layer(axum::middleware::from_fn(metrics::record))
-        .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
-        .layer(cors)
-        .layer(access_log())
-        .layer(PropagateRequestIdLayer::x_request_id())
+        // One layer (one boxed level per route, cloned per request): metrics and the access
+        // log around authentication.
+        .layer(
+            tower::ServiceBuilder::new()
+                .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
+                .layer(axum::middleware::from_fn_with_state(state, metrics::record)),
+        );
+    let outer = tower::ServiceBuilder::new()
         .layer(SetRequestIdLayer::x_request_id(MakeRequestUuid))
+        .layer(PropagateRequestIdLayer::x_request_id())
+        .layer(axum::middleware::from_fn(edge_checks))
+        .option_layer(cors);
+    Router::new().fallback_service(outer.service(routes))
 }
 
-/// Same-origin by default (no CORS headers: gimbald's own pages need none); the listed origins
-/// may call the API from a browser, with a token.
-fn cors(origins: &[String]) -> CorsLayer {
+/// Same-origin by default (no CORS layer at all: gimbald's own pages need none); the listed
+/// origins may call the API from a browser, with a token.
+fn cors(origins: &[String]) -> Option<CorsLayer> {
+    if origins.is_empty() {
+        return None;
+    }
     let list: Vec<axum::http::HeaderValue> =
         origins.iter().filter_map(|o| o.parse().ok()).collect();
-    CorsLayer::new()
-        .allow_origin(AllowOrigin::list(list))
-        .allow_methods([
-            axum::http::Method::GET,
-            axum::http::Method::POST,
-            axum::http::Method::PUT,
-            axum::http::Method::DELETE,
-        ])
-        .allow_headers([
-            axum::http::header::AUTHORIZATION,
-            axum::http::header::CONTENT_TYPE,
-        ])
-        .expose_headers([axum::http::HeaderName::from_static("x-request-id")])
+    Some(
+        CorsLayer::new()
+            .allow_origin(AllowOrigin::list(list))
+            .allow_methods([
+                axum::http::Method::GET,
+                axum::http::Method::POST,
+                axum::http::Method::PUT,
+                axum::http::Method::DELETE,
+            ])
+            .allow_headers([
+                axum::http::header::AUTHORIZATION,
+                axum::http::header::CONTENT_TYPE,
+            ])
+            .expose_headers([axum::http::HeaderName::from_static("x-request-id")]),
+    )
 }
 
-/// One access-log line per request at INFO: method, route template (never the concrete path
-/// with its ids), status, latency, request id and tenant; never bodies or tokens.
-fn access_log() -> tower_http::trace::TraceLayer<
-    tower_http::classify::SharedClassifier<tower_http::classify::ServerErrorsAsFailures>,
-    impl Fn(&axum::http::Request<axum::body::Body>) -> tracing::Span + Clone,
-    tower_http::trace::DefaultOnRequest,
-    tower_http::trace::DefaultOnResponse,
-> {
-    TraceLayer::new_for_http()
-        .make_span_with(|req: &axum::http::Request<axum::body::Body>| {
-            let route = req
-                .extensions()
-                .get::<axum::extract::MatchedPath>()
-                .map_or("(unmatched)", |p| p.as_str());
-            let id = req
-                .headers()
-                .get("x-request-id")
-                .and_then(|v| v.to_str().ok())
-                .unwrap_or("");
-            tracing::info_span!("request", method = %req.method(), route, request_id = id,
-                tenant = tracing::field::Empty)
-        })
-        .on_response(
-            tower_http::trace::DefaultOnResponse::new()
-                .level(tracing::Level::INFO)
-                .latency_unit(tower_http::LatencyUnit::Micros),
-        )
-}
-
-/// Refuse requests with more than [`MAX_HEADERS`] headers (the HTTP layer takes one more, so
-/// this answer, not a bare 431, is what a client sees).
-async fn header_count(
+/// The checks every request passes before routing: more than [`MAX_HEADERS`] headers is 431
+/// `headers-too-large` (the HTTP layer takes one more, so this answer, not a bare 431, is what
+/// a client sees); and every problem body gets the request's id, so a user's report names its
+/// log line.
+async fn edge_checks(
     req: axum::extract::Request,
     next: axum::middleware::Next,
 ) -> axum::response::Response {
     use axum::response::IntoResponse;
-    if req.headers().len() > MAX_HEADERS {
-        return ApiError::new(
-            ProblemType::HeadersTooLarge,
-            format!("at most {MAX_HEADERS} request headers"),
-        )
-        .into_response();
-    }
-    next.run(req).await
-}
-
-/// Put the request id into every problem body, so a user's report names the log line.
-async fn problem_request_id(
-    req: axum::extract::Request,
-    next: axum::middleware::Next,
-) -> axum::response::Response {
     let id = req
         .headers()
         .get("x-request-id")
         .and_then(|v| v.to_str().ok())
         .map(str::to_string);
-    let resp = next.run(req).await;
+    let resp = if req.headers().len() > MAX_HEADERS {
+        ApiError::new(
+            ProblemType::HeadersTooLarge,
+            format!("at most {MAX_HEADERS} request headers"),
+        )
+        .into_response()
+    } else {
+        next.run(req).await
+    };
     let is_problem = resp
         .headers()
         .get(axum::http::header::CONTENT_TYPE)

@@ -5,15 +5,34 @@ use std::sync::Arc;
 use super::credentials::Auth;
 use crate::session::Registry;
 
-/// Shared state of the handlers.
+/// Shared state of the handlers: one `Arc`, because axum clones it (with each route's whole
+/// stack) for every request.
 #[derive(Debug, Clone)]
-pub struct AppState {
+pub struct AppState(Arc<Shared>);
+
+impl AppState {
+    /// The state of these parts.
+    pub fn new(shared: Shared) -> Self {
+        Self(Arc::new(shared))
+    }
+}
+
+impl std::ops::Deref for AppState {
+    type Target = Shared;
+    fn deref(&self) -> &Shared {
+        &self.0
+    }
+}
+
+/// What [`AppState`] holds.
+#[derive(Debug)]
+pub struct Shared {
     /// The sessions.
     pub registry: Arc<Registry>,
     /// Tokens, tickets and whether authentication is on.
     pub auth: Arc<Auth>,
     /// Origins allowed to call the API from a browser besides gimbald's own pages.
-    pub cors_origins: Vec<String>,
+    pub cors_origins: Arc<[String]>,
     /// Per-tenant quotas.
     pub limits: Arc<super::quota::Limits>,
     /// The admission gate for heavy work.
