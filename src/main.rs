@@ -98,6 +98,9 @@ struct Args {
     /// on a kept-alive connection).
     #[arg(long, env = "GIMBALD_HEADER_READ_TIMEOUT", default_value_t = 10.0)]
     header_read_timeout: f64,
+    /// Seconds a request's body may take to arrive once its handler reads it (then 408).
+    #[arg(long, env = "GIMBALD_BODY_READ_TIMEOUT", default_value_t = 30.0)]
+    body_read_timeout: f64,
     /// Log format: `text` (colored on a terminal) or `json` (one object per line).
     #[arg(long, env = "GIMBALD_LOG_FORMAT", default_value = "text", value_parser = ["text", "json"])]
     log_format: String,
@@ -359,6 +362,9 @@ async fn main() -> ExitCode {
             max_connections: args.max_connections,
             header_read_timeout: std::time::Duration::from_secs_f64(
                 args.header_read_timeout.clamp(0.1, 3600.0),
+            ),
+            body_read_timeout: std::time::Duration::from_secs_f64(
+                args.body_read_timeout.clamp(0.1, 3600.0),
             ),
         },
         gate: gimbald::http::gate::GateSettings {

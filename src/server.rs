@@ -48,6 +48,9 @@ pub struct Edges {
     /// A client must send a request's whole header within this time of connecting, or of its
     /// last response on a kept-alive connection (slowloris, idle connections).
     pub header_read_timeout: std::time::Duration,
+    /// A request's whole body must arrive within this time of its handler starting to read it,
+    /// or the request is answered 408 `request-timeout` (a body sent slowly, or never).
+    pub body_read_timeout: std::time::Duration,
 }
 
 impl Default for Edges {
@@ -55,6 +58,7 @@ impl Default for Edges {
         Self {
             max_connections: 4096,
             header_read_timeout: std::time::Duration::from_secs(10),
+            body_read_timeout: std::time::Duration::from_secs(30),
         }
     }
 }
@@ -213,6 +217,7 @@ impl Application {
             limits: self.limits,
             gate: self.gate,
             operations: Default::default(),
+            body_read_timeout: self.edges.body_read_timeout,
         }));
         let deadline = self.shutdown_timeout;
         let served = serve(self.listener, app, registry, shutdown, deadline, self.edges).await;

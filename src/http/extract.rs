@@ -10,9 +10,17 @@ use utoipa::PartialSchema;
 use super::contract;
 use super::wire::{ApiError, ProblemType};
 
+/// How long a handler waits for a request's body (set per request from the server's edges).
+#[derive(Debug, Clone, Copy)]
+pub struct BodyReadTimeout(pub std::time::Duration);
+
+/// Without a server's setting (a router driven directly).
+const DEFAULT_BODY_READ_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(30);
+
 /// A JSON body, validated against its published schema ([`contract`]) and then parsed:
-/// 415 without a JSON content type, 413 over the body limit, 400 for malformed JSON, 422
-/// `invalid-body` for a body the schema refuses. As a response: JSON.
+/// 415 without a JSON content type, 413 over the body limit, 408 `request-timeout` for a body
+/// that does not arrive in time, 400 for malformed JSON, 422 `invalid-body` for a body the
+/// schema refuses. As a response: JSON.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct ApiJson<T>(pub T);
 
@@ -59,7 +67,22 @@ where
                 "Expected request with `Content-Type: application/json`",
             ));
         }
-        let bytes = Bytes::from_request(req, state).await.map_err(|r| {
+        let wait = req
+            .extensions()
+            .get::<BodyReadTimeout>()
+            .map_or(DEFAULT_BODY_READ_TIMEOUT, |t| t.0);
+        let read = tokio::time::timeout(wait, Bytes::from_request(req, state))
+            .await
+            .map_err(|_| {
+                ApiError::new(
+                    ProblemType::RequestTimeout,
+                    format!(
+                        "the request body did not arrive within {:.1} s",
+                        wait.as_secs_f64()
+                    ),
+                )
+            })?;
+        let bytes = read.map_err(|r| {
             let kind = if r.status() == StatusCode::PAYLOAD_TOO_LARGE {
                 ProblemType::PayloadTooLarge
             } else {

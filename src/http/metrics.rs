@@ -133,6 +133,9 @@ pub async fn record(state: State<AppState>, req: Request, next: Next) -> Respons
     let method = method_name(req.method());
     let request_id = req.headers().get("x-request-id").cloned();
     let t0 = Instant::now();
+    let mut req = req;
+    req.extensions_mut()
+        .insert(super::extract::BodyReadTimeout(state.body_read_timeout));
     let resp = super::auth::authenticate(state, req, next).await;
     let elapsed = t0.elapsed();
     let status = resp.status().as_u16();

@@ -157,6 +157,7 @@ fn edges(max_connections: usize, header_read_timeout_ms: u64) -> gimbald::server
     gimbald::server::Edges {
         max_connections,
         header_read_timeout: Duration::from_millis(header_read_timeout_ms),
+        body_read_timeout: Duration::from_millis(500),
     }
 }
 
@@ -197,6 +198,41 @@ async fn slowloris_and_idle_connections_are_closed_by_the_header_read_timeout() 
     assert!(t.is_some(), "a kept-alive idle connection stayed open");
     // The server still serves.
     assert_eq!(app.healthz().await.status, StatusCode::OK);
+}
+
+#[tokio::test]
+async fn a_body_that_never_arrives_gets_408_and_nothing_is_created() {
+    use tokio::io::AsyncReadExt;
+    let app = TestApp::spawn_with_edges(edges(64, 5_000)).await;
+    let mut conn = tokio::net::TcpStream::connect(app.addr).await.unwrap();
+    // Headers promise 100 bytes; two arrive.
+    conn.write_all(
+        b"POST /v1/sessions HTTP/1.1\r\nHost: x\r\ncontent-type: application/json\r\n\
+          content-length: 100\r\n\r\n{\"",
+    )
+    .await
+    .unwrap();
+    let t0 = Instant::now();
+    let mut answer = vec![0u8; 4096];
+    let n = tokio::time::timeout(Duration::from_secs(5), conn.read(&mut answer))
+        .await
+        .expect("answered before the test's limit")
+        .unwrap();
+    let answer = String::from_utf8_lossy(&answer[..n]);
+    assert!(answer.starts_with("HTTP/1.1 408"), "{answer}");
+    assert!(answer.contains("/problems/request-timeout"), "{answer}");
+    assert!(
+        t0.elapsed() >= Duration::from_millis(400),
+        "{:?}",
+        t0.elapsed()
+    );
+    assert_eq!(
+        app.list_sessions().await.body["sessions"]
+            .as_array()
+            .unwrap()
+            .len(),
+        0
+    );
 }
 
 #[tokio::test]

@@ -382,3 +382,95 @@ async fn token_commands_work_beside_a_running_server_and_healthcheck_reports_it(
     );
     remove(&dir);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_access_log_is_one_json_line_per_request_without_ids_bodies_or_tokens() {
+    use crate::harness::WITH_AUTH;
+    let _serial = crate::SERIAL.lock().await;
+    let dir = temp_dir("access-log");
+    let mut server = Server::start(
+        &Backend::Dir(dir.clone()),
+        &[WITH_AUTH, "--log-format", "json"],
+    )
+    .await;
+    let admin = std::fs::read_to_string(dir.join("admin-token")).unwrap();
+    let base = format!("http://{}", server.addr);
+    let http = reqwest::Client::new();
+    let token: Value = http
+        .post(format!("{base}/v1/tokens"))
+        .bearer_auth(admin.trim())
+        .json(&json!({"tenant": "lab-log"}))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let token = token["token"].as_str().unwrap().to_string();
+    let marker = "body-marker-7f3a";
+    let created: Value = http
+        .post(format!("{base}/v1/sessions"))
+        .bearer_auth(&token)
+        .json(&json!({"name": marker, "inertia": {"iz": 1, "jx": 0.5, "jy": 1.5, "jz": 2}}))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let id = created["id"].as_str().unwrap().to_string();
+    let r = http
+        .get(format!("{base}/v1/sessions/{id}/state"))
+        .bearer_auth(&token)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), reqwest::StatusCode::OK);
+    let request_id = r.headers()["x-request-id"].to_str().unwrap().to_string();
+    let bogus = "gmb_not-a-real-token-0123456789";
+    let r = http
+        .get(format!("{base}/v1/sessions"))
+        .bearer_auth(bogus)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), reqwest::StatusCode::UNAUTHORIZED);
+    // SIGTERM flushes the log writer.
+    assert!(server.sigterm().success());
+    let log = server.log();
+    assert!(!log.contains('\u{1b}'), "no ANSI colors off a terminal");
+    let lines: Vec<Value> = log
+        .lines()
+        .filter(|l| l.starts_with('{'))
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
+        .collect();
+    let access: Vec<&Value> = lines
+        .iter()
+        .filter(|l| l["target"] == "gimbald::access")
+        .collect();
+    let state = access
+        .iter()
+        .find(|l| l["fields"]["request_id"] == request_id.as_str())
+        .unwrap_or_else(|| panic!("no access line for {request_id}: {access:?}"));
+    let f = &state["fields"];
+    assert_eq!(f["method"], "GET");
+    assert_eq!(f["route"], "/v1/sessions/{id}/state");
+    assert_eq!(f["status"], 200);
+    assert_eq!(f["tenant"], "lab-log");
+    assert!(f["latency_us"].as_u64().is_some(), "{f}");
+    assert!(
+        access
+            .iter()
+            .any(|l| l["fields"]["status"] == 401 && l["fields"]["route"] == "/v1/sessions"),
+        "{access:?}"
+    );
+    // Neither ids in routes, nor bodies, nor secrets anywhere in the log.
+    for l in &access {
+        assert!(!l.to_string().contains(&id), "{l}");
+    }
+    for secret in [token.as_str(), admin.trim(), bogus, marker] {
+        assert!(!log.contains(secret), "the log holds {secret}");
+    }
+    drop(server);
+    remove(&dir);
+}

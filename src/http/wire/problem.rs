@@ -76,6 +76,8 @@ problem_types! {
     SessionRunning = ("session-running", CONFLICT, "Session is running"),
     /// More request headers than the API takes.
     HeadersTooLarge = ("headers-too-large", REQUEST_HEADER_FIELDS_TOO_LARGE, "Request headers too large"),
+    /// The request body did not arrive within the body-read timeout.
+    RequestTimeout = ("request-timeout", REQUEST_TIMEOUT, "Request body too slow"),
     /// The body is larger than the limit.
     PayloadTooLarge = ("payload-too-large", PAYLOAD_TOO_LARGE, "Payload too large"),
     /// The body is not `application/json`.
