@@ -601,7 +601,7 @@ impl Session {
     /// [`Session::step`] followed by `progress` (an operation): it is updated as the step
     /// goes, published to the session's streams every [`PROGRESS_PERIOD`], and cancels the
     /// step when cancelled; such a step may take [`MAX_OPERATION_WALL_TIME`] instead of
-    /// [`MAX_STEP_WALL_TIME`]. Deleting the session or stopping the server also ends it.
+    /// [`MAX_STEP_WALL_TIME`]; stopping the server ends it. Deleting the session ends any step.
     /// Whatever ends it early, the session is unchanged.
     pub async fn step_with(
         self: &Arc<Self>,
@@ -634,10 +634,13 @@ impl Session {
                         if this.abandoning.load(Ordering::Relaxed) {
                             return Err(SessionError::Cancelled(Cancel::Deleted));
                         }
-                        if *this.shutdown.borrow() {
-                            return Err(SessionError::Cancelled(Cancel::Stopping));
-                        }
                         if let Some(p) = &progress {
+                            // An operation may outlast the shutdown deadline: it stops (a hand
+                            // step, bounded by its wall-time budget, finishes as in-flight
+                            // requests do).
+                            if *this.shutdown.borrow() {
+                                return Err(SessionError::Cancelled(Cancel::Stopping));
+                            }
                             p.update(done, t);
                             if p.is_cancelled() {
                                 return Err(SessionError::Cancelled(Cancel::Asked));
