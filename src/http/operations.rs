@@ -77,16 +77,18 @@ pub async fn step(
     } else {
         None
     };
-    let progress = Arc::new(Progress::new(
-        Uuid::new_v4(),
-        intervals,
-        session.time_dt().0,
-    ));
+    let heavy = permit.is_some();
+    let held = Arc::new(std::sync::Mutex::new(permit));
+    let mut progress = Progress::new(Uuid::new_v4(), intervals, session.time_dt().0);
+    if heavy {
+        progress = progress.with_turn(turn(state, who, held.clone()));
+    }
+    let progress = Arc::new(progress);
     let op = Operation::new(session.owner.clone(), session.id, progress.clone());
     state.operations.insert(op.clone());
     let worker = op.clone();
     tokio::spawn(async move {
-        let _permit = permit;
+        let _permit = held;
         let outcome = match session.step_with(amount, Some(progress)).await {
             Ok(out) => match step_response(&session, out) {
                 Ok(r) => Outcome::Succeeded(Box::new(r)),
@@ -125,6 +127,36 @@ pub async fn step(
         );
     }
     Ok(r)
+}
+
+/// A long step's turn, taken on its worker thread every 100 ms of work: when other requests
+/// wait for a slot, give the slot up and queue for it again (fairly, like everyone), so a long
+/// step shares the gate instead of holding a slot for its whole length. The wait is bounded by
+/// the gate's deadline, after which the step goes on without a slot (and asks again at its
+/// next turn): a request waiting for this session's step lock while holding the only slot must
+/// not deadlock it.
+fn turn(
+    state: &AppState,
+    who: &Principal,
+    held: Arc<std::sync::Mutex<Option<super::gate::Permit>>>,
+) -> crate::session::Turn {
+    let gate = state.gate.clone();
+    let tenant = who.tenant.clone();
+    let runtime = tokio::runtime::Handle::current();
+    Box::new(move || {
+        let mut slot = held.lock().unwrap_or_else(|e| e.into_inner());
+        if slot.is_some() {
+            if gate.load().1 == 0 {
+                return;
+            }
+            *slot = None;
+        }
+        let wait = gate.settings().wait;
+        *slot = runtime
+            .block_on(async { tokio::time::timeout(wait, gate.reenter(&tenant)).await })
+            .ok()
+            .and_then(Result::ok);
+    })
 }
 
 /// An operation: a long step in progress or finished.

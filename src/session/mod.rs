@@ -47,7 +47,7 @@ pub use journal::{
     CHECKPOINT_BOUND, CHECKPOINT_INTERVAL, Entry, Journal, JournalFuture, Op, Record, StoreError,
     StoredSession,
 };
-pub use progress::{Progress, ProgressReport};
+pub use progress::{Progress, ProgressReport, Turn};
 pub use publish::Published;
 pub use registry::{OwnerLimit, Registry};
 pub use run::{MAX_RATE, MIN_RATE, RUN_TICK, RunInfo, RunRate};

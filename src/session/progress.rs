@@ -5,8 +5,11 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use uuid::Uuid;
 
+/// What a long step calls between its pieces of work, on its worker thread: the HTTP layer
+/// gives its admission-gate slot to waiting requests there, and takes a turn again.
+pub type Turn = Box<dyn Fn() + Send + Sync>;
+
 /// How far a step has got. Written by the worker every 16 intervals, read by anyone.
-#[derive(Debug)]
 pub struct Progress {
     /// The operation doing the step.
     pub operation: Uuid,
@@ -15,6 +18,17 @@ pub struct Progress {
     done: AtomicU64,
     time_bits: AtomicU64,
     cancel: AtomicBool,
+    turn: Option<Turn>,
+}
+
+impl std::fmt::Debug for Progress {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Progress")
+            .field("operation", &self.operation)
+            .field("total", &self.total)
+            .field("done", &self.done())
+            .finish_non_exhaustive()
+    }
 }
 
 /// A copy of a [`Progress`] at one moment, as streams show it.
@@ -41,6 +55,19 @@ impl Progress {
             done: AtomicU64::new(0),
             time_bits: AtomicU64::new(t0.to_bits()),
             cancel: AtomicBool::new(false),
+            turn: None,
+        }
+    }
+
+    /// With `turn` called every [`super::PROGRESS_PERIOD`] of work.
+    pub fn with_turn(mut self, turn: Turn) -> Self {
+        self.turn = Some(turn);
+        self
+    }
+
+    pub(super) fn take_turn(&self) {
+        if let Some(t) = &self.turn {
+            t();
         }
     }
 

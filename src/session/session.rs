@@ -646,8 +646,9 @@ impl Session {
                                 return Err(SessionError::Cancelled(Cancel::Asked));
                             }
                             if published.elapsed() >= PROGRESS_PERIOD {
-                                published = std::time::Instant::now();
                                 this.progress.send_replace(Some(p.report(false)));
+                                p.take_turn();
+                                published = std::time::Instant::now();
                             }
                         }
                         Ok(())

@@ -1,7 +1,7 @@
 //! Long work through the real server: steps answered 202 and followed as operations (progress,
 //! result equal to the same step done synchronously, cancellation leaving the session as it
 //! was, progress on the stream, other tenants' 404), and the admission gate (fairness across
-//! tenants, the queueing deadline, the heavy-jobs quota).
+//! tenants, a long step sharing its slot, a full queue, the heavy-jobs quota).
 
 use std::time::{Duration, Instant};
 
@@ -259,7 +259,12 @@ fn heavy_body() -> Value {
            "point": {"theta": 0.4, "phi": 0.3}, "points_per_branch": 256})
 }
 
-fn gated(slots: usize, wait: Duration, heavy_jobs: usize) -> gimbald::server::Settings {
+fn gated(
+    slots: usize,
+    queue: usize,
+    wait: Duration,
+    heavy_jobs: usize,
+) -> gimbald::server::Settings {
     gimbald::server::Settings {
         quotas: gimbald::http::quota::Quotas {
             heavy_jobs,
@@ -267,11 +272,7 @@ fn gated(slots: usize, wait: Duration, heavy_jobs: usize) -> gimbald::server::Se
             burst: 1e6,
             ..Default::default()
         },
-        gate: gimbald::http::gate::GateSettings {
-            slots,
-            queue: 64,
-            wait,
-        },
+        gate: gimbald::http::gate::GateSettings { slots, queue, wait },
         ..Default::default()
     }
 }
@@ -280,7 +281,7 @@ fn gated(slots: usize, wait: Duration, heavy_jobs: usize) -> gimbald::server::Se
 async fn while_one_tenant_floods_heavy_work_another_is_served_in_turn() {
     // One slot, so the contention does not depend on the machine's cores; no other API test
     // runs meanwhile (the bounds are multiples of latencies measured here).
-    let (admin, _) = TestApp::spawn_custom(gated(1, Duration::from_secs(120), 8), true).await;
+    let (admin, _) = TestApp::spawn_custom(gated(1, 64, Duration::from_secs(120), 8), true).await;
     let flood_token = admin.make_token("flood").await.0;
     let b = admin.with_token(Some(&admin.make_token("calm").await.0));
     let small = b.create(&body()).await;
@@ -364,10 +365,35 @@ async fn while_one_tenant_floods_heavy_work_another_is_served_in_turn() {
 }
 
 #[tokio::test]
-async fn heavy_work_beyond_the_quota_or_the_queueing_deadline_is_refused() {
-    let (admin, _) = TestApp::spawn_custom(gated(1, Duration::from_millis(300), 2), false).await;
-    let a_token = admin.make_token("lab-a").await.0;
-    let a = admin.with_token(Some(&a_token));
+async fn a_long_operation_shares_its_slot_with_requests_that_wait() {
+    // One slot, held by A's long step (minutes of work); B's heavy request is served within
+    // the step's next turn (every 100 ms of its work), not after it.
+    let (admin, _) = TestApp::spawn_custom(gated(1, 64, Duration::from_secs(30), 2), false).await;
+    let a = admin.with_token(Some(&admin.make_token("lab-a").await.0));
+    let b = admin.with_token(Some(&admin.make_token("lab-b").await.0));
+    let id = a.create(&slow_body()).await;
+    let r = step_async(&a, &id, LONG).await;
+    assert_eq!(r.status(), StatusCode::ACCEPTED);
+    let location = r.headers()["location"].to_str().unwrap().to_string();
+    while f(&get_op(&a, &location).await.body["progress"]) == 0.0 {
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    for _ in 0..3 {
+        let (s, r) = timed(b.cut_locus(&heavy_body())).await;
+        assert_eq!(r.status, StatusCode::OK, "{}", r.text);
+        assert!(s < 10.0, "{s}");
+    }
+    // A's step still runs, and finishes as if alone: cancel it here.
+    assert_eq!(get_op(&a, &location).await.body["status"], "running");
+    let r = a.request(Method::DELETE, &location, None, "").await;
+    assert_eq!(r.body["status"], "cancelled");
+}
+
+#[tokio::test]
+async fn heavy_work_beyond_the_quota_or_the_queue_is_refused() {
+    // One slot, no queue, one heavy job per tenant.
+    let (admin, _) = TestApp::spawn_custom(gated(1, 0, Duration::from_secs(2), 1), false).await;
+    let a = admin.with_token(Some(&admin.make_token("lab-a").await.0));
     let b = admin.with_token(Some(&admin.make_token("lab-b").await.0));
     // A long operation of A holds the only slot.
     let id = a.create(&slow_body()).await;
@@ -375,7 +401,7 @@ async fn heavy_work_beyond_the_quota_or_the_queueing_deadline_is_refused() {
     assert_eq!(r.status(), StatusCode::ACCEPTED);
     let location = r.headers()["location"].to_str().unwrap().to_string();
 
-    // B's heavy request waits 0.3 s for the slot, then 503 with Retry-After.
+    // B's heavy request finds the slot busy and no room to wait: 503 with Retry-After.
     let r = b
         .client
         .post(b.url("/v1/geometry/cut-locus"))
@@ -387,15 +413,11 @@ async fn heavy_work_beyond_the_quota_or_the_queueing_deadline_is_refused() {
     assert!(r.headers().contains_key("retry-after"));
     let v: Value = r.json().await.unwrap();
     assert_eq!(v["type"], "/problems/overloaded", "{v}");
-    // Light reads do not wait: B's session list, A's state.
+    // Light reads do not wait.
     let (s, r) = timed(b.list_sessions()).await;
     assert_eq!(r.status, StatusCode::OK);
     assert!(s < 0.3, "{s}");
-
-    // A holds one slot and one place: a third heavy request is over its quota of 2.
-    let a_other = admin.with_token(Some(&a_token));
-    let waiting = tokio::spawn(async move { a_other.cut_locus(&heavy_body()).await });
-    tokio::time::sleep(Duration::from_millis(50)).await;
+    // A is at its quota of one heavy job: 429 naming it.
     let r = a.cut_locus(&heavy_body()).await;
     let p = assert_problem(&r, StatusCode::TOO_MANY_REQUESTS, "quota-exceeded");
     assert!(
@@ -405,13 +427,9 @@ async fn heavy_work_beyond_the_quota_or_the_queueing_deadline_is_refused() {
             .starts_with("concurrent heavy jobs"),
         "{p}"
     );
-    assert_eq!(
-        waiting.await.unwrap().status,
-        StatusCode::SERVICE_UNAVAILABLE
-    );
     // The refusals are counted by reason.
     let m = admin.request(Method::GET, "/metrics", None, "").await.text;
-    for reason in ["queue_deadline", "heavy_jobs"] {
+    for reason in ["queue_full", "heavy_jobs"] {
         assert!(
             m.contains(&format!("gimbald_rejections_total{{reason=\"{reason}\"}}")),
             "{reason}"
