@@ -72,6 +72,10 @@ pub async fn step(
     intervals: u64,
     respond_async: bool,
 ) -> Result<Response, ApiError> {
+    // Refused at once rather than as a failed operation (and before taking a slot).
+    if session.run_info().running {
+        return Err(crate::session::SessionError::Running.into());
+    }
     let permit = if intervals > HEAVY_STEP_INTERVALS {
         Some(state.heavy(who).await?)
     } else {

@@ -180,6 +180,15 @@ async fn cancelling_an_operation_leaves_the_session_unchanged_and_progress_reach
         app.step(&id, &json!({"steps": 10})).await.status,
         StatusCode::OK
     );
+    // A running session is refused at once, not with a failed operation.
+    assert_eq!(
+        app.run(&id, &json!({"rate": 1})).await.status,
+        StatusCode::OK
+    );
+    let r = step_async(&app, &id, LONG).await;
+    assert_eq!(r.status(), StatusCode::CONFLICT);
+    let v: Value = r.json().await.unwrap();
+    assert_eq!(v["type"], "/problems/session-running");
 }
 
 #[tokio::test]
