@@ -25,11 +25,18 @@
 //!   (a half-oscillation is tau in [-pi/2, pi/2]);
 //! * bound near the separatrix (k > sin(pi/3)), tau = pi/2 - sigma, tan sigma = k' sinh w,
 //!   k' = sqrt(1 - k^2): dpsi / sqrt(a - s) = cos sigma dw / sqrt(delta).
+//!
+//! Both edges are integrated in u = w + ln r (r = sqrt(eps / (eps + delta)) or k'), so that
+//! t = r sinh w = (e^u - r^2 e^-u) / 2 never overflows, and the stretch t < 3e-9 sqrt(a_min /
+//! a_max) next to the a_min parallel or the turning point, whose u-length ln(1/eps)/2 grows
+//! without bound, is integrated in closed form ([`Band::edge`]). With the log distance
+//! [`Param::ln_sep`] this covers eps down to e^-10^6 (far below the smallest double): minimal
+//! geodesics of inertias with jy << |D| hug the separatrix that closely.
 
 use crate::model::Inertia;
 use std::f64::consts::{FRAC_PI_2, PI};
 
-use super::quad::{integrate3_sinh, panel_sin2_from0, sin2_table};
+use super::quad::{integrate3_exp, panel_sin2_from0, sin2_table};
 use std::cell::Cell;
 use std::sync::LazyLock;
 
@@ -51,7 +58,8 @@ fn tables() -> &'static Tables {
 
 /// A pair of integrals (I1, I2) as defined in the module docs.
 pub type Pair = (f64, f64);
-/// (I1, I2, dI1/ds).
+/// (I1, I2, K) with K = eps dI1/ds = dI1/dv (eps = a_min e^-v): the slope in the separatrix
+/// variable, finite however small eps is (dI1/ds itself is K / eps).
 pub type Triple = (f64, f64, f64);
 
 const PSI_C: f64 = PI / 3.0;
@@ -73,6 +81,18 @@ pub struct Param {
     pub k2: f64,
     /// k'^2 = -eps / delta = 1 - k^2 (cos^2 psi_t in the bound regime).
     pub kp2: f64,
+    /// ln(|eps| / delta) = ln |k'^2|, the log distance to the separatrix, exact even where eps
+    /// itself underflows (minimal geodesics of a small jy hug the separatrix to e^-1000 and
+    /// beyond: the theta advance grows like sqrt(jy / delta) ln(1 / eps)). There eps is held at
+    /// +-[`f64::MIN_POSITIVE`] (its sign still tells the regime) and the edge substitutions
+    /// use this field.
+    pub ln_sep: f64,
+}
+
+/// ln(|eps| / delta) from eps.
+#[inline]
+fn ln_sep_of(b: &Band, eps: f64) -> f64 {
+    (eps.abs() / b.delta).ln()
 }
 
 impl Param {
@@ -85,6 +105,7 @@ impl Param {
             eps,
             k2: top / b.delta,
             kp2: -eps / b.delta,
+            ln_sep: ln_sep_of(b, eps),
         }
     }
     /// From top = a_max - s.
@@ -96,6 +117,7 @@ impl Param {
             eps,
             k2: top / b.delta,
             kp2: -eps / b.delta,
+            ln_sep: ln_sep_of(b, eps),
         }
     }
     /// From eps = a_min - s.
@@ -107,6 +129,21 @@ impl Param {
             eps,
             k2: top / b.delta,
             kp2: -eps / b.delta,
+            ln_sep: ln_sep_of(b, eps),
+        }
+    }
+    /// Crossing regime at eps = a_min e^-v, for any v >= 0 (eps held at
+    /// [`f64::MIN_POSITIVE`] once it underflows; [`Param::ln_sep`] stays exact).
+    pub fn crossing_v(b: &Band, v: f64) -> Self {
+        let eps = (b.a_min * (-v).exp()).max(f64::MIN_POSITIVE);
+        let top = b.delta + eps;
+        Self {
+            s: b.a_min - eps,
+            top,
+            eps,
+            k2: top / b.delta,
+            kp2: -eps / b.delta,
+            ln_sep: (b.a_min / b.delta).ln() - v,
         }
     }
     /// Bound regime with turning point sin^2 psi_t = sin2 + cos2 (1 - e^-v), where
@@ -122,6 +159,7 @@ impl Param {
             eps: -b.delta * kp2,
             k2,
             kp2,
+            ln_sep: cos2.ln() - v,
         }
     }
 }
@@ -141,6 +179,33 @@ pub struct Band {
     pub phi_star: f64,
     sqrt_delta: f64,
     sqrt_jy: f64,
+    /// Edge substitutions: below t = tan y = T_FLAT sqrt(a_min / a_max) the edge integrand is
+    /// constant to 1e-17 relative and integrated in closed form ([`Band::edge`]).
+    t_flat: f64,
+}
+
+/// See [`Band`]'s `t_flat`: a_max t^2 / (2 a_min) <= 4.5e-18 below it.
+const T_FLAT: f64 = 3e-9;
+
+/// u(t) = ln(t + sqrt(t^2 + r^2)) (= asinh(t / r) + ln r), with u(0) = ln r given as `ln_r`.
+#[inline]
+fn u_of(t: f64, ln_r: f64, r2: f64) -> f64 {
+    if t <= 0.0 {
+        ln_r
+    } else {
+        let q = (t * t + r2).sqrt();
+        let u = (t + q).ln();
+        // t + q loses nothing; near t = 0 (t << r) its log is ln r + t / r to first order
+        u.max(ln_r)
+    }
+}
+
+/// Which edge: crossing (y = pi/2 - psi, tan y = t, the a_min parallel at t = 0) or bound
+/// (tan sigma = t, the turning point at t = 0).
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+pub(crate) enum Edge {
+    Crossing,
+    Bound,
 }
 
 #[inline]
@@ -165,7 +230,100 @@ impl Band {
             phi_star: inertia.a_max_parallel(),
             sqrt_delta: delta.sqrt(),
             sqrt_jy: inertia.jy().sqrt(),
+            t_flat: T_FLAT * (inertia.a_min() / inertia.a_max()).sqrt(),
         }
+    }
+
+    /// (ln r, r^2) of the edge substitution t = r sinh w: r^2 = eps / (eps + delta) (crossing)
+    /// or k'^2 (bound), from [`Param::ln_sep`] so that neither underflows into 0 unnoticed.
+    #[inline]
+    pub(crate) fn edge_r(&self, cp: Param, edge: Edge) -> (f64, f64) {
+        let ln_r2 = match edge {
+            Edge::Crossing => cp.ln_sep - (cp.eps.max(0.0) / self.delta).ln_1p(),
+            Edge::Bound => cp.ln_sep,
+        };
+        (0.5 * ln_r2, ln_r2.exp())
+    }
+
+    /// The edge integrals (I1, I2, K) over u in [u0, u1] (u0 <= u1), u = w + ln r the shifted
+    /// sinh variable (t = (e^u - r^2 e^-u) / 2 = r sinh w, q = sqrt(t^2 + r^2) = r cosh w):
+    ///
+    /// * crossing: dpsi / sqrt(a - s) = cos y du / sqrt(eps + delta), integrands
+    ///   (g, g (a - s), K) / sqrt(eps + delta), g = 1 / sqrt(a_min + a_max t^2),
+    ///   a - s = (eps + delta) q^2 / (1 + t^2), K = eps dI1/ds = 0.5 g (1 + t^2) r^2 / q^2;
+    /// * bound: (g, delta k^2 t^2 g / (1 + t^2), 0) / sqrt(delta), g = 1 / sqrt(s + a_max t^2).
+    ///
+    /// Below t_flat (the neighbourhood of the a_min parallel or of the turning point, of length
+    /// ~ln(1/eps)/2 in u) g and 1 + t^2 are constant to 1e-17 and the integrals are closed forms:
+    /// int du = du, int q^2 du = (t q + r^2 u) / 2, int r^2 / q^2 du = t / q. So the cost does
+    /// not grow with ln(1/eps), and eps may be far below the smallest double.
+    pub(crate) fn edge(&self, cp: Param, edge: Edge, u0: f64, u1: f64) -> Triple {
+        if !(u1 > u0) {
+            return (0.0, 0.0, 0.0);
+        }
+        let (ln_r, r2) = self.edge_r(cp, edge);
+        let (a_min, a_max, delta) = (self.a_min, self.a_max, self.delta);
+        let t_at = |u: f64| 0.5 * ((u).exp() - r2 * (-u).exp());
+        let uf = u_of(self.t_flat, ln_r, r2);
+        let mut r = (0.0, 0.0, 0.0);
+        if u0 < uf {
+            let ub = uf.min(u1);
+            let (ta, tb) = (t_at(u0).max(0.0), t_at(ub).max(0.0));
+            let (qa, qb) = ((ta * ta + r2).sqrt(), (tb * tb + r2).sqrt());
+            let ratio = |t: f64, q: f64| if q > 0.0 { t / q } else { 0.0 };
+            let du = ub - u0;
+            r = match edge {
+                Edge::Crossing => {
+                    let g0 = 1.0 / a_min.sqrt();
+                    let sq = 0.5 * ((tb * qb - ta * qa) + r2 * du);
+                    (
+                        g0 * du,
+                        g0 * (cp.eps.max(0.0) + delta) * sq,
+                        0.5 * g0 * (ratio(tb, qb) - ratio(ta, qa)),
+                    )
+                }
+                Edge::Bound => {
+                    let g0 = 1.0 / cp.s.sqrt();
+                    let st2 = 0.5 * ((tb * qb - ta * qa) - r2 * du);
+                    (g0 * du, delta * cp.k2 * g0 * st2, 0.0)
+                }
+            };
+        }
+        if u1 > uf {
+            let ua = uf.max(u0);
+            let e = match edge {
+                Edge::Crossing => integrate3_exp(ua, u1, HMAX_W, |eu| {
+                    let t = 0.5 * (eu - r2 / eu);
+                    let t2 = t * t;
+                    let q2 = t2 + r2;
+                    let g = 1.0 / (a_min + a_max * t2).sqrt();
+                    let as_ = (cp.eps.max(0.0) + delta) * q2 / (1.0 + t2);
+                    (g, g * as_, 0.5 * g * (1.0 + t2) * r2 / q2)
+                }),
+                Edge::Bound => {
+                    let (s, dk2) = (cp.s, delta * cp.k2);
+                    integrate3_exp(ua, u1, HMAX_W, |eu| {
+                        let t = 0.5 * (eu - r2 / eu);
+                        let t2 = t * t;
+                        let g = 1.0 / (s + a_max * t2).sqrt();
+                        (g, dk2 * t2 * g / (1.0 + t2), 0.0)
+                    })
+                }
+            };
+            r = (r.0 + e.0, r.1 + e.1, r.2 + e.2);
+        }
+        let k = match edge {
+            Edge::Crossing => 1.0 / (cp.eps.max(0.0) + delta).sqrt(),
+            Edge::Bound => 1.0 / self.sqrt_delta,
+        };
+        (k * r.0, k * r.1, k * r.2)
+    }
+
+    /// u of the edge point with tan y (crossing) or tan sigma (bound) = t.
+    #[inline]
+    pub(crate) fn edge_u(&self, cp: Param, edge: Edge, t: f64) -> f64 {
+        let (ln_r, r2) = self.edge_r(cp, edge);
+        u_of(t, ln_r, r2)
     }
 
     /// sqrt(jy).
@@ -253,35 +411,31 @@ impl Band {
                 core(tau_x.min((SIN_PSI_C / k).asin()))
             };
             if sx > SIN_PSI_C {
-                let kp = cp.kp2.max(1e-40).sqrt();
                 // k^2 - sin^2 x = cos^2 x - k'^2, both terms accurate near the separatrix
                 let cx = if x >= FRAC_PI_2 { 0.0 } else { x.cos() };
                 let rem = (cx * cx - cp.kp2).max(0.0);
-                let w_x = (rem.sqrt() / sx / kp).asinh();
-                let w_c = ((k2 - 0.75).max(0.0).sqrt() / SIN_PSI_C / kp).asinh();
-                // cos sigma = 1 / sqrt(1 + t^2), t = k' sinh w; (1 + t^2) a = a_max (1 + t^2) - delta k^2
-                let dk2 = delta * k2;
-                let e = integrate3_sinh(w_x, w_c, HMAX_W, |sh| {
-                    let t = kp * sh;
-                    let t2 = t * t;
-                    let g = 1.0 / (a_max * (1.0 + t2) - dk2).sqrt();
-                    (g, dk2 * t2 * g / (1.0 + t2), 0.0)
-                });
-                let e = (e.0, e.1);
-                r = add(r, scale(e, 1.0 / sd));
+                let t_x = rem.sqrt() / sx;
+                let t_c = (k2 - 0.75).max(0.0).sqrt() / SIN_PSI_C;
+                let e = self.edge(
+                    cp,
+                    Edge::Bound,
+                    self.edge_u(cp, Edge::Bound, t_x),
+                    self.edge_u(cp, Edge::Bound, t_c),
+                );
+                r = add(r, (e.0, e.1));
             }
             r
         }
     }
 
-    /// Crossing regime (eps > 0) only: int_0^x of (I1, I2, J) with
+    /// Crossing regime (eps > 0) only: int_0^x of (I1, I2, K) with K = eps J,
     /// J = d I1 / ds = int dpsi / (2 sqrt(a) (a - s)^(3/2)) (smooth there: no turning point),
     /// for Newton's method on the Clairaut constant.
     pub fn crossing_half3(&self, cp: Param, x: f64) -> Triple {
         self.crossing_half_impl::<true>(cp, x, None)
     }
 
-    /// [`Band::crossing_half3`], with J computed only when `WITH_J` (else 0).
+    /// [`Band::crossing_half3`], with K computed only when `WITH_J` (else 0).
     #[inline]
     /// `core_c` caches the core integral over [0, pi/3] (the same for every x >= pi/3 at fixed s).
     fn crossing_half_impl<const WITH_J: bool>(
@@ -295,6 +449,7 @@ impl Band {
             return (0.0, 0.0, 0.0);
         }
         let (a_max, delta, top) = (self.a_max, self.delta, cp.top);
+        let eps = cp.eps;
         let xc = x.min(PSI_C);
         // one panel (xc <= pi/3 < HMAX_PSI)
         debug_assert!(xc <= HMAX_PSI);
@@ -304,7 +459,7 @@ impl Band {
                 let d = delta * sn2;
                 let as_ = top - d;
                 let i1 = 1.0 / ((a_max - d) * as_).sqrt();
-                (i1, as_ * i1, if WITH_J { 0.5 * i1 / as_ } else { 0.0 })
+                (i1, as_ * i1, if WITH_J { 0.5 * eps * i1 / as_ } else { 0.0 })
             })
         };
         let mut r = match core_c {
@@ -319,32 +474,25 @@ impl Band {
             _ => core(),
         };
         if x > PSI_C {
-            let eps = cp.eps.max(delta * 1e-40);
-            let rr = (eps / (eps + delta)).sqrt();
-            let (sx, cx) = x.sin_cos();
             // cos(FRAC_PI_2) = 6e-17, not 0: start exactly at the a_min parallel there
-            let w_lo = if x >= FRAC_PI_2 {
+            let t_lo = if x >= FRAC_PI_2 {
                 0.0
             } else {
-                (cx / sx / rr).asinh()
+                let (sx, cx) = x.sin_cos();
+                cx / sx
             };
-            let w_hi = (COT_PSI_C / rr).asinh();
-            // cos y = 1 / sqrt(1 + t^2), t = r sinh w: cos y / sqrt(a) = 1 / sqrt(a_min + a_max t^2)
-            let a_min = self.a_min;
-            let e = integrate3_sinh(w_lo, w_hi, HMAX_W, |sh| {
-                let t = rr * sh;
-                let t2 = t * t;
-                let g = 1.0 / (a_min + a_max * t2).sqrt();
-                let as_ = (eps * (1.0 + t2) + delta * t2) / (1.0 + t2);
-                (g, g * as_, if WITH_J { 0.5 * g / as_ } else { 0.0 })
-            });
-            let k = 1.0 / (eps + delta).sqrt();
-            r = (r.0 + k * e.0, r.1 + k * e.1, r.2 + k * e.2);
+            let e = self.edge(
+                cp,
+                Edge::Crossing,
+                self.edge_u(cp, Edge::Crossing, t_lo),
+                self.edge_u(cp, Edge::Crossing, COT_PSI_C),
+            );
+            r = (r.0 + e.0, r.1 + e.1, if WITH_J { r.2 + e.2 } else { 0.0 });
         }
         r
     }
 
-    /// (I1, I2, J) over a psi-monotone arc psi0 -> psi1, crossing regime only (see
+    /// (I1, I2, K) over a psi-monotone arc psi0 -> psi1, crossing regime only (see
     /// [`Band::crossing_half3`] and [`Band::monotone`]).
     pub fn crossing_monotone3(&self, cp: Param, psi0: f64, psi1: f64) -> Triple {
         // the core over [0, pi/3] and the quarter cell are shared by both ends
@@ -576,7 +724,8 @@ mod tests {
             for &f in &[0.1, 0.5, 0.9] {
                 let s = f * b.a_min;
                 for &(p0, p1) in &[(0.2, 1.3), (-1.0, 2.5), (0.5, 7.0)] {
-                    let j = b.crossing_monotone3(Param::from_s(&b, s), p0, p1).2;
+                    let cp = Param::from_s(&b, s);
+                    let j = b.crossing_monotone3(cp, p0, p1).2 / cp.eps;
                     let h = 1e-5 * b.a_min;
                     let up = b.monotone(Param::from_s(&b, s + h), p0, p1).0;
                     let dn = b.monotone(Param::from_s(&b, s - h), p0, p1).0;

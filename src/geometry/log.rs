@@ -159,7 +159,8 @@ fn family_eval_slope(st: &Setup, c: &Cand, s: f64) -> (f64, f64, f64) {
         let i = b.crossing_monotone3(p, st.psi_p, st.psi_p + c.dpsi);
         let (dth, len) = b.dtheta_length(p, (i.0, i.1));
         let cc = s.sqrt();
-        return (dth, len, b.sqrt_jy() * (0.5 * i.0 / cc + cc * i.2));
+        // i.2 = eps dI1/ds
+        return (dth, len, b.sqrt_jy() * (0.5 * i.0 / cc + cc * i.2 / p.eps));
     }
     let (dth, len) = family_eval(st, c, s);
     (dth, len, f64::NAN)

@@ -9,7 +9,7 @@
 //! Crate-internal fast paths for the Clairaut integrands (same nodes and panels):
 //! `panel_sin2_from0` (integrands of sin^2 x on one panel [0, hi]; node sines by the addition
 //! theorem from a polynomial sin/cos of the node offsets, or a table for fixed intervals) and
-//! `integrate3_sinh` (integrands of sinh w; node exponentials as products of shared ones).
+//! `integrate3_exp` (integrands of e^u; node exponentials as products of shared ones).
 
 /// Positive nodes of the 16-point rule on [-1, 1] (the rule is symmetric).
 pub(crate) const X16: [f64; 8] = [
@@ -181,10 +181,10 @@ pub(crate) fn sin2_table(hi: f64) -> [f64; 16] {
     t
 }
 
-/// Composite rule of [`integrate3`] (same panels) of f(sinh w): the node values
+/// Composite rule of [`integrate3`] (same panels) of f(e^u): the node values
 /// e^(m +- d) = e^m e^(+-d) share 8 exponentials over all panels plus one per panel.
 #[inline]
-pub(crate) fn integrate3_sinh(
+pub(crate) fn integrate3_exp(
     lo: f64,
     hi: f64,
     hmax: f64,
@@ -207,13 +207,10 @@ pub(crate) fn integrate3_sinh(
     for p in 0..n {
         let mid = lo + (p as f64 + 0.5) * h;
         let e = mid.exp();
-        let ei = 1.0 / e;
         for i in 0..8 {
             // nodes mid - dx and mid + dx
-            let sa = 0.5 * (e * em[i] - ei * ep[i]);
-            let sb = 0.5 * (e * ep[i] - ei * em[i]);
-            let (a1, a2, a3) = f(sa);
-            let (b1, b2, b3) = f(sb);
+            let (a1, a2, a3) = f(e * em[i]);
+            let (b1, b2, b3) = f(e * ep[i]);
             s1 += W16[i] * (a1 + b1);
             s2 += W16[i] * (a2 + b2);
             s3 += W16[i] * (a3 + b3);

@@ -2,6 +2,7 @@
 //! variable v, warm-started by secant steps from a nearby solve.
 
 use super::common::{CORRECTED_FTOL, FOLD_SLACK, ONE_STEP_FTOL, Recent};
+use super::monotone::V_MAX;
 use crate::geometry::clairaut::{Band, Param};
 use crate::geometry::roots::brent_root;
 use std::f64::consts::FRAC_PI_2;
@@ -65,7 +66,7 @@ pub(crate) fn solve_bound(
     let mut known = None;
     if let Some((g, slope0)) = guess
         && g > 0.0
-        && g < 88.0
+        && g < V_MAX
         && slope0 > 0.0
         && slope0.is_finite()
     {
@@ -120,12 +121,20 @@ pub(crate) fn solve_bound(
             let mut v1 = 1.0;
             let mut f1 = f(v1);
             while f1 <= 0.0 {
-                if v1 > 88.0 {
+                if v1 > V_MAX {
                     return None;
                 }
+                // dtheta grows about linearly in v: aim at the root from the last two values,
+                // at least 4 and at most 16-fold further
+                let (vp, fp) = (v0, fv0);
                 v0 = v1;
                 fv0 = f1;
-                v1 += 4.0;
+                let lin = if f1 > fp { v1 - f1 * (v1 - vp) / (f1 - fp) } else { f64::NAN };
+                v1 = if lin.is_finite() {
+                    (1.1 * lin).clamp(v1 + 4.0, 16.0 * v1 + 4.0)
+                } else {
+                    v1 + 4.0
+                };
                 f1 = f(v1);
             }
             ((v0, fv0), (v1, f1))
@@ -140,7 +149,7 @@ pub(crate) fn solve_bound(
 /// f(0) = `f0` <= 0 is known. None when g is unusable or no bracket is found in four steps
 /// (the guess was poor: the cold bracketing takes over).
 fn bracket_near(f: &impl Fn(f64) -> f64, g: f64, f0: f64) -> Option<((f64, f64), (f64, f64))> {
-    if !(g > 0.0 && g < 88.0) {
+    if !(g > 0.0 && g < V_MAX) {
         return None;
     }
     let fg = f(g);

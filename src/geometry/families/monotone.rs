@@ -5,6 +5,12 @@ use super::common::{CORRECTED_FTOL, FOLD_SLACK, ONE_STEP_FTOL, Recent, monotone_
 use crate::geometry::clairaut::{Band, Param};
 use crate::geometry::roots::brent_root;
 
+/// Largest separatrix variable v (eps = a_min e^-v) searched. The theta advance near the
+/// separatrix grows like sqrt(jy / delta) v, so a target advance X needs v ~ X sqrt(delta / jy):
+/// up to ~2e4 for inertias in [1e-3, 1e3]; this leaves a wide margin (the integrals cost the
+/// same at any v, see [`Band::edge`](crate::geometry::clairaut::Band)).
+pub(super) const V_MAX: f64 = 1e7;
+
 /// Safeguarded Newton on c for a monotone arc whose root lies in the crossing regime, where
 /// dtheta(c) = sqrt(jy) c I1(c^2) is smooth with d dtheta / dc = sqrt(jy) (I1 + 2 c^2 J),
 /// J = dI1/ds ([`Band::crossing_half3`]). Seeded by the constant-a model; bisection keeps it in
@@ -46,7 +52,8 @@ fn newton_monotone(
         } else {
             hi = c
         }
-        let df = b.sqrt_jy() * (i.0 + 2.0 * c * c * i.2);
+        // i.2 = eps dI1/ds (see [`crate::geometry::clairaut::Triple`])
+        let df = b.sqrt_jy() * (i.0 + 2.0 * c * c * i.2 / cp.eps);
         let mut cn = c - f / df;
         if !(cn > lo && cn < hi) {
             cn = 0.5 * (lo + hi);
@@ -64,15 +71,14 @@ fn newton_monotone(
 
 /// Safeguarded Newton in v (eps = a_min e^-v) for a monotone arc through an a_min parallel,
 /// in the crossing regime for every finite v. dtheta grows about linearly in v near the
-/// separatrix, with d dtheta / dv = eps d dtheta / ds = eps sqrt(jy) (I1 + 2 s J) / (2 c)
-/// ([`Band::crossing_monotone3`]); bisection (or doubling while no upper end is known) keeps it
-/// in the bracket. None lets the bracketing solver take over.
+/// separatrix, with d dtheta / dv = eps d dtheta / ds = sqrt(jy) (eps I1 + 2 s K) / (2 c),
+/// K = eps J ([`Band::crossing_monotone3`]: finite for any v); bisection (or doubling while no
+/// upper end is known) keeps it in the bracket. None lets the bracketing solver take over.
 fn newton_monotone_v(b: &Band, psi_p: f64, psi_t: f64, adt: f64, v0: f64) -> Option<(Param, f64)> {
-    let amin = b.a_min;
     let (mut lo, mut hi) = (0.0, f64::INFINITY);
     let mut v = v0;
     for _ in 0..24 {
-        let cp = Param::from_eps(b, amin * (-v).exp());
+        let cp = Param::crossing_v(b, v);
         if !(cp.eps > 0.0 && cp.s > 0.0) {
             return None;
         }
@@ -91,7 +97,7 @@ fn newton_monotone_v(b: &Band, psi_p: f64, psi_t: f64, adt: f64, v0: f64) -> Opt
         if hi.is_finite() && hi - lo <= 4.0 * f64::EPSILON * hi {
             return Some((cp, len));
         }
-        let df = cp.eps * b.sqrt_jy() * (i.0 + 2.0 * cp.s * i.2) / (2.0 * c);
+        let df = b.sqrt_jy() * (cp.eps * i.0 + 2.0 * cp.s * i.2) / (2.0 * c);
         let mut vn = v - f / df;
         if !(vn > lo && vn < hi) {
             vn = if hi.is_finite() {
@@ -101,9 +107,9 @@ fn newton_monotone_v(b: &Band, psi_p: f64, psi_t: f64, adt: f64, v0: f64) -> Opt
             };
         } else if f.abs() <= ONE_STEP_FTOL * adt {
             // the last Newton step leaves a residual O(f^2): take it without evaluating again
-            return Some((Param::from_eps(b, amin * (-vn).exp()), len));
+            return Some((Param::crossing_v(b, vn), len));
         }
-        if vn.is_nan() || vn > 88.0 {
+        if vn.is_nan() || vn > V_MAX {
             return None;
         }
         v = vn;
@@ -166,7 +172,7 @@ pub(crate) fn solve_monotone(
     }
     if contains {
         let amin = b.a_min;
-        let pv = |v: f64| Param::from_eps(b, amin * (-v).exp());
+        let pv = |v: f64| Param::crossing_v(b, v);
         let f = |v: f64| eval_at(v, pv(v));
         // initial guess from a constant-a model (a = mean of a): s0 = a^2 X^2 / (jy dpsi^2 + a X^2)
         let am = 0.5 * (b.a_min + b.a_max);
@@ -199,7 +205,7 @@ pub(crate) fn solve_monotone(
             f1 = f(v1);
             let mut step = 2.0;
             while f1 <= 0.0 {
-                if v1 > 88.0 {
+                if v1 > V_MAX {
                     return None;
                 }
                 v0 = v1;
