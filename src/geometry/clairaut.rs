@@ -459,7 +459,11 @@ impl Band {
                 let d = delta * sn2;
                 let as_ = top - d;
                 let i1 = 1.0 / ((a_max - d) * as_).sqrt();
-                (i1, as_ * i1, if WITH_J { 0.5 * eps * i1 / as_ } else { 0.0 })
+                (
+                    i1,
+                    as_ * i1,
+                    if WITH_J { 0.5 * eps * i1 / as_ } else { 0.0 },
+                )
             })
         };
         let mut r = match core_c {

@@ -143,12 +143,15 @@ pub(crate) fn minimal_geodesics_hinted(
 }
 
 /// The geodesic `g` from `from` sampled at `n` >= 2 points equally spaced in arc length
-/// (unwrapped angles; integrated with [`super::exp::exp_path`] from its unit initial velocity).
+/// (unwrapped angles), built from the Clairaut quadrature of its family
+/// ([`super::path::geodesic_path`]): it ends at the end lift `from + g.displacement` and its
+/// length is `g.length`, however close to the separatrix the geodesic runs (an integration
+/// forward from the rounded initial velocity cannot land there).
 pub fn sample_path(inertia: &Inertia, from: Config, g: &Geodesic, n: usize) -> Result<Vec<Config>> {
     if g.length == 0.0 {
         return Ok(vec![from; n.max(2)]);
     }
-    super::exp::exp_path(inertia, from, g.initial_velocity, g.length, n)
+    super::path::geodesic_path(inertia, from, g, n)
 }
 
 /// dist(p, r) (docs/theory.md (9)).

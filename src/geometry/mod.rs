@@ -26,6 +26,7 @@ pub mod injectivity;
 pub mod log;
 pub mod minimal;
 pub mod ode;
+pub mod path;
 pub mod quad;
 pub mod roots;
 pub mod shooting;

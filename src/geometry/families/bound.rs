@@ -129,7 +129,11 @@ pub(crate) fn solve_bound(
                 let (vp, fp) = (v0, fv0);
                 v0 = v1;
                 fv0 = f1;
-                let lin = if f1 > fp { v1 - f1 * (v1 - vp) / (f1 - fp) } else { f64::NAN };
+                let lin = if f1 > fp {
+                    v1 - f1 * (v1 - vp) / (f1 - fp)
+                } else {
+                    f64::NAN
+                };
                 v1 = if lin.is_finite() {
                     (1.1 * lin).clamp(v1 + 4.0, 16.0 * v1 + 4.0)
                 } else {
