@@ -1,7 +1,7 @@
 //! Critical points of a control potential on T2 (see the module docs of [`crate::analysis`]).
 
 use super::linalg::{mat2, sym_eigen};
-use super::solver::{norm2, solve, torus_dist, trace_curve};
+use super::solver::{norm2, solve_polished, torus_dist, trace_curve};
 use super::types::{
     AnalysisError, AnalysisOptions, CriticalCurve, Equilibrium, EquilibriumKind, EquilibriumReport,
     TORUS_BETTI,
@@ -70,31 +70,44 @@ pub fn find_equilibria<F: Fn([f64; 2]) -> Potential>(
     let tol = opts.gradient_tol * scale;
     let zero = opts.degenerate_tol * scale;
 
-    let mut found: Vec<[f64; 2]> = Vec::new();
+    // (point, Newton residual), the better-resolved point kept when two coincide
+    let mut found: Vec<([f64; 2], f64)> = Vec::new();
     for &s in &seeds {
-        if let Some(q) = solve(&f, s, tol, scale) {
+        if let Some((q, res)) = solve_polished(&f, s, tol, scale) {
             let q = [wrap_2pi(q[0]), wrap_2pi(q[1])];
-            if !found
-                .iter()
-                .any(|&p| torus_dist(p, q) < opts.dedup_distance)
+            match found
+                .iter_mut()
+                .find(|(p, _)| torus_dist(*p, q) < opts.dedup_distance)
             {
-                found.push(q);
+                Some(e) if res < e.1 => *e = (q, res),
+                Some(_) => {}
+                None => found.push((q, res)),
             }
         }
     }
 
-    let classify = |q: [f64; 2]| {
+    // An eigenvalue is zero when it is within the uncertainty of the computed Hessian: rounding
+    // (degenerate_tol x scale) plus the change of H over the point's position uncertainty, the
+    // last Newton step, at the rate scale per radian (potentials with a few oscillations per
+    // turn). Scaled so, a target 1e-6 from the zenith (eigenvalues ~4e-12 against 4) is
+    // nondegenerate and only the exact zenith is degenerate.
+    let zero_at = |res: f64| zero + scale * res;
+    let classify = |q: [f64; 2], res: f64| {
         let p = f(q);
         let e = sym_eigen(p.hessian);
-        let index = e.values.iter().filter(|&&l| l < -zero).count();
-        let degenerate = e.values.iter().any(|&l| l.abs() <= zero);
+        let z = zero_at(res);
+        let degenerate = e.values.iter().any(|&l| l.abs() <= z);
+        // Nondegenerate: the index is the number of negative eigenvalues. Degenerate: of those
+        // clearly negative at the accuracy of the gradient test (never one of the other sign).
+        let z_index = z.min(zero + tol);
+        let index = e.values.iter().filter(|&&l| l < -z_index).count();
         (p, e, index, degenerate)
     };
 
     let mut equilibria = Vec::new();
     let mut degenerate_points = Vec::new();
-    for &q in &found {
-        let (p, e, index, degenerate) = classify(q);
+    for &(q, res) in &found {
+        let (p, e, index, degenerate) = classify(q, res);
         let kind = if degenerate {
             EquilibriumKind::Degenerate
         } else {
@@ -129,18 +142,21 @@ pub fn find_equilibria<F: Fn([f64; 2]) -> Potential>(
         }) {
             continue;
         }
-        match trace_curve(&f, d.q, tol, zero, scale, opts.curve_step) {
+        // along a curve the corrector stops at |g| <= tol: the kernel eigenvalue is resolved to
+        // about tol (position error tol / scale, H changing at scale per radian)
+        let zero_curve = zero + tol;
+        match trace_curve(&f, d.q, tol, zero_curve, scale, opts.curve_step) {
             Some(mut c) => {
-                let (_, e, _, _) = classify(d.q);
-                let normal = if e.values[0].abs() <= zero {
+                let e = sym_eigen(f(d.q).hessian);
+                let normal = if e.values[0].abs() <= zero_curve {
                     e.values[1]
                 } else {
                     e.values[0]
                 };
                 c.normal_eigenvalue = normal;
-                c.kind = if normal > zero {
+                c.kind = if normal > zero_curve {
                     EquilibriumKind::Stable
-                } else if normal < -zero {
+                } else if normal < -zero_curve {
                     EquilibriumKind::Unstable
                 } else {
                     EquilibriumKind::Degenerate

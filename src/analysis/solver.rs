@@ -25,6 +25,68 @@ pub(crate) fn torus_dist(a: [f64; 2], b: [f64; 2]) -> f64 {
 /// points), mu grows on failure (robust at singular H). Returns the end point if |g| <= tol.
 pub(crate) fn solve<F: Fn([f64; 2]) -> Potential>(
     f: &F,
+    q: [f64; 2],
+    tol: f64,
+    scale: f64,
+) -> Option<[f64; 2]> {
+    solve_lm(f, q, tol, scale)
+}
+
+/// Largest pure Newton step of [`solve_polished`] (rad): longer ones are cut to this length.
+const POLISH_MAX_STEP: f64 = 0.5;
+
+/// Newton steps of [`solve_polished`] below this (rad) have converged to rounding.
+const POLISH_STEP_TOL: f64 = 1e-13;
+
+/// [`solve`], then pure Newton steps q -= H^-1 g while they shrink: |g| <= tol does not locate
+/// a critical point whose Hessian has an eigenvalue far below the scale (a target 1e-6 from the
+/// zenith: eigenvalues ~4e-12 and 4), because the gradient along that eigenvector is below tol
+/// on a whole valley; Newton steps resolve it to rounding. Returns the point and the length of
+/// the last Newton step (its position uncertainty, rad): 0 when the gradient vanished, large when
+/// Newton did not settle (a degenerate point), and the LM point then. Where LM itself stalls
+/// (in such a valley |g| cannot decrease along it faster than the valley bends), the Newton
+/// steps start from the seed.
+pub(crate) fn solve_polished<F: Fn([f64; 2]) -> Potential>(
+    f: &F,
+    seed: [f64; 2],
+    tol: f64,
+    scale: f64,
+) -> Option<([f64; 2], f64)> {
+    let lm = solve_lm(f, seed, tol, scale);
+    let mut q = lm.unwrap_or(seed);
+    let mut last = f64::INFINITY;
+    for _ in 0..100 {
+        let p = f(q);
+        let g = Vector2::from(p.gradient);
+        if g == Vector2::zeros() {
+            return Some((q, 0.0));
+        }
+        let Some(step) = solve2(&mat2(p.hessian), g) else {
+            break;
+        };
+        let len = step.norm();
+        if !len.is_finite() {
+            break;
+        }
+        if len <= POLISH_STEP_TOL || (len >= last && last <= 1e3 * POLISH_STEP_TOL) {
+            // converged (or at the rounding floor): the last step is the uncertainty
+            let q1 = [q[0] - step[0], q[1] - step[1]];
+            return (norm2(f(q1).gradient) <= tol).then_some((q1, len.min(last)));
+        }
+        let k = if len > POLISH_MAX_STEP {
+            POLISH_MAX_STEP / len
+        } else {
+            1.0
+        };
+        q = [q[0] - k * step[0], q[1] - k * step[1]];
+        last = len;
+    }
+    // Newton did not settle: a degenerate point (or a flat valley); the LM point, uncertain
+    lm.map(|q0| (q0, f64::INFINITY))
+}
+
+fn solve_lm<F: Fn([f64; 2]) -> Potential>(
+    f: &F,
     mut q: [f64; 2],
     tol: f64,
     scale: f64,

@@ -27,7 +27,9 @@ pub struct AnalysisOptions {
     pub gradient_tol: f64,
     /// Two critical points closer than this on the torus (rad, max norm) are the same.
     pub dedup_distance: f64,
-    /// An eigenvalue with |lambda| <= degenerate_tol * scale counts as zero.
+    /// An eigenvalue with |lambda| <= (degenerate_tol + r) * scale counts as zero, r the last
+    /// Newton step at the point (rad; its position uncertainty, over which H changes at about
+    /// scale per radian): the rounding of the Hessian plus what the position leaves unresolved.
     pub degenerate_tol: f64,
     /// Continuation step along a critical curve (rad).
     pub curve_step: f64,
@@ -39,7 +41,7 @@ impl Default for AnalysisOptions {
             grid: 24,
             gradient_tol: 1e-11,
             dedup_distance: 1e-6,
-            degenerate_tol: 1e-7,
+            degenerate_tol: 1e-13,
             curve_step: 0.05,
         }
     }
