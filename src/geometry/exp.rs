@@ -60,8 +60,16 @@ pub fn classify(inertia: &Inertia, q: Config, v: [f64; 2]) -> GeodesicKind {
     if h <= tol * 1e-3 {
         return GeodesicKind::Meridian;
     }
-    let on_critical = (2.0 * q.phi).sin().abs() < 1e-12;
     let phi_still = inertia.jy() * v[1] * v[1] <= 2.0 * e * KIND_TOLERANCE;
+    // on a critical parallel when the offset, measured in a (|D| sin^2 of the angle), is below
+    // the same fraction of a: robust to the rounding of phi (pi/2 is not a double) and to a
+    // drift off an unstable parallel (quadratic in the offset; cf. model::free_motion)
+    let d = inertia.cap_d().abs();
+    let off = (q.phi - inertia.a_max_parallel())
+        .sin()
+        .powi(2)
+        .min((q.phi - inertia.a_max_parallel()).cos().powi(2));
+    let on_critical = d * off <= KIND_TOLERANCE * a;
     if inertia.is_flat() {
         return if phi_still {
             GeodesicKind::Parallel { stable: true }

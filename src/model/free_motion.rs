@@ -15,6 +15,18 @@ use crate::torus::wrap_2pi;
 /// Relative tolerance on rho against a_min / a_max and on the critical-point test of a'(phi).
 pub const CLASSIFICATION_TOLERANCE: f64 = 1e-12;
 
+/// A state is on a critical parallel when what sets it apart from the parallel's own motion is
+/// below this fraction of its energy: the phi kinetic energy, jy phidot^2 / 2 <= tol E, and the
+/// offset in a, |a(phi) - a(parallel)| = |D| sin^2(offset) <= tol a(phi) (the change of the
+/// theta kinetic energy c^2 / (2a) at fixed c). Both are quadratic in the offset, so a state
+/// started on the parallel at a rounded phi (pi/2 is not a double: a'(phi) = 1e-16 |D|) and
+/// drifted off it by rounding or integration error, 1e-9 rad after 20 s on the unstable
+/// parallel of Figure 10, stays `parallel` (at 1e-12 of the energy: offsets up to ~1e-6 rad
+/// and phi rates up to ~1e-6 sqrt(E / jy)). An asymptotic motion that has come that close to
+/// its limit parallel is classified as the parallel too: the invariants (c, E) of the two agree
+/// to that tolerance.
+pub const PARALLEL_ENERGY_TOLERANCE: f64 = 1e-12;
+
 /// The kind of free motion through a state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum FreeMotion {
@@ -77,9 +89,15 @@ pub fn classify(inertia: &Inertia, s: &State) -> FreeMotion {
     let star0 = inertia.a_max_parallel();
     let phi_star = star0 + ((phi_w - star0) / PI).round() * PI;
     let psi = phi_w - phi_star;
-    let on_critical = (2.0 * psi).sin().abs() <= tol * 4.0;
-    if s.phi_dot == 0.0 && on_critical {
-        let stable = psi.abs() < FRAC_PI_2 / 2.0;
+    // on (or within PARALLEL_ENERGY_TOLERANCE of) a critical parallel: the a_max one (psi = 0)
+    // or an a_min one (psi = +-pi/2); the offset measured in a, see the constant's docs
+    let a = inertia.a(s.phi);
+    let stable = psi.abs() < FRAC_PI_2 / 2.0;
+    let a_offset = if stable { a_max - a } else { a - a_min };
+    let ptol = PARALLEL_ENERGY_TOLERANCE;
+    let near_parallel =
+        a_offset.abs() <= ptol * a && inertia.jy() * s.phi_dot * s.phi_dot <= 2.0 * ptol * e;
+    if near_parallel {
         return FreeMotion::Parallel {
             phi: wrap_2pi(
                 phi_star

@@ -15,7 +15,7 @@ pub use dynamics::{
     gaussian_curvature, inverse_dynamics, kinetic_energy, line_of_sight, mass_matrix,
     state_derivative,
 };
-pub use free_motion::{CLASSIFICATION_TOLERANCE, FreeMotion, classify};
+pub use free_motion::{CLASSIFICATION_TOLERANCE, FreeMotion, PARALLEL_ENERGY_TOLERANCE, classify};
 pub use inertia::{FLAT_RELATIVE_TOLERANCE, Inertia, InertiaError, InertiaWarning};
 
 #[cfg(test)]
