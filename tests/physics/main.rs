@@ -3,4 +3,5 @@
 
 mod control;
 mod figure10;
+mod geometry_regimes;
 mod reference_loop;
