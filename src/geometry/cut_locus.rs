@@ -114,16 +114,30 @@ pub fn reflected_parallel(inertia: &Inertia, p: Config) -> Option<f64> {
 
 /// Half width x_e (in theta, about the antipodal meridian) of the reflected-parallel arc;
 /// 0 when there is none, pi when it is the whole parallel.
+///
+/// The arc's points are joined to p by a pair of bound geodesics swapped by the isometry
+/// (theta, psi) -> (2 theta_m - theta, -psi) (with n turning points, leaving up and down).
+/// Along the arc the pair's root v decreases towards the arc's end, where v = 0: there p and
+/// its mirror image are both turning points, and the two geodesics merge into one half
+/// oscillation between them (a conjugate point: the pair's directions close like the square root
+/// of the distance to it). So the end is a closed form of the quadrature,
+/// |dtheta| = c sqrt(jy) I1 of that family at v = 0 ([`arc_end_at_fold`]), exact to the
+/// quadrature's 1e-14 (the bisection on "two minimal geodesics" it replaces could resolve it
+/// only as far as the tie test separates the merging directions).
+///
+/// Certification: a scan of the arc brackets its end between a certified cut point (two
+/// minimal geodesics, the full search) and a point with one; the fold must lie in that bracket,
+/// be the end of the pair found at the bracket's inner point (same family, same lift), and the
+/// point 1e-8 inside it must again be certified with two distinct minimal geodesics. Where the
+/// pair stops being minimal before it merges (another geodesic becomes shorter: the arc ends
+/// at a triple point instead), one of these fails and the end is bisected on the predicate.
 pub fn reflected_arc_half_width(inertia: &Inertia, p: Config) -> Result<f64> {
     let Some(phi_r) = reflected_parallel(inertia, p) else {
         return Ok(0.0);
     };
-    // (cold solves: near the arc's ends the tie test resolves the twin directions to ~1e-7,
-    // so the width should not depend on the path of the root finder)
-    let is_cut = |x: f64| -> Result<bool> {
-        let r = Config::new(p.theta + PI + x, phi_r);
-        Ok(minimal_geodesics_hinted(inertia, p, r, None)?.on_cut_locus)
-    };
+    let target = |x: f64| Config::new(p.theta + PI + x, phi_r);
+    let solve = |x: f64| minimal_geodesics_hinted(inertia, p, target(x), None);
+    let is_cut = |x: f64| -> Result<bool> { Ok(solve(x)?.on_cut_locus) };
     // An arc has finite width (it ends at conjugate points); none when already 1e-6 off the
     // antipodal meridian there is a single minimal geodesic.
     if !is_cut(1e-6)? {
@@ -144,12 +158,57 @@ pub fn reflected_arc_half_width(inertia: &Inertia, p: Config) -> Result<f64> {
     if all {
         return Ok(PI);
     }
+    if let Some(x) = arc_end_at_fold(inertia, p, &solve(lo)?, lo)?
+        && x > lo
+        && x < hi
+        && is_cut(x - 1e-8)?
+    {
+        return Ok(x);
+    }
     for _ in 0..30 {
         let mid = 0.5 * (lo + hi);
         if is_cut(mid)? { lo = mid } else { hi = mid }
     }
     // Ties within the tolerance next to the antipodal meridian are not an arc.
     Ok(if lo < 1e-6 { 0.0 } else { lo })
+}
+
+/// The x at which the tied pair of bound geodesics of `m` (the minimal geodesics to the arc
+/// point at x = `x_in`) reaches its family's end v = 0 (see [`reflected_arc_half_width`]), or
+/// None when `m` is not such a pair.
+fn arc_end_at_fold(
+    inertia: &Inertia,
+    p: Config,
+    m: &super::geodesic::MinimalGeodesics,
+    x_in: f64,
+) -> Result<Option<f64>> {
+    use super::clairaut::{Band, Param};
+    use super::geodesic::Family;
+    if inertia.is_flat() || m.geodesics.len() < 2 {
+        return Ok(None);
+    }
+    let (g0, g1) = (&m.geodesics[0], &m.geodesics[1]);
+    let (Family::Bound { turns, up }, Family::Bound { turns: t1, up: u1 }) = (g0.family, g1.family)
+    else {
+        return Ok(None);
+    };
+    if turns != t1 || up == u1 || g0.winding != g1.winding {
+        return Ok(None);
+    }
+    let b = Band::new(inertia);
+    let psi0 = p.phi - b.phi_star;
+    let psi_p = psi0 - (psi0 / PI).round() * PI;
+    let psi_t = psi_p + g0.displacement[1];
+    if (psi_t + psi_p).abs() > 1e-9 || psi_p.cos() == 0.0 {
+        return Ok(None);
+    }
+    // v = 0: both ends are turning points, sin^2 psi_T = sin^2 psi_p
+    let end = Param::bound(&b, psi_p.sin().powi(2), psi_p.cos().powi(2), 0.0);
+    let (dth0, _) = b.dtheta_length(end, b.bound(end, psi_p, -psi_p, turns, up));
+    let dt_in = g0.displacement[0];
+    // the target's theta displacement moves with x at rate 1: |dtheta| at rate sign(dtheta)
+    let x = x_in + dt_in.signum() * (dth0.abs() - dt_in.abs());
+    Ok(x.is_finite().then_some(x))
 }
 
 fn ring_points(p: Config, n: usize, meridian: bool) -> Vec<Config> {

@@ -180,6 +180,14 @@ pub(crate) fn candidates_hinted(st: &Setup, mut hints: Option<&mut Hints>) -> (V
             !h
         } {
             let nmax = 1 + (adt / theta_half_min).floor() as u32;
+            // On the reflected parallel (psi_t = -psi_p up to the rounding of the target's phi)
+            // the up and down paths are swapped by the isometry (theta, psi) -> (c - theta, -psi)
+            // with reversal: solve them at psi_t = -psi_p exactly. Near the family's end v = 0
+            // (the arc's conjugate point) the integrals to a turning point change like the
+            // square root of the offset, so a 1e-16 asymmetry would split the twins by 5e-8
+            // and drop one of them there.
+            let twin = (psi_t + st.psi_p).abs() <= 4.0 * f64::EPSILON;
+            let psi_t = if twin { -st.psi_p } else { psi_t };
             // dtheta is smallest at the family's end v = 0 (an end is the turning point), where
             // the parameter is the same for every (n, up): reject hopeless families at once.
             let sin2 = st.psi_p.sin().powi(2).max(psi_t.sin().powi(2));
@@ -205,9 +213,7 @@ pub(crate) fn candidates_hinted(st: &Setup, mut hints: Option<&mut Hints>) -> (V
                     if at_end.0 - adt > FOLD_SLACK * adt.max(1.0) {
                         continue;
                     }
-                    // On the reflected parallel (psi_t = -psi_p) the up and down paths are
-                    // swapped by the isometry (theta, psi) -> (c - theta, -psi) with reversal.
-                    let twin = (psi_t + st.psi_p).abs() <= 4.0 * f64::EPSILON;
+                    // twins (see above) share one solve
                     let key = (
                         adt.to_bits(),
                         dp.to_bits(),
