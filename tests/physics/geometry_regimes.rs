@@ -8,7 +8,7 @@ use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
 use gimbald::analysis::{AnalysisOptions, EquilibriumKind, controller_equilibria};
 use gimbald::control::{Pointing, RefSample};
-use gimbald::geometry::{log, minimal};
+use gimbald::geometry::{cut_locus, log, minimal};
 use gimbald::model::{FreeMotion, Inertia, State, classify};
 use gimbald::sim::{Input, Method, Simulation};
 use gimbald::torus::Config;
@@ -291,4 +291,48 @@ fn free_motion_started_on_the_unstable_parallel_stays_parallel() {
     // a motion really off the parallel is still what its invariants say
     let off = State::new(0.0, FRAC_PI_2 - 1e-3, 0.8164, 0.0);
     assert!(matches!(classify(&i, &off), FreeMotion::Bound { .. }));
+}
+
+#[test]
+fn cut_locus_arc_ends_are_conjugate_points_of_the_tie() {
+    // Issue 14, fault 4 (p = (0.4, 0.3) on the anisotropic set): the end of the reflected
+    // parallel arc is where its two tied minimal geodesics merge. Just inside, the two are
+    // distinct and equally long; their initial directions close like sqrt(distance to the end)
+    // (a fold), so the angle between them squared is linear in theta and extrapolates to 0 at
+    // the reported end.
+    let i = Inertia::new(0.3, 0.2, 1.5, 5.0).unwrap();
+    let p = Config::new(0.4, 0.3);
+    let x_e = cut_locus::reflected_arc_half_width(&i, p).unwrap();
+    let phi_r = cut_locus::reflected_parallel(&i, p).unwrap();
+    assert!(x_e > 0.0 && x_e < PI);
+    let angle2 = |x: f64| {
+        let m = minimal::minimal_geodesics(&i, p, Config::new(p.theta + PI + x, phi_r)).unwrap();
+        assert!(m.on_cut_locus, "{x}: {m:?}");
+        let a: Vec<f64> = m
+            .geodesics
+            .iter()
+            .map(|g| log::frame_angle(&i, p.phi, g.initial_velocity))
+            .collect();
+        let d = (a[0] - a[1]).abs();
+        d.min(TAU - d).powi(2)
+    };
+    // (close enough that the O(h) curvature of angle^2 moves the extrapolated zero < 1e-12)
+    let (h1, h2) = (1e-7, 2e-7);
+    let (a1, a2) = (angle2(x_e - h1), angle2(x_e - h2));
+    // linear extrapolation of angle^2 to its zero
+    let zero = (x_e - h1) + a1 * (h2 - h1) / (a2 - a1);
+    assert!((zero - x_e).abs() < 1e-9, "end {x_e}, extrapolated {zero}");
+    // and the bisection-resolved end of the predicate (a tie with distinct directions) agrees
+    let (mut lo, mut hi) = (x_e - 1e-3, x_e + 1e-3);
+    let cut = |x: f64| {
+        minimal::minimal_geodesics(&i, p, Config::new(p.theta + PI + x, phi_r))
+            .unwrap()
+            .on_cut_locus
+    };
+    assert!(cut(lo) && !cut(hi));
+    for _ in 0..40 {
+        let mid = 0.5 * (lo + hi);
+        if cut(mid) { lo = mid } else { hi = mid }
+    }
+    assert!((lo - x_e).abs() < 1e-9, "bisected {lo}, reported {x_e}");
 }
