@@ -48,7 +48,17 @@ impl Hints {
 pub(crate) fn candidates_hinted(st: &Setup, mut hints: Option<&mut Hints>) -> (Vec<Cand>, f64) {
     let b = &st.band;
     let (dt0, dp0) = (st.dtheta0, st.dpsi0);
-    let upper = (b.a_max * dt0 * dt0 + b.jy * dp0 * dp0).sqrt();
+    // An upper bound on the distance: the length of a curve from p to the lift (dt0, dp0). The
+    // straight segment gives the flat bound; when jy is small against a (phi cheap, theta
+    // dear) a meridian to an a_min parallel, along it, and a meridian to the end is far
+    // shorter, and a tight bound keeps the lift ranges below small.
+    let flat_upper = (b.a_max * dt0 * dt0 + b.jy * dp0 * dp0).sqrt();
+    let psi_t0 = st.psi_p + dp0;
+    let via = |psi_v: f64| {
+        b.sqrt_jy() * ((psi_v - st.psi_p).abs() + (psi_t0 - psi_v).abs())
+            + b.a_min.sqrt() * dt0.abs()
+    };
+    let upper = flat_upper.min(via(FRAC_PI_2)).min(via(-FRAC_PI_2));
     let kt_max = (upper / b.a_min.sqrt() / TAU + 0.5).ceil() as i64 + 1;
     let kp_max = (upper / b.sqrt_jy() / TAU + 0.5).ceil() as i64 + 1;
     let mut lifts: Vec<(f64, i64, i64)> = Vec::with_capacity(16);
