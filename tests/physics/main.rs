@@ -3,5 +3,6 @@
 
 mod control;
 mod figure10;
+mod geometry_properties;
 mod geometry_regimes;
 mod reference_loop;
