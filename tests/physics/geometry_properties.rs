@@ -320,26 +320,35 @@ fn check(m: Metric, p: [f64; 2], r: [f64; 2]) -> Result<(), TestCaseError> {
         prop_assert!((norm - 1.0).abs() < 1e-10);
         let tgt = [p[0] + g.displacement[0], p[1] + g.displacement[1]];
         prop_assert!(diff(tgt[0], r[0]).abs() < 1e-12 && diff(tgt[1], r[1]).abs() < 1e-12);
-        // the path
-        let n = 201;
+        // the path: ends at the lift; its polyline length exceeds the distance by O(h^2) (the
+        // samples lie on a curve of that length): the excess must shrink ~4x when the samples
+        // double, once the path's bends are resolved (up to 12,801 samples)
+        let pts = |v: &[Config]| v.iter().map(|c| [c.theta, c.phi]).collect::<Vec<_>>();
+        let tol = 1e-10 * d.max(1.0);
+        let mut n = 201;
         let path = minimal::sample_path(&i, pc, g, n).unwrap();
-        let fine = minimal::sample_path(&i, pc, g, 2 * n - 1).unwrap();
         let last = path[n - 1];
         prop_assert!(
             (last.theta - tgt[0]).abs() <= 1e-9 && (last.phi - tgt[1]).abs() <= 1e-9,
             "{m:?} {p:?} {r:?} {g:?}: path ends at {last:?}, target {tgt:?}"
         );
-        let pts = |v: &[Config]| v.iter().map(|c| [c.theta, c.phi]).collect::<Vec<_>>();
-        let (e1, e2) = (m.polyline(&pts(&path)) - d, m.polyline(&pts(&fine)) - d);
-        let tol = 1e-10 * d.max(1.0);
-        prop_assert!(
-            e1 >= -tol && e2 >= -tol,
-            "{m:?} {p:?} {r:?}: polyline shorter than the distance: {e1} {e2}"
-        );
-        prop_assert!(
-            e2 <= 0.35 * e1 + tol,
-            "{m:?} {p:?} {r:?} {g:?}: path length does not converge to the distance: {e1} {e2}"
-        );
+        let mut e1 = m.polyline(&pts(&path)) - d;
+        loop {
+            let fine = minimal::sample_path(&i, pc, g, 2 * n - 1).unwrap();
+            let e2 = m.polyline(&pts(&fine)) - d;
+            prop_assert!(
+                e1 >= -tol && e2 >= -tol,
+                "{m:?} {p:?} {r:?}: polyline shorter than the distance: {e1} {e2}"
+            );
+            if e2 <= 0.3 * e1 + tol {
+                break;
+            }
+            prop_assert!(
+                n < 6401,
+                "{m:?} {p:?} {r:?} {g:?}: path length does not converge to the distance: {e1} {e2}"
+            );
+            (n, e1) = (2 * n - 1, e2);
+        }
         // shooting
         let al = (m.jy.sqrt() * v[1]).atan2(m.a(p[1]).sqrt() * v[0]);
         if let Some(ls) = shoot(&m, p, tgt, al, g.length) {
