@@ -85,17 +85,21 @@ pub struct Param {
     /// itself underflows (minimal geodesics of a small jy hug the separatrix to e^-1000 and
     /// beyond: the theta advance grows like sqrt(jy / delta) ln(1 / eps)). There eps is held at
     /// +-[`f64::MIN_POSITIVE`] (its sign still tells the regime) and the edge substitutions
-    /// use this field.
-    pub ln_sep: f64,
-}
-
-/// ln(|eps| / delta) from eps.
-#[inline]
-fn ln_sep_of(b: &Band, eps: f64) -> f64 {
-    (eps.abs() / b.delta).ln()
+    /// use this field. NaN when eps itself is exact (the constructors from s, top and eps):
+    /// then [`Param::ln_sep`] computes it from eps, only where an edge needs it.
+    ln_sep: f64,
 }
 
 impl Param {
+    /// ln(|eps| / delta), see the field.
+    #[inline]
+    pub fn ln_sep(&self, b: &Band) -> f64 {
+        if self.ln_sep.is_nan() {
+            (self.eps.abs() / b.delta).ln()
+        } else {
+            self.ln_sep
+        }
+    }
     /// From s = c^2.
     pub fn from_s(b: &Band, s: f64) -> Self {
         let (top, eps) = (b.a_max - s, b.a_min - s);
@@ -105,7 +109,7 @@ impl Param {
             eps,
             k2: top / b.delta,
             kp2: -eps / b.delta,
-            ln_sep: ln_sep_of(b, eps),
+            ln_sep: f64::NAN,
         }
     }
     /// From top = a_max - s.
@@ -117,7 +121,7 @@ impl Param {
             eps,
             k2: top / b.delta,
             kp2: -eps / b.delta,
-            ln_sep: ln_sep_of(b, eps),
+            ln_sep: f64::NAN,
         }
     }
     /// From eps = a_min - s.
@@ -129,7 +133,7 @@ impl Param {
             eps,
             k2: top / b.delta,
             kp2: -eps / b.delta,
-            ln_sep: ln_sep_of(b, eps),
+            ln_sep: f64::NAN,
         }
     }
     /// Crossing regime at eps = a_min e^-v, for any v >= 0 (eps held at
@@ -182,6 +186,7 @@ pub struct Band {
     /// Edge substitutions: below t = tan y = T_FLAT sqrt(a_min / a_max) the edge integrand is
     /// constant to 1e-17 relative and integrated in closed form ([`Band::edge`]).
     t_flat: f64,
+    ln_2t_flat: f64,
 }
 
 /// See [`Band`]'s `t_flat`: a_max t^2 / (2 a_min) <= 4.5e-18 below it.
@@ -231,6 +236,7 @@ impl Band {
             sqrt_delta: delta.sqrt(),
             sqrt_jy: inertia.jy().sqrt(),
             t_flat: T_FLAT * (inertia.a_min() / inertia.a_max()).sqrt(),
+            ln_2t_flat: (2.0 * T_FLAT * (inertia.a_min() / inertia.a_max()).sqrt()).ln(),
         }
     }
 
@@ -238,9 +244,10 @@ impl Band {
     /// or k'^2 (bound), from [`Param::ln_sep`] so that neither underflows into 0 unnoticed.
     #[inline]
     pub(crate) fn edge_r(&self, cp: Param, edge: Edge) -> (f64, f64) {
+        let ln_sep = cp.ln_sep(self);
         let ln_r2 = match edge {
-            Edge::Crossing => cp.ln_sep - (cp.eps.max(0.0) / self.delta).ln_1p(),
-            Edge::Bound => cp.ln_sep,
+            Edge::Crossing => ln_sep - (cp.eps.max(0.0) / self.delta).ln_1p(),
+            Edge::Bound => ln_sep,
         };
         (0.5 * ln_r2, ln_r2.exp())
     }
@@ -258,17 +265,46 @@ impl Band {
     /// int du = du, int q^2 du = (t q + r^2 u) / 2, int r^2 / q^2 du = t / q. So the cost does
     /// not grow with ln(1/eps), and eps may be far below the smallest double.
     pub(crate) fn edge(&self, cp: Param, edge: Edge, u0: f64, u1: f64) -> Triple {
+        let lr = self.edge_r(cp, edge);
+        self.edge_inner(cp, edge, lr, u0, u1, None)
+    }
+
+    /// [`Band::edge`] between the points t0 < t1 (tan y or tan sigma), the substitution's
+    /// constants computed once and the closed-form part taken at the given t.
+    #[inline]
+    pub(crate) fn edge_t(&self, cp: Param, edge: Edge, t0: f64, t1: f64) -> Triple {
+        let lr = self.edge_r(cp, edge);
+        let (u0, u1) = (u_of(t0, lr.0, lr.1), u_of(t1, lr.0, lr.1));
+        self.edge_inner(cp, edge, lr, u0, u1, Some((t0, t1)))
+    }
+
+    fn edge_inner(
+        &self,
+        cp: Param,
+        edge: Edge,
+        (ln_r, r2): (f64, f64),
+        u0: f64,
+        u1: f64,
+        ts: Option<(f64, f64)>,
+    ) -> Triple {
         if !(u1 > u0) {
             return (0.0, 0.0, 0.0);
         }
-        let (ln_r, r2) = self.edge_r(cp, edge);
         let (a_min, a_max, delta) = (self.a_min, self.a_max, self.delta);
         let t_at = |u: f64| 0.5 * ((u).exp() - r2 * (-u).exp());
-        let uf = u_of(self.t_flat, ln_r, r2);
+        // u(t_flat) = ln(2 t_flat) + O(r^2 / t_flat^2)
+        let uf = if r2 < 1e-17 * self.t_flat * self.t_flat {
+            self.ln_2t_flat
+        } else {
+            u_of(self.t_flat, ln_r, r2)
+        };
         let mut r = (0.0, 0.0, 0.0);
         if u0 < uf {
             let ub = uf.min(u1);
-            let (ta, tb) = (t_at(u0).max(0.0), t_at(ub).max(0.0));
+            let (ta, tb) = match ts {
+                Some((t0, t1)) => (t0, t1.min(self.t_flat)),
+                None => (t_at(u0).max(0.0), t_at(ub).max(0.0)),
+            };
             let (qa, qb) = ((ta * ta + r2).sqrt(), (tb * tb + r2).sqrt());
             let ratio = |t: f64, q: f64| if q > 0.0 { t / q } else { 0.0 };
             let du = ub - u0;
@@ -292,18 +328,22 @@ impl Band {
         if u1 > uf {
             let ua = uf.max(u0);
             let e = match edge {
-                Edge::Crossing => integrate3_exp(ua, u1, HMAX_W, |eu| {
-                    let t = 0.5 * (eu - r2 / eu);
-                    let t2 = t * t;
-                    let q2 = t2 + r2;
-                    let g = 1.0 / (a_min + a_max * t2).sqrt();
-                    let as_ = (cp.eps.max(0.0) + delta) * q2 / (1.0 + t2);
-                    (g, g * as_, 0.5 * g * (1.0 + t2) * r2 / q2)
-                }),
+                Edge::Crossing => {
+                    let ed = cp.eps.max(0.0) + delta;
+                    integrate3_exp(ua, u1, HMAX_W, |eu, emu| {
+                        let t = 0.5 * (eu - r2 * emu);
+                        let t2 = t * t;
+                        let q2 = t2 + r2;
+                        let g = 1.0 / (a_min + a_max * t2).sqrt();
+                        let w = 1.0 + t2;
+                        let as_ = ed * q2 / w;
+                        (g, g * as_, 0.5 * g * w * r2 / q2)
+                    })
+                }
                 Edge::Bound => {
                     let (s, dk2) = (cp.s, delta * cp.k2);
-                    integrate3_exp(ua, u1, HMAX_W, |eu| {
-                        let t = 0.5 * (eu - r2 / eu);
+                    integrate3_exp(ua, u1, HMAX_W, |eu, emu| {
+                        let t = 0.5 * (eu - r2 * emu);
                         let t2 = t * t;
                         let g = 1.0 / (s + a_max * t2).sqrt();
                         (g, dk2 * t2 * g / (1.0 + t2), 0.0)
@@ -416,12 +456,7 @@ impl Band {
                 let rem = (cx * cx - cp.kp2).max(0.0);
                 let t_x = rem.sqrt() / sx;
                 let t_c = (k2 - 0.75).max(0.0).sqrt() / SIN_PSI_C;
-                let e = self.edge(
-                    cp,
-                    Edge::Bound,
-                    self.edge_u(cp, Edge::Bound, t_x),
-                    self.edge_u(cp, Edge::Bound, t_c),
-                );
+                let e = self.edge_t(cp, Edge::Bound, t_x, t_c);
                 r = add(r, (e.0, e.1));
             }
             r
@@ -485,12 +520,7 @@ impl Band {
                 let (sx, cx) = x.sin_cos();
                 cx / sx
             };
-            let e = self.edge(
-                cp,
-                Edge::Crossing,
-                self.edge_u(cp, Edge::Crossing, t_lo),
-                self.edge_u(cp, Edge::Crossing, COT_PSI_C),
-            );
+            let e = self.edge_t(cp, Edge::Crossing, t_lo, COT_PSI_C);
             r = (r.0 + e.0, r.1 + e.1, if WITH_J { r.2 + e.2 } else { 0.0 });
         }
         r

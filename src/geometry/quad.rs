@@ -181,14 +181,14 @@ pub(crate) fn sin2_table(hi: f64) -> [f64; 16] {
     t
 }
 
-/// Composite rule of [`integrate3`] (same panels) of f(e^u): the node values
+/// Composite rule of [`integrate3`] (same panels) of f(e^u, e^-u): the node values
 /// e^(m +- d) = e^m e^(+-d) share 8 exponentials over all panels plus one per panel.
 #[inline]
 pub(crate) fn integrate3_exp(
     lo: f64,
     hi: f64,
     hmax: f64,
-    mut f: impl FnMut(f64) -> (f64, f64, f64),
+    mut f: impl FnMut(f64, f64) -> (f64, f64, f64),
 ) -> (f64, f64, f64) {
     let len = hi - lo;
     if len == 0.0 || !len.is_finite() {
@@ -207,10 +207,11 @@ pub(crate) fn integrate3_exp(
     for p in 0..n {
         let mid = lo + (p as f64 + 0.5) * h;
         let e = mid.exp();
+        let ei = 1.0 / e;
         for i in 0..8 {
-            // nodes mid - dx and mid + dx
-            let (a1, a2, a3) = f(e * em[i]);
-            let (b1, b2, b3) = f(e * ep[i]);
+            // nodes mid - dx and mid + dx, with e^u and e^-u
+            let (a1, a2, a3) = f(e * em[i], ei * ep[i]);
+            let (b1, b2, b3) = f(e * ep[i], ei * em[i]);
             s1 += W16[i] * (a1 + b1);
             s2 += W16[i] * (a2 + b2);
             s3 += W16[i] * (a3 + b3);

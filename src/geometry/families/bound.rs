@@ -124,8 +124,9 @@ pub(crate) fn solve_bound(
                 if v1 > V_MAX {
                     return None;
                 }
-                // dtheta grows about linearly in v: aim at the root from the last two values,
-                // at least 4 and at most 16-fold further
+                // steps of 4 (a tight bracket for Brent) while v is moderate; beyond, where a
+                // small jy needs v in the thousands, dtheta grows about linearly in v: aim at
+                // the root from the last two values, at most 16-fold further
                 let (vp, fp) = (v0, fv0);
                 v0 = v1;
                 fv0 = f1;
@@ -134,10 +135,10 @@ pub(crate) fn solve_bound(
                 } else {
                     f64::NAN
                 };
-                v1 = if lin.is_finite() {
-                    (1.1 * lin).clamp(v1 + 4.0, 16.0 * v1 + 4.0)
-                } else {
+                v1 = if v1 < 32.0 || !lin.is_finite() {
                     v1 + 4.0
+                } else {
+                    (1.1 * lin).clamp(v1 + 4.0, 16.0 * v1)
                 };
                 f1 = f(v1);
             }
