@@ -287,7 +287,8 @@ impl Band {
         u1: f64,
         ts: Option<(f64, f64)>,
     ) -> Triple {
-        if !(u1 > u0) {
+        // (also an empty or NaN range)
+        if u1.partial_cmp(&u0) != Some(std::cmp::Ordering::Greater) {
             return (0.0, 0.0, 0.0);
         }
         let (a_min, a_max, delta) = (self.a_min, self.a_max, self.delta);

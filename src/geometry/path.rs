@@ -399,7 +399,7 @@ fn solve_piece(
         let i2 = from_start(zeta(f2));
         let slope = (len_of(i2) - len_of(i)) / (f2 - f);
         let mut fnew = f - r / slope;
-        if !(fnew > lo && fnew < hi) || !slope.is_finite() {
+        if !(fnew > lo && fnew < hi && slope.is_finite()) {
             fnew = 0.5 * (lo + hi);
         }
         f = fnew;

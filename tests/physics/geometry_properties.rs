@@ -278,7 +278,7 @@ fn shoot(m: &Metric, p: [f64; 2], tgt: [f64; 2], alpha0: f64, t0: f64) -> Option
             [(ea[1] - e[1]) / da, (et[1] - e[1]) / da],
         ];
         let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
-        if !(det.abs() > 1e-12) {
+        if det.is_nan() || det.abs() <= 1e-12 {
             return None;
         }
         // condition: a direction error of 1e-7 may move the end by at most ~1e-3
@@ -398,5 +398,6 @@ fn the_upper_bound_is_tight_enough_to_catch_a_2_percent_error() {
         [2.9980737155692316, 1.0609072966388013],
         40,
     );
-    assert!(u < 3.9967 && u < 3.8973 * 1.01, "{u}");
+    // (3.8973 x 1.01 = 3.936, below the 3.9967 once reported)
+    assert!(u < 3.8973 * 1.01, "{u}");
 }
