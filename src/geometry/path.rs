@@ -147,6 +147,40 @@ impl<'a> HalfCell<'a> {
         FRAC_PI_2 - y
     }
 
+    /// dH/dzeta: the integrands of H at zeta (in the core variable, or the edge's u).
+    fn dh(&self, z: f64) -> Pair {
+        let (a_max, delta, top) = (self.b.a_max, self.b.delta, self.cp.top);
+        if z <= self.z_core || !self.has_edge {
+            return if self.crossing {
+                let d = delta * z.sin().powi(2);
+                let as_ = top - d;
+                let i1 = 1.0 / ((a_max - d) * as_).sqrt();
+                (i1, as_ * i1)
+            } else {
+                let (k2, sd) = (self.cp.k2, self.b.delta.sqrt());
+                let st2 = z.sin().powi(2);
+                let sp2 = k2 * st2;
+                let m = 1.0 / (sd * ((1.0 - sp2) * (a_max - delta * sp2)).sqrt());
+                (m, m * delta * k2 * (1.0 - st2))
+            };
+        }
+        let (_, r2) = self.b.edge_r(self.cp, self.edge());
+        let u = self.u_c - (z - self.z_core);
+        let t = 0.5 * (u.exp() - r2 * (-u).exp());
+        let t2 = t * t;
+        if self.crossing {
+            let ed = self.cp.eps.max(0.0) + delta;
+            let g = 1.0 / (self.b.a_min + a_max * t2).sqrt();
+            let as_ = ed * (t2 + r2) / (1.0 + t2);
+            let k = 1.0 / ed.sqrt();
+            (k * g, k * g * as_)
+        } else {
+            let g = 1.0 / (self.cp.s + a_max * t2).sqrt();
+            let k = 1.0 / delta.sqrt();
+            (k * g, k * delta * self.cp.k2 * t2 * g / (1.0 + t2))
+        }
+    }
+
     /// H(zeta) = int_0^x(zeta) (I1, I2).
     fn h(&self, z: f64) -> Pair {
         let (a_max, delta, top) = (self.b.a_max, self.b.delta, self.cp.top);
@@ -355,8 +389,8 @@ pub fn geodesic_path(
 }
 
 /// zeta in the piece where the arc length from its start is `target`, and (I1, I2) from the
-/// piece start there. Newton on zeta with dL/dzeta from a central difference of H at rounding
-/// scale replaced by the bracket when it misbehaves (bisection safeguard).
+/// piece start there. Newton on zeta with dL/dzeta = sqrt(jy) (s dI1 + dI2) from the integrands
+/// ([`HalfCell::dh`]), replaced by bisection of the bracket when a step leaves it.
 fn solve_piece(
     hc: &HalfCell,
     pc: &Piece,
@@ -393,11 +427,8 @@ fn solve_piece(
         if hi - lo <= 1e-16 {
             break;
         }
-        // slope from a secant over a small step
-        let h = 1e-7 * (hi - lo).max(1e-9);
-        let f2 = if f + h <= hi { f + h } else { f - h };
-        let i2 = from_start(zeta(f2));
-        let slope = (len_of(i2) - len_of(i)) / (f2 - f);
+        // dL/df: the integrands at zeta times the piece's length in zeta
+        let slope = len_of(hc.dh(zeta(f))) * (pc.z1 - pc.z0).abs();
         let mut fnew = f - r / slope;
         if !(fnew > lo && fnew < hi && slope.is_finite()) {
             fnew = 0.5 * (lo + hi);
