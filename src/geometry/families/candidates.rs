@@ -48,7 +48,17 @@ impl Hints {
 pub(crate) fn candidates_hinted(st: &Setup, mut hints: Option<&mut Hints>) -> (Vec<Cand>, f64) {
     let b = &st.band;
     let (dt0, dp0) = (st.dtheta0, st.dpsi0);
-    let upper = (b.a_max * dt0 * dt0 + b.jy * dp0 * dp0).sqrt();
+    // An upper bound on the distance: the length of a curve from p to the lift (dt0, dp0). The
+    // straight segment gives the flat bound; when jy is small against a (phi cheap, theta
+    // dear) a meridian to an a_min parallel, along it, and a meridian to the end is far
+    // shorter, and a tight bound keeps the lift ranges below small.
+    let flat_upper = (b.a_max * dt0 * dt0 + b.jy * dp0 * dp0).sqrt();
+    let psi_t0 = st.psi_p + dp0;
+    let via = |psi_v: f64| {
+        b.sqrt_jy() * ((psi_v - st.psi_p).abs() + (psi_t0 - psi_v).abs())
+            + b.a_min.sqrt() * dt0.abs()
+    };
+    let upper = flat_upper.min(via(FRAC_PI_2)).min(via(-FRAC_PI_2));
     let kt_max = (upper / b.a_min.sqrt() / TAU + 0.5).ceil() as i64 + 1;
     let kp_max = (upper / b.sqrt_jy() / TAU + 0.5).ceil() as i64 + 1;
     let mut lifts: Vec<(f64, i64, i64)> = Vec::with_capacity(16);
@@ -180,6 +190,14 @@ pub(crate) fn candidates_hinted(st: &Setup, mut hints: Option<&mut Hints>) -> (V
             !h
         } {
             let nmax = 1 + (adt / theta_half_min).floor() as u32;
+            // On the reflected parallel (psi_t = -psi_p up to the rounding of the target's phi)
+            // the up and down paths are swapped by the isometry (theta, psi) -> (c - theta, -psi)
+            // with reversal: solve them at psi_t = -psi_p exactly. Near the family's end v = 0
+            // (the arc's conjugate point) the integrals to a turning point change like the
+            // square root of the offset, so a 1e-16 asymmetry would split the twins by 5e-8
+            // and drop one of them there.
+            let twin = (psi_t + st.psi_p).abs() <= 4.0 * f64::EPSILON;
+            let psi_t = if twin { -st.psi_p } else { psi_t };
             // dtheta is smallest at the family's end v = 0 (an end is the turning point), where
             // the parameter is the same for every (n, up): reject hopeless families at once.
             let sin2 = st.psi_p.sin().powi(2).max(psi_t.sin().powi(2));
@@ -205,9 +223,7 @@ pub(crate) fn candidates_hinted(st: &Setup, mut hints: Option<&mut Hints>) -> (V
                     if at_end.0 - adt > FOLD_SLACK * adt.max(1.0) {
                         continue;
                     }
-                    // On the reflected parallel (psi_t = -psi_p) the up and down paths are
-                    // swapped by the isometry (theta, psi) -> (c - theta, -psi) with reversal.
-                    let twin = (psi_t + st.psi_p).abs() <= 4.0 * f64::EPSILON;
+                    // twins (see above) share one solve
                     let key = (
                         adt.to_bits(),
                         dp.to_bits(),
