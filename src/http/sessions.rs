@@ -148,7 +148,7 @@ pub async fn delete_session(
             headers(("location" = String, description = "The operation's URL"))),
         (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
-        (status = 409, description = "The session is running", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "The session is running, or an operation is stepping it", body = Problem, content_type = "application/problem+json"),
         (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid request, simulation failure or work limit exceeded; session unchanged", body = Problem, content_type = "application/problem+json"),

@@ -63,6 +63,12 @@ pub enum SessionError {
     /// A worker task failed (a bug, never the client's fault).
     #[error("internal error: step task failed: {0}")]
     Worker(#[from] tokio::task::JoinError),
+    /// An operation is stepping the session; wait for it or cancel it.
+    #[error(
+        "operation {0} is stepping this session (/v1/operations/{0}); wait for it or cancel it \
+         first"
+    )]
+    Busy(Uuid),
     /// The session is running; pause it first.
     #[error("session is running; pause it before stepping it by hand")]
     Running,

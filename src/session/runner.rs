@@ -46,6 +46,7 @@ impl Session {
         if rate == RunRate::Max && until.is_none() {
             return Err(RequestError::MaxNeedsUntil.into());
         }
+        self.check_free()?;
         let this = self.clone();
         let mut generation = 0;
         self.mutate(

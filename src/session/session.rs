@@ -114,6 +114,8 @@ pub struct Session {
     pub restored: Option<Restored>,
     /// A delete is waiting for the step lock: a long step in progress gives up.
     abandoning: AtomicBool,
+    /// The operation stepping the session, if any: other changes are refused meanwhile.
+    operation: Mutex<Option<Uuid>>,
     /// Progress of the long step in progress, if any, for streams.
     pub(super) progress: tokio::sync::watch::Sender<Option<ProgressReport>>,
 }
@@ -362,6 +364,7 @@ impl Session {
             journal,
             restored: None,
             abandoning: AtomicBool::new(false),
+            operation: Mutex::new(None),
             progress: tokio::sync::watch::Sender::new(None),
         }
     }
@@ -569,6 +572,7 @@ impl Session {
         echo: Option<serde_json::Value>,
         notes: Vec<String>,
     ) -> Result<Snapshot, SessionError> {
+        self.check_free()?;
         let this = self.clone();
         let op = match change.kind() {
             ChangeKind::Controller => Op::Controller {
@@ -593,6 +597,15 @@ impl Session {
         self.step_with(amount, None).await
     }
 
+    /// Refuse a change while an operation steps the session (it holds the step lock for up to
+    /// [`MAX_OPERATION_WALL_TIME`]: waiting for it would hold the request as long).
+    pub(super) fn check_free(&self) -> Result<(), SessionError> {
+        match *self.operation.lock().unwrap_or_else(|e| e.into_inner()) {
+            Some(op) => Err(SessionError::Busy(op)),
+            None => Ok(()),
+        }
+    }
+
     /// The output intervals `amount` stands for, or why it is refused.
     pub fn intervals(&self, amount: StepAmount) -> Result<u64, SessionError> {
         intervals_for(amount, self.time_dt().1)
@@ -612,6 +625,13 @@ impl Session {
             return Err(SessionError::Running);
         }
         let n = self.intervals(amount)?;
+        let _claim = match &progress {
+            None => {
+                self.check_free()?;
+                None
+            }
+            Some(p) => Some(Claim::new(self, p.operation)?),
+        };
         let this = self.clone();
         let followed = progress.clone();
         let result = self
@@ -675,6 +695,26 @@ impl Session {
             evicted,
             work,
         })
+    }
+}
+
+/// A session claimed by an operation until this is dropped.
+struct Claim<'a>(&'a Session);
+
+impl<'a> Claim<'a> {
+    fn new(session: &'a Session, operation: Uuid) -> Result<Self, SessionError> {
+        let mut slot = session.operation.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(other) = *slot {
+            return Err(SessionError::Busy(other));
+        }
+        *slot = Some(operation);
+        Ok(Self(session))
+    }
+}
+
+impl Drop for Claim<'_> {
+    fn drop(&mut self) {
+        *self.0.operation.lock().unwrap_or_else(|e| e.into_inner()) = None;
     }
 }
 

@@ -243,6 +243,16 @@ async fn another_tenants_operation_is_not_found_and_left_alone() {
         StatusCode::UNAUTHORIZED,
         "unauthorized",
     );
+    // While it steps the session, A's own changes are refused at once (not held for minutes).
+    for r in [
+        a.step(&id, &json!({"steps": 10})).await,
+        a.run(&id, &json!({"rate": 1})).await,
+        a.put_reference(&id, &json!({"type": "setpoint", "theta": 0, "phi": 0}))
+            .await,
+    ] {
+        let p = assert_problem(&r, StatusCode::CONFLICT, "session-conflict");
+        assert!(p["detail"].as_str().unwrap().contains(&location), "{p}");
+    }
     // A's operation still runs; the admin sees it too, and cancels it.
     assert_eq!(get_op(&a, &location).await.body["status"], "running");
     assert_eq!(get_op(&admin, &location).await.status, StatusCode::OK);

@@ -288,6 +288,7 @@ impl From<SessionError> for ApiError {
             SessionError::Setup(_) | SessionError::Invalid(_) => ProblemType::InvalidParameters,
             SessionError::Worker(_) => ProblemType::Internal,
             SessionError::Running => ProblemType::SessionRunning,
+            SessionError::Busy(_) => ProblemType::SessionConflict,
             SessionError::Storage(_) => ProblemType::StorageUnavailable,
             SessionError::Quota(_) => ProblemType::QuotaExceeded,
             SessionError::Cancelled(crate::session::Cancel::Asked) => ProblemType::Cancelled,
