@@ -28,6 +28,10 @@ const MAX_RATE: f64 = 1e150;
 /// blocking pool.
 const INLINE_LIMIT: u64 = 2_000;
 
+/// Looked up once (every runner batch of every session commits through here).
+static SIMULATED_STEPS: std::sync::LazyLock<metrics::Counter> =
+    std::sync::LazyLock::new(|| metrics::counter!("gimbald_simulated_steps_total"));
+
 /// The mutable data of a session.
 #[derive(Debug)]
 pub(super) struct SessionData {
@@ -520,7 +524,7 @@ impl Session {
             d.history.evicted() - before
         };
         if draft.recorded > 0 {
-            metrics::counter!("gimbald_simulated_steps_total").increment(draft.recorded);
+            SIMULATED_STEPS.increment(draft.recorded);
         }
         then(&out);
         self.publish_now();

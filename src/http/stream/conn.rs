@@ -19,6 +19,12 @@ pub const PING_INTERVAL: Duration = Duration::from_secs(15);
 /// Most frames sent per wake-up in `every` mode; older pending steps are dropped.
 pub const MAX_FRAMES_PER_WAKE: usize = 256;
 
+// Handles looked up once: a labelled lookup per frame costs a hash and a lock at 60 kHz.
+static FRAMES_SENT: std::sync::LazyLock<metrics::Counter> =
+    std::sync::LazyLock::new(|| metrics::counter!("gimbald_stream_frames_sent_total"));
+static FRAMES_DROPPED: std::sync::LazyLock<metrics::Counter> =
+    std::sync::LazyLock::new(|| metrics::counter!("gimbald_stream_frames_dropped_total"));
+
 /// The sending half of a connection: frame numbering, drop accounting, send timeouts.
 pub struct Writer<W> {
     tx: W,
@@ -50,9 +56,9 @@ impl<W: Sink<Message> + Unpin> Writer<W> {
     /// Send a state frame with the next sequence number and the pending drop count.
     pub async fn frame(&mut self, f: frame::StateFrame) -> bool {
         let msg = f.encode(self.seq, self.dropped, self.format);
-        metrics::counter!("gimbald_stream_frames_sent_total").increment(1);
+        FRAMES_SENT.increment(1);
         if self.dropped > 0 {
-            metrics::counter!("gimbald_stream_frames_dropped_total").increment(self.dropped);
+            FRAMES_DROPPED.increment(self.dropped);
         }
         self.seq += 1;
         self.dropped = 0;
@@ -98,7 +104,9 @@ pub struct Connection<W> {
     // Made once, not per wake-up: a fresh waiter each turn costs a notify per frame.
     stopping: Pin<Box<dyn Future<Output = ()> + Send>>,
     deleted: Pin<Box<dyn Future<Output = ()> + Send>>,
-    progress: tokio::sync::watch::Receiver<Option<crate::session::ProgressReport>>,
+    // A stream kept across wake-ups, so its wait on the watch stays registered (a fresh
+    // `changed()` per wake-up registers and drops a waiter for every frame).
+    progress: Pin<Box<dyn futures_util::Stream<Item = crate::session::ProgressReport> + Send>>,
     ping: tokio::time::Interval,
 }
 
@@ -116,6 +124,18 @@ impl<W: Sink<Message> + Unpin> Connection<W> {
             mut progress,
         } = signals;
         progress.mark_unchanged();
+        let progress = Box::pin(futures_util::stream::unfold(
+            progress,
+            |mut rx| async move {
+                loop {
+                    rx.changed().await.ok()?;
+                    let report = *rx.borrow_and_update();
+                    if let Some(r) = report {
+                        return Some((r, rx));
+                    }
+                }
+            },
+        ));
         Self {
             writer,
             replies,
@@ -152,11 +172,8 @@ impl<W: Sink<Message> + Unpin> Connection<W> {
                     }
                     return None;
                 }
-                Ok(()) = self.progress.changed() => {
-                    let report = *self.progress.borrow_and_update();
-                    if let Some(r) = report
-                        && !self.writer.send(frame::progress(&r)).await
-                    {
+                Some(r) = futures_util::StreamExt::next(&mut self.progress) => {
+                    if !self.writer.send(frame::progress(&r)).await {
                         return None;
                     }
                 }
