@@ -303,25 +303,14 @@ impl SampleView {
     }
 }
 
-/// Which optional column groups a CSV has (those some sample of the session has).
+/// Which optional column groups a CSV has (those some sample of the download has; found by
+/// the encoder's first pass, `http::download`).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct CsvParts {
     /// Reference and tracking-error columns.
     pub reference: bool,
     /// Measured-state columns.
     pub measured: bool,
-}
-
-impl CsvParts {
-    /// The parts some sample in `samples` has.
-    pub fn of<'a>(samples: impl IntoIterator<Item = &'a SampleView>) -> Self {
-        let mut p = Self::default();
-        for s in samples {
-            p.reference |= s.reference.is_some();
-            p.measured |= s.measured.is_some();
-        }
-        p
-    }
 }
 
 /// Kind of free motion.
