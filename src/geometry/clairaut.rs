@@ -140,14 +140,9 @@ impl Param {
     /// [`f64::MIN_POSITIVE`] once it underflows; [`Param::ln_sep`] stays exact).
     pub fn crossing_v(b: &Band, v: f64) -> Self {
         let eps = (b.a_min * (-v).exp()).max(f64::MIN_POSITIVE);
-        let top = b.delta + eps;
         Self {
-            s: b.a_min - eps,
-            top,
-            eps,
-            k2: top / b.delta,
-            kp2: -eps / b.delta,
             ln_sep: (b.a_min / b.delta).ln() - v,
+            ..Self::from_eps(b, eps)
         }
     }
     /// Bound regime with turning point sin^2 psi_t = sin2 + cos2 (1 - e^-v), where
