@@ -54,6 +54,13 @@ async fn step_async(app: &TestApp, id: &str, steps: u64) -> reqwest::Response {
         .unwrap()
 }
 
+/// Start a [`LONG`] step as an operation (202); its location.
+async fn start_long(app: &TestApp, id: &str) -> String {
+    let r = step_async(app, id, LONG).await;
+    assert_eq!(r.status(), StatusCode::ACCEPTED);
+    r.headers()["location"].to_str().unwrap().to_string()
+}
+
 async fn get_op(app: &TestApp, location: &str) -> Reply {
     app.request(Method::GET, location, None, "").await
 }
@@ -195,8 +202,7 @@ async fn cancelling_an_operation_leaves_the_session_unchanged_and_progress_reach
 async fn deleting_a_session_stops_its_operation_without_waiting_for_it() {
     let app = TestApp::spawn().await;
     let id = app.create(&slow_body()).await;
-    let r = step_async(&app, &id, LONG).await;
-    let location = r.headers()["location"].to_str().unwrap().to_string();
+    let location = start_long(&app, &id).await;
     while f(&get_op(&app, &location).await.body["progress"]) == 0.0 {
         tokio::time::sleep(Duration::from_millis(10)).await;
     }
@@ -216,9 +222,7 @@ async fn another_tenants_operation_is_not_found_and_left_alone() {
     let a = admin.with_token(Some(&admin.make_token("lab-a").await.0));
     let b = admin.with_token(Some(&admin.make_token("lab-b").await.0));
     let id = a.create(&slow_body()).await;
-    let r = step_async(&a, &id, LONG).await;
-    assert_eq!(r.status(), StatusCode::ACCEPTED);
-    let location = r.headers()["location"].to_str().unwrap().to_string();
+    let location = start_long(&a, &id).await;
     assert_problem(
         &get_op(&b, &location).await,
         StatusCode::NOT_FOUND,
@@ -391,9 +395,7 @@ async fn a_long_operation_shares_its_slot_with_requests_that_wait() {
     let a = admin.with_token(Some(&admin.make_token("lab-a").await.0));
     let b = admin.with_token(Some(&admin.make_token("lab-b").await.0));
     let id = a.create(&slow_body()).await;
-    let r = step_async(&a, &id, LONG).await;
-    assert_eq!(r.status(), StatusCode::ACCEPTED);
-    let location = r.headers()["location"].to_str().unwrap().to_string();
+    let location = start_long(&a, &id).await;
     while f(&get_op(&a, &location).await.body["progress"]) == 0.0 {
         tokio::time::sleep(Duration::from_millis(10)).await;
     }
@@ -416,9 +418,7 @@ async fn heavy_work_beyond_the_quota_or_the_queue_is_refused() {
     let b = admin.with_token(Some(&admin.make_token("lab-b").await.0));
     // A long operation of A holds the only slot.
     let id = a.create(&slow_body()).await;
-    let r = step_async(&a, &id, LONG).await;
-    assert_eq!(r.status(), StatusCode::ACCEPTED);
-    let location = r.headers()["location"].to_str().unwrap().to_string();
+    let location = start_long(&a, &id).await;
 
     // B's heavy request finds the slot busy and no room to wait: 503 with Retry-After.
     let r = b
