@@ -28,7 +28,8 @@ fn unauthorized(detail: &str) -> Response {
 /// The `ticket` query parameter of a stream upgrade, if any.
 fn ticket_of(req: &Request) -> Option<String> {
     let path = req.uri().path();
-    if !(path.starts_with("/v1/sessions/") && path.ends_with("/stream")) {
+    let stream = path.starts_with("/v1/sessions/") && path.ends_with("/stream");
+    if !(stream || path == "/v1/foxglove") {
         return None;
     }
     req.uri().query()?.split('&').find_map(|kv| {

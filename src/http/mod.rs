@@ -10,6 +10,7 @@ pub mod contract;
 pub mod credentials;
 pub mod download;
 pub mod extract;
+pub mod foxglove;
 pub mod gate;
 pub mod geometry;
 pub mod jobs;
@@ -71,6 +72,7 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(sessions::run_session))
         .routes(routes!(sessions::pause_session))
         .routes(routes!(stream::stream_session))
+        .routes(routes!(foxglove::foxglove))
         .routes(routes!(sessions::put_controller))
         .routes(routes!(sessions::put_reference))
         .routes(routes!(analysis::equilibria))

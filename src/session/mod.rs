@@ -49,6 +49,6 @@ pub use journal::{
 };
 pub use progress::{Progress, ProgressReport, Turn};
 pub use publish::Published;
-pub use registry::{OwnerLimit, Registry};
+pub use registry::{LIFECYCLE_BACKLOG, Lifecycle, OwnerLimit, Registry};
 pub use run::{MAX_RATE, MIN_RATE, RUN_TICK, RunInfo, RunRate};
 pub use session::{Replay, Restored, Session, Snapshot, StepAmount, StepOutcome};

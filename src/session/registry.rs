@@ -38,7 +38,21 @@ pub struct Registry {
     max_sessions: usize,
     shutdown: tokio::sync::watch::Sender<bool>,
     journal: Option<Arc<dyn Journal>>,
+    lifecycle: tokio::sync::broadcast::Sender<Lifecycle>,
 }
+
+/// A session joining or leaving the registry, for clients that list sessions live (the
+/// Foxglove endpoint advertises and unadvertises their channels).
+#[derive(Debug, Clone)]
+pub enum Lifecycle {
+    /// Created or restored.
+    Added(Arc<Session>),
+    /// Deleted.
+    Removed(Uuid),
+}
+
+/// Lifecycle events a slow listener may fall behind by before it must re-list.
+pub const LIFECYCLE_BACKLOG: usize = 1024;
 
 impl Registry {
     /// An empty, ephemeral registry holding at most `max_sessions`.
@@ -54,6 +68,7 @@ impl Registry {
             max_sessions,
             shutdown: tokio::sync::watch::Sender::new(false),
             journal,
+            lifecycle: tokio::sync::broadcast::Sender::new(LIFECYCLE_BACKLOG),
         }
     }
 
@@ -65,6 +80,11 @@ impl Registry {
     /// Resolves (`wait_for(|s| *s)`) when the server is stopping.
     pub fn shutdown_signal(&self) -> tokio::sync::watch::Receiver<bool> {
         self.shutdown.subscribe()
+    }
+
+    /// Sessions added and removed from now on (a lagging receiver re-lists with [`Self::list`]).
+    pub fn lifecycle(&self) -> tokio::sync::broadcast::Receiver<Lifecycle> {
+        self.lifecycle.subscribe()
     }
 
     fn map(&self) -> MutexGuard<'_, Map> {
@@ -142,6 +162,8 @@ impl Registry {
         written?;
         session.publish_now();
         map.sessions.insert(session.id, session.clone());
+        drop(map);
+        let _ = self.lifecycle.send(Lifecycle::Added(session.clone()));
         Ok(session)
     }
 
@@ -206,6 +228,7 @@ impl Registry {
     pub fn admit(&self, session: Arc<Session>) {
         session.publish_now();
         self.map().sessions.insert(session.id, session.clone());
+        let _ = self.lifecycle.send(Lifecycle::Added(session.clone()));
         session.resume();
     }
 
@@ -246,6 +269,7 @@ impl Registry {
         let session = self.get(id)?;
         session.delete().await?;
         self.map().sessions.remove(&id);
+        let _ = self.lifecycle.send(Lifecycle::Removed(id));
         Ok(())
     }
 

@@ -43,8 +43,10 @@ pub(super) struct SessionData {
     pub(super) control: Control,
     /// Its echo in the caller's form.
     pub(super) echo: ControlEcho,
-    /// Live changes, oldest first.
+    /// Live changes, oldest first (the newest [`MAX_EVENTS`]).
     pub(super) events: VecDeque<Event>,
+    /// Live changes ever made (the index the next one gets).
+    pub(super) changes: u64,
     /// Where the session's durable log stands.
     pub(super) log: LogPosition,
 }
@@ -352,6 +354,7 @@ impl Session {
             control: config.control.clone(),
             echo: config.echo.clone(),
             events: VecDeque::new(),
+            changes: 0,
             log: LogPosition::default(),
         };
         Self {
@@ -463,6 +466,15 @@ impl Session {
         (d.echo.clone(), d.events.iter().cloned().collect())
     }
 
+    /// The live changes from index `from` on that are still kept, and the index the next change
+    /// will get.
+    pub fn events_since(&self, from: u64) -> (Vec<Event>, u64) {
+        let d = self.lock();
+        let first = d.changes - d.events.len() as u64;
+        let skip = from.saturating_sub(first) as usize;
+        (d.events.iter().skip(skip).cloned().collect(), d.changes)
+    }
+
     /// The one commit path: copy under the data lock, run `work` on the copy with no lock held
     /// (on the blocking pool when `blocking`), make it durable as `log` says, then commit
     /// everything at once, or nothing if `work` or the write failed; `then` runs after the
@@ -520,6 +532,7 @@ impl Session {
                     d.events.pop_front();
                 }
                 d.events.push_back(e);
+                d.changes += 1;
             }
             d.history.evicted() - before
         };
@@ -816,6 +829,7 @@ pub(super) fn replay(
                 data.events.pop_front();
             }
             data.events.push_back(e);
+            data.changes += 1;
         }
     }
     Ok(info)

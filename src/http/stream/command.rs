@@ -94,53 +94,53 @@ pub async fn execute(session: &Arc<Session>, caller: &Caller, text: &str) -> Mes
             )),
         );
     }
-    let cmd: Command = match serde_json::from_value(v) {
-        Ok(c) => c,
-        Err(e) => return error_frame(&id, &ApiError::invalid(format!("invalid command: {e}"))),
-    };
-    let result: Result<(), ApiError> = async {
-        match cmd {
-            Command::SetReference { reference } => {
-                set_reference(session, reference.as_ref()).await?
-            }
-            Command::SetController { controller } => set_controller(session, &controller).await?,
-            Command::Run { rate, until } => {
-                crate::http::sessions::check_running_quota(
-                    &caller.registry,
-                    &caller.limits,
-                    &caller.who,
-                    session,
-                )?;
-                session.run(rate.into(), until).await?
-            }
-            Command::Pause => session.pause().await?,
-            Command::Step { duration, steps } => {
-                let amount = match (duration, steps) {
-                    (Some(d), None) => StepAmount::Duration(d),
-                    (None, Some(n)) => StepAmount::Steps(n),
-                    _ => {
-                        return Err(ApiError::invalid(
-                            "give exactly one of `duration` or `steps`",
-                        ));
-                    }
-                };
-                let _permit =
-                    if session.intervals(amount)? > crate::http::operations::HEAVY_STEP_INTERVALS {
-                        let quota = caller.limits.of(&caller.who).map(|q| q.heavy_jobs);
-                        Some(caller.gate.enter(&caller.who.tenant, quota).await?)
-                    } else {
-                        None
-                    };
-                session.step(amount).await?;
-            }
-        }
-        Ok(())
-    }
-    .await;
-    match result {
-        Ok(()) => Message::Text(Utf8Bytes::from(
-            serde_json::json!({"type": "ack", "id": id, "t": session.time_dt().0}).to_string(),
+    match apply(session, caller, v).await {
+        Ok(t) => Message::Text(Utf8Bytes::from(
+            serde_json::json!({"type": "ack", "id": id, "t": t}).to_string(),
         )),
         Err(e) => error_frame(&id, &e),
     }
+}
+
+/// Execute a command given as a JSON object with its `type` (and no `id`), with the same
+/// parsing and errors as the REST endpoints; the simulated time after it.
+pub async fn apply(session: &Arc<Session>, caller: &Caller, v: Value) -> Result<f64, ApiError> {
+    let cmd: Command = serde_json::from_value(v)
+        .map_err(|e| ApiError::invalid(format!("invalid command: {e}")))?;
+    match cmd {
+        Command::SetReference { reference } => {
+            set_reference(session, reference.as_ref()).await?
+        }
+        Command::SetController { controller } => set_controller(session, &controller).await?,
+        Command::Run { rate, until } => {
+            crate::http::sessions::check_running_quota(
+                &caller.registry,
+                &caller.limits,
+                &caller.who,
+                session,
+            )?;
+            session.run(rate.into(), until).await?
+        }
+        Command::Pause => session.pause().await?,
+        Command::Step { duration, steps } => {
+            let amount = match (duration, steps) {
+                (Some(d), None) => StepAmount::Duration(d),
+                (None, Some(n)) => StepAmount::Steps(n),
+                _ => {
+                    return Err(ApiError::invalid(
+                        "give exactly one of `duration` or `steps`",
+                    ));
+                }
+            };
+            let _permit =
+                if session.intervals(amount)? > crate::http::operations::HEAVY_STEP_INTERVALS {
+                    let quota = caller.limits.of(&caller.who).map(|q| q.heavy_jobs);
+                    Some(caller.gate.enter(&caller.who.tenant, quota).await?)
+                } else {
+                    None
+                };
+            session.step(amount).await?;
+        }
+    }
+    Ok(session.time_dt().0)
 }
