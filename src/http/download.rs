@@ -39,6 +39,8 @@ pub enum Encoding {
     Json,
     /// One row per sample; the file name for `Content-Disposition`.
     Csv,
+    /// An MCAP file with the Foxglove endpoint's channels (`foxglove::mcap`).
+    Mcap,
 }
 
 type Chunk = Result<Bytes, std::io::Error>;
@@ -71,7 +73,11 @@ pub fn trajectory(
             .iter()
             .map(EventView::from)
             .collect(),
-        Encoding::Csv => Vec::new(),
+        Encoding::Csv | Encoding::Mcap => Vec::new(),
+    };
+    let changes = match encoding {
+        Encoding::Mcap => session.control_echo().1,
+        _ => Vec::new(),
     };
     let encoder = Encoder {
         session,
@@ -83,6 +89,8 @@ pub fn trajectory(
         events,
         parts: None,
         phase: Phase::Start,
+        changes,
+        mcap: None,
     };
     tokio::spawn(pump(encoder, heavy, tx));
     let body = Body::from_stream(futures_util::stream::poll_fn(move |cx| rx.poll_recv(cx)));
@@ -94,6 +102,17 @@ pub fn trajectory(
                 (
                     header::CONTENT_DISPOSITION,
                     format!("attachment; filename=\"{file_name}.csv\""),
+                ),
+            ],
+            body,
+        )
+            .into_response(),
+        Encoding::Mcap => (
+            [
+                (header::CONTENT_TYPE, "application/octet-stream".to_string()),
+                (
+                    header::CONTENT_DISPOSITION,
+                    format!("attachment; filename=\"{file_name}.mcap\""),
                 ),
             ],
             body,
@@ -178,6 +197,8 @@ enum Stop {
     NonFinite,
     #[error("encoding failed: {0}")]
     Json(#[from] serde_json::Error),
+    #[error("MCAP encoding failed: {0}")]
+    Mcap(#[from] super::foxglove::mcap::McapError),
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -200,7 +221,13 @@ struct Encoder {
     /// The CSV's optional columns (found in a first pass).
     parts: Option<CsvParts>,
     phase: Phase,
+    /// The live changes, for MCAP (its `events` channel).
+    changes: Vec<crate::session::Event>,
+    /// The MCAP writer and the pipe its bytes come out of.
+    mcap: Option<(Mcap, super::foxglove::mcap::Pipe)>,
 }
+
+type Mcap = super::foxglove::mcap::Streamed;
 
 impl Encoder {
     /// Up to [`CHUNK_SAMPLES`] samples from `from` on.
@@ -246,6 +273,12 @@ impl Encoder {
             Phase::Start => {
                 match self.encoding {
                     Encoding::Json => buf.extend_from_slice(b"{\"samples\":["),
+                    Encoding::Mcap => {
+                        let changes = std::mem::take(&mut self.changes);
+                        let (w, pipe) = super::foxglove::mcap::streamed(&self.session.id, changes)?;
+                        buf = pipe.take();
+                        self.mcap = Some((w, pipe));
+                    }
                     Encoding::Csv => {
                         let parts = self.csv_parts()?;
                         self.parts = Some(parts);
@@ -274,6 +307,10 @@ impl Encoder {
                 serde_json::to_writer(&mut buf, &self.events)?;
                 buf.push(b'}');
             }
+            if let Some((w, pipe)) = self.mcap.take() {
+                w.finish()?;
+                buf = pipe.take();
+            }
             return Ok(Some(Bytes::from(buf)));
         }
         self.at += samples.len() as u64;
@@ -293,6 +330,18 @@ impl Encoder {
                     self.view(s)?.csv_row(parts, &mut text);
                 }
                 buf.extend_from_slice(text.as_bytes());
+            }
+            Encoding::Mcap => {
+                let views = samples
+                    .iter()
+                    .map(|s| self.view(s))
+                    .collect::<Result<Vec<_>, _>>()?;
+                if let Some((w, pipe)) = self.mcap.as_mut() {
+                    for v in &views {
+                        w.sample(v)?;
+                    }
+                    buf = pipe.take();
+                }
             }
         }
         Ok(Some(Bytes::from(buf)))

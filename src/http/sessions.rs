@@ -371,12 +371,14 @@ pub async fn get_state(
     )?))
 }
 
-/// The recorded history of a session, as JSON or CSV.
+/// The recorded history of a session, as JSON, CSV or MCAP.
 ///
 /// Samples oldest first (`since` resumes after a given time). JSON has the samples, the evicted
 /// count and the live changes; CSV (`format=csv`) has one row per sample with the same fields
 /// flattened (`torque_theta`, `reference_phi`, ...), only the columns the session has, every
-/// number written as a float, and a `Content-Disposition` file name. The body is streamed
+/// number written as a float, and a `Content-Disposition` file name. MCAP (`format=mcap`) has
+/// the Foxglove endpoint's channels (`state` messages are the JSON samples; `tf`, `scene`,
+/// `events`), log times = simulated time, in zstd chunks: it opens in Foxglove. The body is streamed
 /// (chunked) as it is encoded; a download of more than 10,000 samples is heavy work (admission
 /// gate, heavy-jobs quota). If a running session's history wraps past a slow download, the
 /// body ends early with an error instead of having a hole.
@@ -384,7 +386,7 @@ pub async fn get_state(
     params(("id" = String, Path, description = "Session id (UUID)"), TrajectoryQuery),
     responses(
         (status = 200, description = "Samples, oldest first", body = Trajectory,
-            content((Trajectory = "application/json"), (String = "text/csv"))),
+            content((Trajectory = "application/json"), (String = "text/csv"), (String = "application/octet-stream"))),
         (status = 400, description = "Bad query", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such session", body = Problem, content_type = "application/problem+json"),
         (status = 429, description = "A quota (heavy jobs, request rate) is used up; retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
@@ -410,6 +412,7 @@ pub async fn get_trajectory(
     let encoding = match q.format {
         TrajectoryFormat::Json => super::download::Encoding::Json,
         TrajectoryFormat::Csv => super::download::Encoding::Csv,
+        TrajectoryFormat::Mcap => super::download::Encoding::Mcap,
     };
     let name = csv_file_name(session.config.name.as_deref(), session.id);
     Ok(super::download::trajectory(

@@ -8,9 +8,10 @@
 //!
 //! Files: [`protocol`] (the messages and their binary layouts), [`topics`] (the channels,
 //! schemas and messages a session has; MCAP recordings use the same), [`conn`] (one client),
-//! [`services`] (service calls and published references).
+//! [`services`] (service calls and published references), [`mcap`] (recordings).
 
 pub mod conn;
+pub mod mcap;
 pub mod protocol;
 pub mod services;
 pub mod topics;

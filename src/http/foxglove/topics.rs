@@ -241,8 +241,9 @@ fn common_defs() -> serde_json::Map<String, Value> {
     d
 }
 
-static STATE_SCHEMA: LazyLock<String> =
-    LazyLock::new(|| schema_from_components("gimbald.Sample", &json!({"$ref": "#/components/schemas/SampleView"})).to_string());
+static STATE_SCHEMA: LazyLock<String> = LazyLock::new(|| {
+    schema_from_components("gimbald.Sample", &component("SampleView")).to_string()
+});
 
 static EVENT_SCHEMA: LazyLock<String> = LazyLock::new(|| {
     json!({
@@ -261,10 +262,8 @@ static EVENT_SCHEMA: LazyLock<String> = LazyLock::new(|| {
     .to_string()
 });
 
-/// A self-contained JSON Schema for `root`, a schema fragment whose `$ref`s point into the
-/// OpenAPI document's components (OpenAPI 3.1 schemas are JSON Schema 2020-12): every
-/// component it reaches is copied into `$defs` and the references rewritten to them.
-pub fn schema_from_components(title: &str, root: &Value) -> Value {
+/// A schema of the OpenAPI document's components (`{}` if there is none of that name).
+fn component(name: &str) -> Value {
     static COMPONENTS: LazyLock<serde_json::Map<String, Value>> = LazyLock::new(|| {
         let doc = crate::http::openapi_value();
         doc["components"]["schemas"]
@@ -272,6 +271,13 @@ pub fn schema_from_components(title: &str, root: &Value) -> Value {
             .cloned()
             .unwrap_or_default()
     });
+    COMPONENTS.get(name).cloned().unwrap_or(json!({}))
+}
+
+/// A self-contained JSON Schema for `root`, a schema fragment whose `$ref`s point into the
+/// OpenAPI document's components (OpenAPI 3.1 schemas are JSON Schema 2020-12): every
+/// component it reaches is copied into `$defs` and the references rewritten to them.
+pub fn schema_from_components(title: &str, root: &Value) -> Value {
     fn rewrite(v: &mut Value, wanted: &mut Vec<String>) {
         match v {
             Value::Object(o) => {
@@ -296,7 +302,7 @@ pub fn schema_from_components(title: &str, root: &Value) -> Value {
         if defs.contains_key(&name) {
             continue;
         }
-        let mut s = COMPONENTS.get(&name).cloned().unwrap_or(json!({}));
+        let mut s = component(&name);
         rewrite(&mut s, &mut wanted);
         defs.insert(name, s);
     }
@@ -572,16 +578,30 @@ pub struct SceneClock {
 pub const SCENE_PERIOD: f64 = 1.0;
 
 impl SceneClock {
-    /// True when a scene is due at `t` with `target` (and counts it as sent).
+    /// True when a scene is due at `t` with `target` (and counts it as sent). A target counts
+    /// as moved when its direction does (by more than 1e-9 rad): a direction reference's angles
+    /// may switch between the two preimages of the same line of sight.
     pub fn due(&mut self, t: f64, target: Target) -> bool {
         let due = match self.last {
             None => true,
-            Some((t0, g)) => g != target || !(t - t0 < SCENE_PERIOD && t >= t0),
+            Some((t0, g)) => !same_direction(g, target) || !(t - t0 < SCENE_PERIOD && t >= t0),
         };
         if due {
             self.last = Some((t, target));
         }
         due
+    }
+}
+
+fn same_direction(a: Target, b: Target) -> bool {
+    let los = |[theta, phi]: [f64; 2]| [phi.cos() * theta.cos(), phi.cos() * theta.sin(), phi.sin()];
+    match (a, b) {
+        (None, None) => true,
+        (Some(a), Some(b)) => {
+            let (u, v) = (los(a), los(b));
+            (0..3).map(|k| (u[k] - v[k]).abs()).fold(0.0, f64::max) <= 1e-9
+        }
+        _ => false,
     }
 }
 
@@ -686,5 +706,17 @@ mod tests {
         assert!(c.due(0.6, Some([0.0, 0.1])));
         assert!(!c.due(1.0, Some([0.0, 0.1])));
         assert!(c.due(1.6, Some([0.0, 0.1])));
+        // The other preimage of the same line of sight is the same target.
+        let pi = std::f64::consts::PI;
+        assert!(!c.due(1.7, Some([pi, pi - 0.1])));
+        assert!(c.due(1.8, Some([pi, 0.1])));
+    }
+
+    #[test]
+    fn every_schema_is_an_object_schema() {
+        for t in Topic::ALL {
+            let s: Value = serde_json::from_str(t.schema()).unwrap();
+            assert_eq!(s["type"], "object", "{t:?}");
+        }
     }
 }

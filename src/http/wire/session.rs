@@ -519,6 +519,9 @@ pub enum TrajectoryFormat {
     Json,
     /// CSV with a header row.
     Csv,
+    /// MCAP (zstd chunks) with the Foxglove endpoint's channels and schemas, log times =
+    /// simulated time: opens in Foxglove.
+    Mcap,
 }
 
 /// Query of `GET /v1/sessions/{id}/trajectory`.
@@ -526,7 +529,7 @@ pub enum TrajectoryFormat {
 #[serde(deny_unknown_fields)]
 #[into_params(parameter_in = Query)]
 pub struct TrajectoryQuery {
-    /// `json` (default) or `csv`.
+    /// `json` (default), `csv` or `mcap`.
     #[serde(default)]
     pub format: TrajectoryFormat,
     /// Only samples with t > since (resume after a reconnect without gaps).
