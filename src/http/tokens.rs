@@ -16,7 +16,8 @@ use crate::auth::{Principal, TokenRecord, new_token, valid_tenant};
 /// A single-use ticket for one websocket stream.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct StreamTicket {
-    /// Pass it as `?ticket=` on `GET /v1/sessions/{id}/stream`; it works once.
+    /// Pass it as `?ticket=` on `GET /v1/sessions/{id}/stream` or `GET /v1/foxglove`; it works
+    /// once.
     pub ticket: String,
     /// Seconds it stays valid.
     pub expires_in: u64,

@@ -221,7 +221,7 @@ impl Session {
                 // Catch-up is bounded per tick so one session cannot hog the runtime.
                 let n = n.min(4 * CHUNK_STEPS);
                 let started = Instant::now();
-                let result = self.advance(n, inline, generation).await;
+                let result = self.advance(n, inline, generation, goal).await;
                 if started.elapsed() > INLINE_BUDGET {
                     inline = false;
                 }
@@ -257,7 +257,11 @@ impl Session {
                     Err(e) => tracing::warn!(session = %self.id, "checkpoint failed: {e}"),
                 }
             }
-            self.publish_now();
+            // A batch published itself with its lag; a tick with nothing to do publishes only
+            // the lag (one publication per tick either way).
+            if n == 0 {
+                self.publish_now();
+            }
         }
     }
 }

@@ -561,21 +561,35 @@ impl Session {
         n: u64,
         inline: bool,
         generation: u64,
+        goal: f64,
     ) -> Result<(), SessionError> {
         let blocking = !inline || n > INLINE_LIMIT;
         let this = self.clone();
+        let that = self.clone();
         self.mutate(
             blocking,
             Log::Defer,
             move |d| {
                 if this.run_control().generation != generation || *this.shutdown.borrow() {
-                    return Ok(());
+                    return Ok(None);
                 }
                 let deadline = std::time::Instant::now() + BATCH_BUDGET;
                 d.advance(n, Some((deadline, Budget::Partial)), None)
-                    .map(|_| ())
+                    .map(|_| Some(d.sim.time()))
             },
-            |_| {},
+            // The lag is set in the same commit, so the batch is one publication.
+            move |t: &Option<f64>| {
+                if let Some(t) = *t {
+                    let mut rc = that.run_control();
+                    if rc.generation == generation {
+                        rc.info.lag = if goal.is_finite() {
+                            (goal - t).max(0.0)
+                        } else {
+                            0.0
+                        };
+                    }
+                }
+            },
         )
         .await
         .map(|_| ())

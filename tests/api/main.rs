@@ -4,6 +4,7 @@ mod auth;
 mod control;
 mod docs;
 mod edges;
+mod foxglove;
 mod geometry;
 mod helpers;
 mod openapi;

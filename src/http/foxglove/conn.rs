@@ -17,17 +17,15 @@ use std::time::{Duration, Instant};
 use axum::extract::ws::Message;
 use futures_util::stream::{BoxStream, SelectAll};
 use futures_util::{Sink, SinkExt, Stream, StreamExt};
-use serde_json::json;
 use tokio::sync::{broadcast, mpsc};
 use uuid::Uuid;
 
 use super::protocol::{self, Channel, ClientBinary, ClientOp, Level};
-use super::services;
+use super::services::{self, Context};
 use super::topics::{self, SceneClock, Topic};
-use crate::http::stream::command::Caller;
 use crate::http::stream::frame::StateFrame;
 use crate::http::stream::{PING_INTERVAL, SEND_TIMEOUT};
-use crate::session::{Lifecycle, Published, Registry, Session};
+use crate::session::{Lifecycle, Published, Session};
 
 /// At most one drop report per this period.
 pub const DROP_REPORT_PERIOD: Duration = Duration::from_secs(1);
@@ -37,28 +35,19 @@ static SENT: std::sync::LazyLock<metrics::Counter> =
 static DROPPED: std::sync::LazyLock<metrics::Counter> =
     std::sync::LazyLock::new(|| metrics::counter!("gimbald_foxglove_messages_dropped_total"));
 
-/// Who the client is and what it may see.
-#[derive(Clone)]
-pub struct Context {
-    /// The sessions.
-    pub registry: Arc<Registry>,
-    /// The caller's principal and limits (for services).
-    pub caller: Caller,
-    /// Only this session, when the URL named one.
-    pub scope: Option<Uuid>,
-}
-
-impl Context {
-    fn visible(&self, s: &Session) -> bool {
-        self.caller.who.may_use(&s.owner) && self.scope.is_none_or(|id| id == s.id)
-    }
-}
-
 /// What the reader task passes on.
 pub(super) enum Inbound {
     Op(ClientOp),
-    Publish { channel: u32, payload: Vec<u8> },
-    Call { service: u32, call: u32, encoding: String, payload: Vec<u8> },
+    Publish {
+        channel: u32,
+        payload: Vec<u8>,
+    },
+    Call {
+        service: u32,
+        call: u32,
+        encoding: String,
+        payload: Vec<u8>,
+    },
     Bad(String),
 }
 
@@ -146,7 +135,8 @@ where
     let (answers, mut answered) = mpsc::channel::<Message>(64);
     let mut lifecycle = ctx.registry.lifecycle();
     let mut shutdown = ctx.registry.shutdown_signal();
-    let mut stopping = Box::pin(async move { crate::http::stream::conn::signalled(&mut shutdown).await });
+    let mut stopping =
+        Box::pin(async move { crate::http::stream::conn::signalled(&mut shutdown).await });
     let mut conn = Conn {
         tx,
         ctx,
@@ -173,10 +163,8 @@ where
         reader.abort();
         return;
     }
-    let mut ping = tokio::time::interval_at(
-        tokio::time::Instant::now() + PING_INTERVAL,
-        PING_INTERVAL,
-    );
+    let mut ping =
+        tokio::time::interval_at(tokio::time::Instant::now() + PING_INTERVAL, PING_INTERVAL);
     let mut report = tokio::time::interval(DROP_REPORT_PERIOD);
     loop {
         let ok = tokio::select! {
@@ -412,9 +400,7 @@ impl<W: Sink<Message> + Unpin + Send> Conn<W> {
                 let answers = self.answers.clone();
                 tokio::spawn(async move {
                     if let Err(e) = services::publish_reference(&session, &payload).await {
-                        let _ = answers
-                            .send(protocol::status(Level::Error, &e, None))
-                            .await;
+                        let _ = answers.send(protocol::status(Level::Error, &e, None)).await;
                     }
                 });
                 true
@@ -513,7 +499,11 @@ impl<W: Sink<Message> + Unpin + Send> Conn<W> {
         if let Some(sub) = a.subs[index(Topic::Scene)].filter(|_| wanted(Topic::Scene)) {
             let target = topics::target_of(&sample);
             if a.scene.due(p.t, target) {
-                out.push(protocol::message_data(sub, stamp, &topics::scene(p.t, target)));
+                out.push(protocol::message_data(
+                    sub,
+                    stamp,
+                    &topics::scene(p.t, target),
+                ));
             }
         }
         if let Some(sub) = a.subs[index(Topic::Events)].filter(|_| only.is_none()) {
@@ -559,14 +549,12 @@ impl<W: Sink<Message> + Unpin + Send> Conn<W> {
         }
         self.dropped_reported = self.drops;
         self.last_report = Some(Instant::now());
-        let m = json!({"dropped": new, "total_dropped": self.drops}).to_string();
-        self.status(
-            Level::Warning,
-            &format!(
-                "dropped {new} messages (latest-wins: this client reads slower than the \
-                 sessions publish, so it skipped states): {m}"
-            ),
-        )
-        .await
+        let message = format!(
+            "dropped {new} messages since the last report ({} in all): this client reads \
+             slower than the sessions publish, so it gets only their newest states",
+            self.drops
+        );
+        self.send(protocol::status(Level::Warning, &message, Some("dropped")))
+            .await
     }
 }

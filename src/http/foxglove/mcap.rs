@@ -8,8 +8,8 @@ use std::collections::{BTreeMap, VecDeque};
 use std::io::{Seek, Write};
 use std::sync::{Arc, Mutex};
 
-use mcap::write::{NoSeek, WriteOptions, Writer};
 use mcap::records::MessageHeader;
+use mcap::write::{NoSeek, WriteOptions, Writer};
 
 use super::topics::{self, SceneClock, Topic};
 use crate::http::wire::state::SampleView;

@@ -89,7 +89,7 @@ pub async fn foxglove(
             ),
         ));
     }
-    let ctx = conn::Context {
+    let ctx = services::Context {
         registry: state.registry.clone(),
         caller: crate::http::stream::command::Caller {
             registry: state.registry.clone(),

@@ -8,11 +8,30 @@ use axum::extract::ws::Message;
 use serde_json::{Value, json};
 use uuid::Uuid;
 
-use super::conn::Context;
 use super::protocol::{self, Level, Service, ServiceSchema};
-use super::topics::schema_from_components;
-use crate::http::wire::{ApiError, ReferenceSpec};
+use super::topics::{components, schema_from_components};
+use crate::http::stream::command::Caller;
+use crate::http::wire::{ApiError, ControllerSpec, ReferenceSpec};
+use crate::session::Registry;
 use crate::session::Session;
+
+/// Who the client is and what it may see.
+#[derive(Clone)]
+pub struct Context {
+    /// The sessions.
+    pub registry: Arc<Registry>,
+    /// The caller's principal and limits (for services).
+    pub caller: Caller,
+    /// Only this session, when the URL named one.
+    pub scope: Option<Uuid>,
+}
+
+impl Context {
+    /// Whether the client may see `s`.
+    pub fn visible(&self, s: &Session) -> bool {
+        self.caller.who.may_use(&s.owner) && self.scope.is_none_or(|id| id == s.id)
+    }
+}
 
 /// The services, by id (1-based, in this order).
 pub const NAMES: [&str; 5] = ["set_reference", "set_controller", "run", "pause", "step"];
@@ -54,9 +73,18 @@ fn request_schema(name: &str) -> Value {
     props["session"] = session_property();
     let mut req = vec!["session"];
     req.extend(required);
+    let mut named = serde_json::Map::new();
+    for (n, (own, deps)) in [
+        ("ReferenceSpec", components::<ReferenceSpec>()),
+        ("ControllerSpec", components::<ControllerSpec>()),
+    ] {
+        named.extend(deps);
+        named.insert(n.into(), own);
+    }
     schema_from_components(
         &format!("gimbald.{name}.Request"),
         &json!({"type": "object", "required": req, "properties": props, "additionalProperties": false}),
+        &named,
     )
 }
 

@@ -1,7 +1,7 @@
 //! The channels a session has in Foxglove, their schemas and their messages. The live endpoint
 //! and MCAP recordings share them, so a recording opens with the same layout as a live session.
 //!
-//! Frames (docs/foxglove.md): `world` is the base, z up along the outer axis; `outer_gimbal`
+//! Frames (README, "Watching in Foxglove"): `world` is the base, z up along the outer axis; `outer_gimbal`
 //! turns by theta about world z; `inner_gimbal` turns by phi about the outer gimbal's y axis,
 //! with the sign that lifts the line of sight (a rotation by -phi about y, so +x of the inner
 //! gimbal is LOS(theta, phi) = (cos phi cos theta, cos phi sin theta, sin phi)); `payload` is
@@ -119,36 +119,74 @@ static SCENE_UPDATE_SCHEMA: LazyLock<String> = LazyLock::new(|| {
         base
     };
     let shapes = [
-        ("ArrowPrimitive", with(json!({"pose": pose, "color": color}), numbers(&["shaft_length", "shaft_diameter", "head_length", "head_diameter"]))),
-        ("CubePrimitive", json!({"pose": pose, "size": {"$ref": "#/$defs/Vector3"}, "color": color})),
-        ("SpherePrimitive", json!({"pose": pose, "size": {"$ref": "#/$defs/Vector3"}, "color": color})),
-        ("CylinderPrimitive", with(json!({"pose": pose, "size": {"$ref": "#/$defs/Vector3"}, "color": color}), numbers(&["bottom_scale", "top_scale"]))),
-        ("LinePrimitive", json!({
-            "type": {"type": "integer", "enum": [0, 1, 2], "description": "0 LINE_STRIP, 1 LINE_LOOP, 2 LINE_LIST"},
-            "pose": pose, "thickness": {"type": "number"}, "scale_invariant": {"type": "boolean"},
-            "points": list("Vector3"), "color": color, "colors": list("Color"),
-            "indices": {"type": "array", "items": {"type": "integer", "minimum": 0}},
-        })),
-        ("TriangleListPrimitive", json!({
-            "pose": pose, "points": list("Vector3"), "color": color, "colors": list("Color"),
-            "indices": {"type": "array", "items": {"type": "integer", "minimum": 0}},
-        })),
-        ("TextPrimitive", json!({
-            "pose": pose, "billboard": {"type": "boolean"}, "font_size": {"type": "number"},
-            "scale_invariant": {"type": "boolean"}, "color": color, "text": {"type": "string"},
-        })),
-        ("ModelPrimitive", json!({
-            "pose": pose, "scale": {"$ref": "#/$defs/Vector3"}, "color": color,
-            "override_color": {"type": "boolean"}, "url": {"type": "string"},
-            "media_type": {"type": "string"}, "data": {"type": "string", "contentEncoding": "base64"},
-        })),
+        (
+            "ArrowPrimitive",
+            with(
+                json!({"pose": pose, "color": color}),
+                numbers(&[
+                    "shaft_length",
+                    "shaft_diameter",
+                    "head_length",
+                    "head_diameter",
+                ]),
+            ),
+        ),
+        (
+            "CubePrimitive",
+            json!({"pose": pose, "size": {"$ref": "#/$defs/Vector3"}, "color": color}),
+        ),
+        (
+            "SpherePrimitive",
+            json!({"pose": pose, "size": {"$ref": "#/$defs/Vector3"}, "color": color}),
+        ),
+        (
+            "CylinderPrimitive",
+            with(
+                json!({"pose": pose, "size": {"$ref": "#/$defs/Vector3"}, "color": color}),
+                numbers(&["bottom_scale", "top_scale"]),
+            ),
+        ),
+        (
+            "LinePrimitive",
+            json!({
+                "type": {"type": "integer", "enum": [0, 1, 2], "description": "0 LINE_STRIP, 1 LINE_LOOP, 2 LINE_LIST"},
+                "pose": pose, "thickness": {"type": "number"}, "scale_invariant": {"type": "boolean"},
+                "points": list("Vector3"), "color": color, "colors": list("Color"),
+                "indices": {"type": "array", "items": {"type": "integer", "minimum": 0}},
+            }),
+        ),
+        (
+            "TriangleListPrimitive",
+            json!({
+                "pose": pose, "points": list("Vector3"), "color": color, "colors": list("Color"),
+                "indices": {"type": "array", "items": {"type": "integer", "minimum": 0}},
+            }),
+        ),
+        (
+            "TextPrimitive",
+            json!({
+                "pose": pose, "billboard": {"type": "boolean"}, "font_size": {"type": "number"},
+                "scale_invariant": {"type": "boolean"}, "color": color, "text": {"type": "string"},
+            }),
+        ),
+        (
+            "ModelPrimitive",
+            json!({
+                "pose": pose, "scale": {"$ref": "#/$defs/Vector3"}, "color": color,
+                "override_color": {"type": "boolean"}, "url": {"type": "string"},
+                "media_type": {"type": "string"}, "data": {"type": "string", "contentEncoding": "base64"},
+            }),
+        ),
     ];
     for (name, props) in shapes {
         defs.insert(name.into(), object(&format!("foxglove.{name}"), props));
     }
     defs.insert(
         "KeyValuePair".into(),
-        object("foxglove.KeyValuePair", json!({"key": {"type": "string"}, "value": {"type": "string"}})),
+        object(
+            "foxglove.KeyValuePair",
+            json!({"key": {"type": "string"}, "value": {"type": "string"}}),
+        ),
     );
     defs.insert(
         "SceneEntityDeletion".into(),
@@ -229,7 +267,10 @@ fn common_defs() -> serde_json::Map<String, Value> {
         ),
     );
     d.insert("Vector3".into(), xyz("foxglove.Vector3", &["x", "y", "z"]));
-    d.insert("Quaternion".into(), xyz("foxglove.Quaternion", &["x", "y", "z", "w"]));
+    d.insert(
+        "Quaternion".into(),
+        xyz("foxglove.Quaternion", &["x", "y", "z", "w"]),
+    );
     d.insert("Color".into(), xyz("foxglove.Color", &["r", "g", "b", "a"]));
     d.insert(
         "Pose".into(),
@@ -242,7 +283,8 @@ fn common_defs() -> serde_json::Map<String, Value> {
 }
 
 static STATE_SCHEMA: LazyLock<String> = LazyLock::new(|| {
-    schema_from_components("gimbald.Sample", &component("SampleView")).to_string()
+    let (own, named) = components::<SampleView>();
+    schema_from_components("gimbald.Sample", &own, &named).to_string()
 });
 
 static EVENT_SCHEMA: LazyLock<String> = LazyLock::new(|| {
@@ -262,22 +304,26 @@ static EVENT_SCHEMA: LazyLock<String> = LazyLock::new(|| {
     .to_string()
 });
 
-/// A schema of the OpenAPI document's components (`{}` if there is none of that name).
-fn component(name: &str) -> Value {
-    static COMPONENTS: LazyLock<serde_json::Map<String, Value>> = LazyLock::new(|| {
-        let doc = crate::http::openapi_value();
-        doc["components"]["schemas"]
-            .as_object()
-            .cloned()
-            .unwrap_or_default()
-    });
-    COMPONENTS.get(name).cloned().unwrap_or(json!({}))
+/// The schema of `T` as the OpenAPI document has it, and the named schemas it refers to.
+pub fn components<T: utoipa::ToSchema>() -> (Value, serde_json::Map<String, Value>) {
+    let mut deps = Vec::new();
+    T::schemas(&mut deps);
+    let own = serde_json::to_value(T::schema()).unwrap_or_default();
+    let named = deps
+        .into_iter()
+        .map(|(n, s)| (n, serde_json::to_value(s).unwrap_or_default()))
+        .collect();
+    (own, named)
 }
 
-/// A self-contained JSON Schema for `root`, a schema fragment whose `$ref`s point into the
-/// OpenAPI document's components (OpenAPI 3.1 schemas are JSON Schema 2020-12): every
-/// component it reaches is copied into `$defs` and the references rewritten to them.
-pub fn schema_from_components(title: &str, root: &Value) -> Value {
+/// A self-contained JSON Schema for `root`, a schema fragment whose `$ref`s point to the
+/// OpenAPI document's components (OpenAPI 3.1 schemas are JSON Schema 2020-12), found in
+/// `named`: every one it reaches is copied into `$defs` and the references rewritten to them.
+pub fn schema_from_components(
+    title: &str,
+    root: &Value,
+    named: &serde_json::Map<String, Value>,
+) -> Value {
     fn rewrite(v: &mut Value, wanted: &mut Vec<String>) {
         match v {
             Value::Object(o) => {
@@ -302,7 +348,7 @@ pub fn schema_from_components(title: &str, root: &Value) -> Value {
         if defs.contains_key(&name) {
             continue;
         }
-        let mut s = component(&name);
+        let mut s = named.get(&name).cloned().unwrap_or(json!({}));
         rewrite(&mut s, &mut wanted);
         defs.insert(name, s);
     }
@@ -560,7 +606,11 @@ pub fn scene(t: f64, target: Target) -> Vec<u8> {
             FRAMES[0],
             "target",
             vec![],
-            vec![arrow(mul(about_z(theta), elevation(phi)), 1.7, (0.9, 0.2, 0.2))],
+            vec![arrow(
+                mul(about_z(theta), elevation(phi)),
+                1.7,
+                (0.9, 0.2, 0.2),
+            )],
         )),
         None => deletions.push(json!({"timestamp": Time::of(t), "type": 0, "id": "target"})),
     }
@@ -584,7 +634,7 @@ impl SceneClock {
     pub fn due(&mut self, t: f64, target: Target) -> bool {
         let due = match self.last {
             None => true,
-            Some((t0, g)) => !same_direction(g, target) || !(t - t0 < SCENE_PERIOD && t >= t0),
+            Some((t0, g)) => !(same_direction(g, target) && t - t0 < SCENE_PERIOD && t >= t0),
         };
         if due {
             self.last = Some((t, target));
@@ -594,7 +644,8 @@ impl SceneClock {
 }
 
 fn same_direction(a: Target, b: Target) -> bool {
-    let los = |[theta, phi]: [f64; 2]| [phi.cos() * theta.cos(), phi.cos() * theta.sin(), phi.sin()];
+    let los =
+        |[theta, phi]: [f64; 2]| [phi.cos() * theta.cos(), phi.cos() * theta.sin(), phi.sin()];
     match (a, b) {
         (None, None) => true,
         (Some(a), Some(b)) => {
@@ -654,11 +705,7 @@ mod tests {
                 let theta = -3.0 + 0.5 * i as f64;
                 let phi = -3.0 + 0.5 * j as f64;
                 let los = rotate(mul(about_z(theta), elevation(phi)), [1.0, 0.0, 0.0]);
-                let want = [
-                    phi.cos() * theta.cos(),
-                    phi.cos() * theta.sin(),
-                    phi.sin(),
-                ];
+                let want = [phi.cos() * theta.cos(), phi.cos() * theta.sin(), phi.sin()];
                 for k in 0..3 {
                     assert!((los[k] - want[k]).abs() < 1e-15, "{theta} {phi}");
                 }

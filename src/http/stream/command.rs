@@ -108,9 +108,7 @@ pub async fn apply(session: &Arc<Session>, caller: &Caller, v: Value) -> Result<
     let cmd: Command = serde_json::from_value(v)
         .map_err(|e| ApiError::invalid(format!("invalid command: {e}")))?;
     match cmd {
-        Command::SetReference { reference } => {
-            set_reference(session, reference.as_ref()).await?
-        }
+        Command::SetReference { reference } => set_reference(session, reference.as_ref()).await?,
         Command::SetController { controller } => set_controller(session, &controller).await?,
         Command::Run { rate, until } => {
             crate::http::sessions::check_running_quota(

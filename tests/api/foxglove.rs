@@ -1,0 +1,231 @@
+//! The Foxglove endpoint under load a person's client would not make: a thousand channels at
+//! once, and a client that stops reading (tokio-tungstenite speaking the protocol by hand;
+//! Foxglove's own client is in tests/foxglove, run by scripts/foxglove_test.sh).
+
+use std::collections::HashMap;
+use std::time::{Duration, Instant};
+
+use futures_util::{SinkExt, StreamExt};
+use serde_json::{Value, json};
+use tokio_tungstenite::tungstenite::Message;
+use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+
+use crate::helpers::{TestApp, f, fig10_inertia, next_state};
+
+type Ws =
+    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
+
+fn pid() -> Value {
+    json!({
+        "inertia": fig10_inertia(),
+        "integrator": {"method": "rk4", "dt": 0.001},
+        "controller": {"type": "pid", "kp": [4, 4], "kd": [4, 4]},
+        "reference": {"type": "setpoint", "theta": 1.0, "phi": 0.5}
+    })
+}
+
+/// A Foxglove client; `window` sets a small receive buffer (its backlog fills fast).
+async fn connect(app: &TestApp, window: Option<u32>) -> Ws {
+    let mut req = format!("ws://{}/v1/foxglove", app.addr)
+        .into_client_request()
+        .unwrap();
+    req.headers_mut().insert(
+        "sec-websocket-protocol",
+        "foxglove.websocket.v1".parse().unwrap(),
+    );
+    let sock = tokio::net::TcpSocket::new_v4().unwrap();
+    if let Some(w) = window {
+        sock.set_recv_buffer_size(w).unwrap();
+    }
+    let stream = sock.connect(app.addr).await.unwrap();
+    let (ws, resp) =
+        tokio_tungstenite::client_async(req, tokio_tungstenite::MaybeTlsStream::Plain(stream))
+            .await
+            .unwrap();
+    assert_eq!(
+        resp.headers()["sec-websocket-protocol"],
+        "foxglove.websocket.v1"
+    );
+    ws
+}
+
+/// Advertised channels (id -> topic) until `n` are known.
+async fn channels(ws: &mut Ws, n: usize) -> HashMap<u64, String> {
+    let mut out = HashMap::new();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while out.len() < n {
+        let m = tokio::time::timeout_at(deadline.into(), ws.next())
+            .await
+            .expect("advertisements in time")
+            .unwrap()
+            .unwrap();
+        if let Message::Text(t) = m {
+            let v: Value = serde_json::from_str(t.as_str()).unwrap();
+            if v["op"] == "advertise" {
+                for c in v["channels"].as_array().unwrap() {
+                    out.insert(
+                        c["id"].as_u64().unwrap(),
+                        c["topic"].as_str().unwrap().to_string(),
+                    );
+                }
+            }
+        }
+    }
+    out
+}
+
+async fn subscribe(ws: &mut Ws, subs: &[(u64, u64)]) {
+    let subs: Vec<Value> = subs
+        .iter()
+        .map(|(id, ch)| json!({"id": id, "channelId": ch}))
+        .collect();
+    ws.send(Message::text(
+        json!({"op": "subscribe", "subscriptions": subs}).to_string(),
+    ))
+    .await
+    .unwrap();
+}
+
+#[tokio::test]
+async fn a_thousand_channels_subscribed_at_once_all_deliver() {
+    let app = TestApp::spawn_with(300).await;
+    let mut ids = Vec::new();
+    for _ in 0..250 {
+        ids.push(app.create(&pid()).await);
+    }
+    let mut ws = connect(&app, None).await;
+    let chans = channels(&mut ws, 1000).await;
+    let subs: Vec<(u64, u64)> = chans
+        .keys()
+        .enumerate()
+        .map(|(i, c)| (i as u64, *c))
+        .collect();
+    let topic_of: HashMap<u64, String> = subs.iter().map(|(s, c)| (*s, chans[c].clone())).collect();
+    let start = Instant::now();
+    subscribe(&mut ws, &subs).await;
+    // Each session's state, tf and scene at once (events only when something changes).
+    let mut got: HashMap<String, usize> = HashMap::new();
+    while got.len() < 750 {
+        let m = tokio::time::timeout(Duration::from_secs(20), ws.next())
+            .await
+            .expect("messages for every subscription")
+            .unwrap()
+            .unwrap();
+        if let Message::Binary(b) = m {
+            assert_eq!(b[0], 1, "messageData");
+            let sub = u32::from_le_bytes(b[1..5].try_into().unwrap()) as u64;
+            let topic = &topic_of[&sub];
+            let payload: Value = serde_json::from_slice(&b[13..]).unwrap();
+            if topic.ends_with("/state") {
+                assert_eq!(payload["t"], 0.0);
+            }
+            *got.entry(topic.clone()).or_default() += 1;
+        }
+    }
+    assert!(got.keys().all(|t| !t.ends_with("/events")));
+    eprintln!(
+        "1,000 subscriptions: the first message of all 750 live ones in {:?}",
+        start.elapsed()
+    );
+}
+
+#[tokio::test]
+async fn a_client_that_stops_reading_slows_nobody_and_is_told_it_dropped_messages() {
+    let app = TestApp::spawn_for_timing().await;
+    let mut ids = Vec::new();
+    for _ in 0..20 {
+        let id = app.create(&pid()).await;
+        app.run(&id, &json!({"rate": 1.0})).await;
+        ids.push(id);
+    }
+    let mut slow = connect(&app, Some(4096)).await;
+    let chans = channels(&mut slow, 80).await;
+    let subs: Vec<(u64, u64)> = chans
+        .iter()
+        .filter(|(_, t)| t.ends_with("/state") || t.ends_with("/tf"))
+        .enumerate()
+        .map(|(i, (c, _))| (i as u64, *c))
+        .collect();
+    subscribe(&mut slow, &subs).await;
+    // A native client and the simulation while the Foxglove client reads nothing for 4 s.
+    let mut native = app.stream(&ids[0], "hz=50").await;
+    next_state(&mut native).await;
+    let t0 = f(&app.state(&ids[0]).await.body["t"]);
+    let start = Instant::now();
+    let mut frames = 0;
+    while start.elapsed() < Duration::from_secs(4) {
+        next_state(&mut native).await;
+        frames += 1;
+    }
+    let t1 = f(&app.state(&ids[0]).await.body["t"]);
+    assert!(
+        frames >= 160,
+        "the native client got {frames} of 200 frames"
+    );
+    assert!(
+        t1 - t0 >= 3.6,
+        "the simulation advanced {} s in 4 s",
+        t1 - t0
+    );
+    // Reading again: a warning status says how many messages were skipped.
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let dropped = loop {
+        let m = tokio::time::timeout_at(deadline.into(), slow.next())
+            .await
+            .expect("a drop report in time")
+            .unwrap()
+            .unwrap();
+        if let Message::Text(t) = m {
+            let v: Value = serde_json::from_str(t.as_str()).unwrap();
+            if v["op"] == "status" && v["level"] == 1 {
+                break v["message"].as_str().unwrap().to_string();
+            }
+        }
+    };
+    let n: u64 = dropped
+        .split_whitespace()
+        .nth(1)
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("{dropped}"));
+    // Skipped states of 20 sessions x 2 channels publishing 100 times a second (a runner tick
+    // is 10 ms) over the 4 s pause: most of them, and never more than were published.
+    let published = 20 * 2 * 100 * 4;
+    assert!(
+        n >= published / 2 && n <= published * 3 / 2,
+        "{n} of about {published}: {dropped}"
+    );
+    eprintln!("slow Foxglove client told: {dropped}");
+    // And it is served again.
+    let m = tokio::time::timeout(Duration::from_secs(5), async {
+        loop {
+            if let Some(Ok(Message::Binary(b))) = slow.next().await {
+                return b;
+            }
+        }
+    })
+    .await
+    .expect("messages after the pause");
+    assert_eq!(m[0], 1);
+}
+
+#[tokio::test]
+async fn without_the_subprotocol_the_upgrade_is_a_problem() {
+    let app = TestApp::spawn().await;
+    let err = tokio_tungstenite::connect_async(format!("ws://{}/v1/foxglove", app.addr))
+        .await
+        .unwrap_err();
+    match err {
+        tokio_tungstenite::tungstenite::Error::Http(r) => {
+            assert_eq!(r.status(), 400);
+            let body: Value = serde_json::from_slice(r.body().as_deref().unwrap()).unwrap();
+            assert_eq!(body["type"], "/problems/websocket-required");
+            assert!(
+                body["detail"]
+                    .as_str()
+                    .unwrap()
+                    .contains("foxglove.websocket.v1")
+            );
+        }
+        e => panic!("expected a 400, got {e}"),
+    }
+}
