@@ -43,6 +43,10 @@ struct Args {
     /// Keep sessions in PostgreSQL instead (postgres://user:password@host:port/database).
     #[arg(long, env = "GIMBALD_DATABASE_URL", global = true)]
     database_url: Option<String>,
+    /// Where recordings of live runs (MCAP files) are written (default: `recordings` in the
+    /// data directory).
+    #[arg(long, env = "GIMBALD_RECORDINGS_DIR")]
+    recordings_dir: Option<PathBuf>,
     /// Keep sessions in memory only: everything is lost when the process stops.
     #[arg(long, env = "GIMBALD_EPHEMERAL")]
     ephemeral: bool,
@@ -316,6 +320,10 @@ async fn main() -> ExitCode {
         eprintln!("gimbald: --ephemeral and --database-url exclude each other");
         return ExitCode::from(EXIT_FAILURE);
     }
+    let recordings_dir = args
+        .recordings_dir
+        .clone()
+        .or_else(|| (!args.ephemeral).then(|| args.data_dir.join("recordings")));
     let store = if args.ephemeral {
         tracing::warn!("--ephemeral: sessions are kept in memory only and lost at exit");
         None
@@ -374,6 +382,7 @@ async fn main() -> ExitCode {
             queue: args.heavy_queue,
             wait: std::time::Duration::from_secs_f64(args.heavy_wait.clamp(0.0, 3600.0)),
         },
+        recordings_dir,
     };
     let app = match Application::build(&settings).await {
         Ok(app) => app,

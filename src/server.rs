@@ -38,6 +38,8 @@ pub struct Settings {
     pub edges: Edges,
     /// The admission gate for heavy work.
     pub gate: http::gate::GateSettings,
+    /// Where recordings of live runs are written (`None`: a folder in the temporary directory).
+    pub recordings_dir: Option<std::path::PathBuf>,
 }
 
 /// Limits of the listener.
@@ -77,6 +79,7 @@ impl Default for Settings {
             tenant_quotas: std::collections::HashMap::new(),
             edges: Edges::default(),
             gate: http::gate::GateSettings::default(),
+            recordings_dir: None,
         }
     }
 }
@@ -125,6 +128,7 @@ pub struct Application {
     limits: Arc<http::quota::Limits>,
     edges: Edges,
     gate: Arc<http::gate::Gate>,
+    recordings: Arc<http::recorder::Recordings>,
 }
 
 impl Application {
@@ -187,6 +191,11 @@ impl Application {
             )),
             edges: settings.edges,
             gate: http::gate::Gate::new(settings.gate),
+            recordings: Arc::new(http::recorder::Recordings::new(
+                settings.recordings_dir.clone().unwrap_or_else(|| {
+                    std::env::temp_dir().join(format!("gimbald-recordings-{}", std::process::id()))
+                }),
+            )),
         })
     }
 
@@ -217,10 +226,14 @@ impl Application {
             limits: self.limits,
             gate: self.gate,
             operations: Default::default(),
+            recordings: self.recordings.clone(),
             body_read_timeout: self.edges.body_read_timeout,
         }));
         let deadline = self.shutdown_timeout;
+        let recordings = self.recordings.clone();
         let served = serve(self.listener, app, registry, shutdown, deadline, self.edges).await;
+        // Recordings in progress get their last samples and summary: complete files.
+        recordings.finish_all().await;
         // A clean stop: every run has stopped, so a last checkpoint of each session loses
         // nothing; then the store records that it was closed cleanly.
         if let Some(store) = store {

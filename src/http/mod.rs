@@ -18,6 +18,8 @@ pub mod metrics;
 pub mod openapi;
 pub mod operations;
 pub mod quota;
+pub mod recorder;
+pub mod recordings;
 pub mod restore;
 pub mod sessions;
 pub mod state;
@@ -85,6 +87,16 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(geometry::curvature))
         .routes(routes!(sessions::get_state))
         .routes(routes!(sessions::get_trajectory))
+        .routes(routes!(
+            recordings::start_recording,
+            recordings::list_recordings
+        ))
+        .routes(routes!(
+            recordings::get_recording,
+            recordings::delete_recording
+        ))
+        .routes(routes!(recordings::stop_recording))
+        .routes(routes!(recordings::recording_file))
         .routes(routes!(tokens::stream_ticket))
         .routes(routes!(tokens::create_token, tokens::list_tokens))
         .routes(routes!(tokens::revoke_token))

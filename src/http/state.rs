@@ -39,6 +39,8 @@ pub struct Shared {
     pub gate: Arc<super::gate::Gate>,
     /// Long work in progress or recently finished.
     pub operations: Arc<super::jobs::Operations>,
+    /// Recordings of live runs.
+    pub recordings: Arc<super::recorder::Recordings>,
     /// How long a request body may take to arrive.
     pub body_read_timeout: std::time::Duration,
 }

@@ -195,17 +195,18 @@ async fn a_client_that_stops_reading_slows_nobody_and_is_told_it_dropped_message
         "{n} of about {published}: {dropped}"
     );
     eprintln!("slow Foxglove client told: {dropped}");
-    // And it is served again.
-    let m = tokio::time::timeout(Duration::from_secs(5), async {
+    // And it is served again (messageData, opcode 1; `time` messages are opcode 2).
+    tokio::time::timeout(Duration::from_secs(5), async {
         loop {
-            if let Some(Ok(Message::Binary(b))) = slow.next().await {
-                return b;
+            if let Some(Ok(Message::Binary(b))) = slow.next().await
+                && b[0] == 1
+            {
+                return;
             }
         }
     })
     .await
     .expect("messages after the pause");
-    assert_eq!(m[0], 1);
 }
 
 #[tokio::test]
@@ -228,4 +229,105 @@ async fn without_the_subprotocol_the_upgrade_is_a_problem() {
         }
         e => panic!("expected a 400, got {e}"),
     }
+}
+
+async fn recording(app: &TestApp, method: reqwest::Method, path: &str) -> (u16, Value) {
+    let r = app
+        .client
+        .request(method, app.url(path))
+        .send()
+        .await
+        .unwrap();
+    let status = r.status().as_u16();
+    let text = r.text().await.unwrap();
+    (status, serde_json::from_str(&text).unwrap_or(Value::Null))
+}
+
+#[tokio::test]
+async fn a_recording_holds_every_sample_of_a_live_run_until_it_is_stopped() {
+    use reqwest::Method;
+    let app = TestApp::spawn_for_timing().await;
+    let id = app.create(&pid()).await;
+    app.step(&id, &json!({"steps": 100})).await;
+    let (status, rec) =
+        recording(&app, Method::POST, &format!("/v1/sessions/{id}/recordings")).await;
+    assert_eq!(status, 201, "{rec}");
+    let rid = rec["id"].as_str().unwrap().to_string();
+    assert_eq!(rec["status"], "recording");
+    // A live run, a change of reference, a pause and a hand step: all recorded.
+    app.run(&id, &json!({"rate": 1.0})).await;
+    tokio::time::sleep(Duration::from_millis(600)).await;
+    app.put_reference(&id, &json!({"type": "setpoint", "theta": -1.0, "phi": 0.2}))
+        .await;
+    tokio::time::sleep(Duration::from_millis(400)).await;
+    app.pause(&id).await;
+    app.step(&id, &json!({"steps": 250})).await;
+    let (status, p) = recording(&app, Method::GET, &format!("/v1/recordings/{rid}/file")).await;
+    assert_eq!(status, 409, "{p}");
+    assert_eq!(p["type"], "/problems/recording-in-progress");
+    let (status, done) = recording(&app, Method::POST, &format!("/v1/recordings/{rid}/stop")).await;
+    assert_eq!(status, 200, "{done}");
+    assert_eq!(done["status"], "complete");
+    assert_eq!(done["ended"], "stopped");
+    assert_eq!(done["lost"], 0);
+    let t_end = f(&app.state(&id).await.body["t"]);
+    assert!((f(&done["start_t"]) - 0.1).abs() < 1e-9, "{done}");
+    assert!((f(&done["end_t"]) - t_end).abs() < 1e-9, "{done}");
+
+    let bytes = app
+        .client
+        .get(app.url(&format!("/v1/recordings/{rid}/file")))
+        .send()
+        .await
+        .unwrap()
+        .bytes()
+        .await
+        .unwrap();
+    assert_eq!(bytes.len() as u64, done["bytes"].as_u64().unwrap());
+    let mut states = Vec::new();
+    let mut events = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let v: Value = serde_json::from_slice(&m.data).unwrap();
+        if m.channel.topic.ends_with("/state") {
+            states.push(f(&v["t"]));
+        } else if m.channel.topic.ends_with("/events") {
+            events.push(v);
+        }
+    }
+    // Every sample from the start to the end, one output interval (1 ms) apart: no gaps.
+    assert_eq!(states.len() as u64, done["samples"].as_u64().unwrap());
+    assert!((states[0] - 0.1).abs() < 1e-9);
+    for w in states.windows(2) {
+        assert!(
+            ((w[1] - w[0]) - 1e-3).abs() < 1e-9,
+            "gap between {} and {}",
+            w[0],
+            w[1]
+        );
+    }
+    assert!((states[states.len() - 1] - t_end).abs() < 1e-9);
+    assert_eq!(events.len(), 1, "{events:?}");
+    assert_eq!(events[0]["value"]["theta"], -1.0);
+
+    let (_, list) = recording(&app, Method::GET, &format!("/v1/sessions/{id}/recordings")).await;
+    assert_eq!(list.as_array().unwrap().len(), 1);
+    // Deleting the session ends a recording in progress; deleting a recording removes it.
+    let (_, second) = recording(&app, Method::POST, &format!("/v1/sessions/{id}/recordings")).await;
+    let second = second["id"].as_str().unwrap().to_string();
+    app.delete_session(&id).await;
+    let deadline = Instant::now() + Duration::from_secs(5);
+    loop {
+        let (_, v) = recording(&app, Method::GET, &format!("/v1/recordings/{second}")).await;
+        if v["status"] == "complete" {
+            assert_eq!(v["ended"], "session deleted");
+            break;
+        }
+        assert!(Instant::now() < deadline, "{v}");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let (status, _) = recording(&app, Method::DELETE, &format!("/v1/recordings/{rid}")).await;
+    assert_eq!(status, 204);
+    let (status, p) = recording(&app, Method::GET, &format!("/v1/recordings/{rid}")).await;
+    assert_eq!(status, 404, "{p}");
 }

@@ -26,7 +26,8 @@ const UNREACHABLE: [(&str, &str); 3] = [
 ];
 
 /// Problem types produced by the tests of a real store (this suite runs in memory), and where.
-const ELSEWHERE: [(&str, &str); 9] = [
+const ELSEWHERE: [(&str, &str); 10] = [
+    ("recording-in-progress", "tests/api/foxglove.rs"),
     ("request-timeout", "tests/api/edges.rs"),
     ("cancelled", "tests/api/operations.rs"),
     ("storage-unavailable", "tests/durability/storage.rs"),

@@ -142,3 +142,40 @@ def test_mcap_download_matches_the_json_trajectory_and_the_live_schemas():
         assert 11 <= len(scenes) <= 14
     finally:
         ok("DELETE", f"/v1/sessions/{sid}")
+
+
+def test_a_recorded_live_run_reads_back_whole():
+    import time
+
+    s = ok(
+        "POST",
+        "/v1/sessions",
+        {
+            "inertia": {"iz": 2, "jx": 1, "jy": 4, "jz": 2},
+            "integrator": {"method": "rk4", "dt": 0.001},
+            "controller": {"type": "pid", "kp": [4, 4], "ki": [0.5, 0.5], "kd": [4, 4]},
+            "reference": {"type": "sinusoid", "center": {"theta": 0.0, "phi": 0.3},
+                          "amplitude": {"theta": 0.5, "phi": 0.2}, "frequency_hz": {"theta": 0.5, "phi": 0.5}},
+        },
+    )
+    sid = s["id"]
+    try:
+        rec = ok("POST", f"/v1/sessions/{sid}/recordings")
+        ok("POST", f"/v1/sessions/{sid}/run", {"rate": 2.0})
+        time.sleep(1.0)
+        ok("POST", f"/v1/sessions/{sid}/pause")
+        done = ok("POST", f"/v1/recordings/{rec['id']}/stop")
+        assert done["status"] == "complete" and done["lost"] == 0
+        raw, _ = call("GET", f"/v1/recordings/{rec['id']}/file")
+        assert len(raw) == done["bytes"]
+        reader = make_reader(io.BytesIO(raw))
+        summary = reader.get_summary()
+        state = next(c for c in summary.channels.values() if c.topic.endswith("/state"))
+        assert summary.statistics.channel_message_counts[state.id] == done["samples"]
+        ts = [json.loads(m.data)["t"] for _s, c, m in reader.iter_messages() if c.id == state.id]
+        assert len(ts) == done["samples"] >= 1500  # 2 simulated s per wall second, 1 kHz
+        assert all(abs((b - a) - 1e-3) < 1e-9 for a, b in zip(ts, ts[1:])), "no gaps"
+        assert abs(ts[0] - done["start_t"]) < 1e-12 and abs(ts[-1] - done["end_t"]) < 1e-12
+        ok("DELETE", f"/v1/recordings/{rec['id']}")
+    finally:
+        ok("DELETE", f"/v1/sessions/{sid}")

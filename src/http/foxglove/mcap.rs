@@ -105,6 +105,12 @@ impl<W: Write + Seek> Recorder<W> {
         Ok(())
     }
 
+    /// A live change to write among the samples (in time order with those still to come).
+    pub fn add_event(&mut self, e: Event) {
+        let at = self.events.partition_point(|x| x.t <= e.t);
+        self.events.insert(at, e);
+    }
+
     /// Samples written so far.
     pub fn samples(&self) -> u64 {
         self.samples

@@ -72,6 +72,8 @@ problem_types! {
     /// The request conflicts with the session's current state (e.g. a feedback controller on a
     /// session without a reference, or a run `until` a time already past).
     SessionConflict = ("session-conflict", CONFLICT, "Conflicts with the session's state"),
+    /// A recording's file was asked for before the recording was stopped.
+    RecordingInProgress = ("recording-in-progress", CONFLICT, "Recording in progress"),
     /// The session is running and the operation needs it paused.
     SessionRunning = ("session-running", CONFLICT, "Session is running"),
     /// More request headers than the API takes.
