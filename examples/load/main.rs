@@ -14,6 +14,7 @@
 //! to time a restore); `scripts/store_bench.sh` runs them against the default store and
 //! `--ephemeral`.
 
+mod foxglove;
 mod steps;
 
 use std::collections::BTreeMap;
@@ -50,6 +51,8 @@ OPTIONS:
                                  `gimbald` (if several, the one listening on the URL's port)]
     --connect-concurrency N      parallel create/run/connect/delete requests [default: 64]
     --threads N                  tokio worker threads of this tool [default: 2]
+    --foxglove N                 also N Foxglove clients (/v1/foxglove), each subscribed to the
+                                 state of every session, measured in the same run [default: 0]
     --keep                       do not delete the sessions at the end
     -h, --help                   print this help
 
@@ -58,6 +61,9 @@ With authentication on (the default), set GIMBALD_TOKEN to a token: every reques
 Delay = local wall clock at receipt minus the frame's `wall_time` (same machine assumed).
 Output: one progress line per second, a summary, and `SUMMARY {json}` on one line.
 Exit status: 0 if a measurement ran, 1 on a fatal error, 2 on bad arguments.";
+
+/// A running session publishes a state per runner tick (10 ms): what a Foxglove subscription gets.
+const RUNNER_HZ: f64 = 100.0;
 
 /// Delay histogram: 10 µs buckets up to 1 s, plus one overflow bucket.
 const BUCKET_US: u64 = 10;
@@ -81,6 +87,7 @@ struct Args {
     threads: usize,
     keep: bool,
     mode: String,
+    foxglove: usize,
 }
 
 fn parse_args(argv: &[String]) -> Result<Option<Args>, String> {
@@ -95,6 +102,7 @@ fn parse_args(argv: &[String]) -> Result<Option<Args>, String> {
         threads: 2,
         keep: false,
         mode: "stream".into(),
+        foxglove: 0,
     };
     let mut it = argv.iter();
     while let Some(arg) = it.next() {
@@ -122,6 +130,7 @@ fn parse_args(argv: &[String]) -> Result<Option<Args>, String> {
             "--pid",
             "--connect-concurrency",
             "--threads",
+            "--foxglove",
         ];
         if !known.contains(&key) {
             return Err(format!("unknown argument `{arg}`"));
@@ -176,6 +185,7 @@ fn parse_args(argv: &[String]) -> Result<Option<Args>, String> {
                     .filter(|&n| n > 0)
                     .ok_or_else(|| bad("a positive integer"))?
             }
+            "--foxglove" => a.foxglove = val.parse().map_err(|_| bad("a number of clients"))?,
             "--threads" => {
                 a.threads = val
                     .parse()
@@ -1107,6 +1117,32 @@ async fn run(args: Args) -> Result<(), String> {
         );
     }
 
+    // Foxglove clients beside the native streams, subscribed before the warm-up.
+    let fox = Arc::new(foxglove::Stats::new());
+    let mut fox_tasks = JoinSet::new();
+    if args.foxglove > 0 && !ids.is_empty() {
+        let set: std::collections::HashSet<String> = ids.iter().cloned().collect();
+        for _ in 0..args.foxglove {
+            fox_tasks.spawn(foxglove::client(
+                ctx.ws_base.clone(),
+                set.clone(),
+                fox.clone(),
+            ));
+        }
+        let t0 = Instant::now();
+        while (fox.subscribed.load(Relaxed) as usize) < args.foxglove
+            && t0.elapsed() < Duration::from_secs(20)
+        {
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        println!(
+            "foxglove: {} of {} clients subscribed to {} sessions' state",
+            fox.subscribed.load(Relaxed),
+            args.foxglove,
+            ids.len()
+        );
+    }
+
     let mut exit_err = None;
     let mut total = Window::new();
     let mut second = Window::new();
@@ -1160,11 +1196,13 @@ async fn run(args: Args) -> Result<(), String> {
                 fmt_rss(r)
             );
             if i == args.warmup {
+                fox.measuring.store(true, Relaxed);
                 measure_t0 = Instant::now();
                 per_stream_start = per_stream_snapshot(&shared);
                 rss_measure_start = r;
             }
             if i == args.warmup + args.duration {
+                fox.measuring.store(false, Relaxed);
                 measured_s = measure_t0.elapsed().as_secs_f64();
                 per_stream_end = per_stream_snapshot(&shared);
                 rss_end = r;
@@ -1175,6 +1213,8 @@ async fn run(args: Args) -> Result<(), String> {
 
     // Stop the streams.
     shared.stop.store(true, Relaxed);
+    fox.stop.store(true, Relaxed);
+    while fox_tasks.join_next().await.is_some() {}
     let grace = tokio::time::sleep(Duration::from_secs(3));
     tokio::pin!(grace);
     loop {
@@ -1268,6 +1308,23 @@ async fn run(args: Args) -> Result<(), String> {
             pid.map(|p| format!("  (pid {p})")).unwrap_or_default()
         );
         println!("setup:    {setup_s:.2} s");
+        if args.foxglove > 0 {
+            let got = fox.messages.load(Relaxed) as f64 / measured_s.max(1e-9);
+            let want = (args.foxglove * ids.len()) as f64 * RUNNER_HZ;
+            println!(
+                "foxglove: {} clients: {got:.0} messages/s (expected {want:.0} = {} x {} sessions x {RUNNER_HZ} publications/s, {:.1}%)  \
+                 delay above the session's fastest p50 {}  p99 {}  max {}  dropped (server-reported) {}  closed early {}",
+                args.foxglove,
+                args.foxglove,
+                ids.len(),
+                100.0 * got / want.max(1e-9),
+                fmt_ms(fox.quantile_ms(0.5)),
+                fmt_ms(fox.quantile_ms(0.99)),
+                fmt_ms(fox.quantile_ms(1.0)),
+                fox.dropped.load(Relaxed),
+                fox.closed_early.load(Relaxed)
+            );
+        }
         if let (Some(p), Some(_), None) = (pid, rss_start, rss_after) {
             println!(
                 "WARNING:  /proc/{p}/status is gone: the server process exited during the run"
@@ -1282,6 +1339,17 @@ async fn run(args: Args) -> Result<(), String> {
         .lock()
         .map(|m| m.iter().map(|(k, v)| (k.clone(), json!(v))).collect())
         .unwrap_or_default();
+    let fox_summary = (args.foxglove > 0).then(|| {
+        json!({
+            "clients": args.foxglove,
+            "messages": fox.messages.load(Relaxed),
+            "messages_per_s": fox.messages.load(Relaxed) as f64 / measured_s.max(1e-9),
+            "expected_per_s": (args.foxglove * ids.len()) as f64 * RUNNER_HZ,
+            "delay_above_fastest_ms": {"p50": fox.quantile_ms(0.5), "p99": fox.quantile_ms(0.99), "max": fox.quantile_ms(1.0)},
+            "dropped": fox.dropped.load(Relaxed),
+            "closed_early": fox.closed_early.load(Relaxed),
+        })
+    });
     let summary = json!({
         "url": base,
         "hz": args.hz,
@@ -1323,6 +1391,7 @@ async fn run(args: Args) -> Result<(), String> {
         "kept": args.keep,
         "errors": errors,
         "error": exit_err,
+        "foxglove": fox_summary,
     });
     println!("SUMMARY {summary}");
     SUMMARY_PRINTED.store(true, Relaxed);

@@ -37,6 +37,8 @@ pub struct Published {
     pub rate: Option<RunRate>,
     /// Real-time lag, simulated s.
     pub lag: f64,
+    /// Live changes (controller, reference) made so far.
+    pub changes: u64,
 }
 
 impl Published {
@@ -54,10 +56,17 @@ impl Published {
             running: false,
             rate: None,
             lag: 0.0,
+            changes: 0,
         }
     }
 
-    pub(super) fn of(version: u64, sim: &Simulation, history: &History, run: &RunInfo) -> Self {
+    pub(super) fn of(
+        version: u64,
+        sim: &Simulation,
+        history: &History,
+        run: &RunInfo,
+        changes: u64,
+    ) -> Self {
         let report = sim.control_report();
         Self {
             version,
@@ -72,6 +81,7 @@ impl Published {
             running: run.running,
             rate: run.rate,
             lag: run.lag,
+            changes,
         }
     }
 }

@@ -905,9 +905,20 @@ impl Session {
     pub(super) fn publish_now(&self) {
         let run = self.run_info();
         let d = self.lock();
-        let version = self.updates.borrow().version + 1;
-        self.updates.send_replace(std::sync::Arc::new(Published::of(
-            version, &d.sim, &d.history, &run,
-        )));
+        let current = self.updates.borrow().version;
+        let next = Published::of(current + 1, &d.sim, &d.history, &run, d.changes);
+        // A publication that shows nothing new (a checkpoint, a no-op pause) is not one: a
+        // version then always means a state a stream has not seen, and a skipped version a
+        // state a slow reader missed.
+        let unchanged = {
+            let now = self.updates.borrow();
+            Published {
+                version: now.version,
+                ..next.clone()
+            } == **now
+        };
+        if !unchanged {
+            self.updates.send_replace(std::sync::Arc::new(next));
+        }
     }
 }
