@@ -331,3 +331,49 @@ async fn a_recording_holds_every_sample_of_a_live_run_until_it_is_stopped() {
     let (status, p) = recording(&app, Method::GET, &format!("/v1/recordings/{rid}")).await;
     assert_eq!(status, 404, "{p}");
 }
+
+#[tokio::test]
+async fn foxglove_takes_a_single_use_ticket_and_shows_only_the_tenants_sessions() {
+    let (admin, _) = TestApp::spawn_with_auth().await;
+    let (ta, _) = admin.make_token("lab-a").await;
+    let (tb, _) = admin.make_token("lab-b").await;
+    let a = admin.with_token(Some(&ta));
+    let b = admin.with_token(Some(&tb));
+    let sa = a.create(&pid()).await;
+    let sb = b.create(&pid()).await;
+    let status = |query: String| async move {
+        let mut req = format!("ws://{}/v1/foxglove{query}", admin.addr)
+            .into_client_request()
+            .unwrap();
+        req.headers_mut()
+            .insert("sec-websocket-protocol", "foxglove.sdk.v1".parse().unwrap());
+        match tokio_tungstenite::connect_async(req).await {
+            Ok((ws, resp)) => {
+                assert_eq!(resp.headers()["sec-websocket-protocol"], "foxglove.sdk.v1");
+                (101, Some(ws))
+            }
+            Err(tokio_tungstenite::tungstenite::Error::Http(r)) => (r.status().as_u16(), None),
+            Err(e) => panic!("{e}"),
+        }
+    };
+    assert_eq!(status(String::new()).await.0, 401);
+    let r = a
+        .request(reqwest::Method::POST, "/v1/stream-tickets", None, "")
+        .await;
+    let ticket = r.body["ticket"].as_str().unwrap().to_string();
+    let (code, ws) = status(format!("?ticket={ticket}")).await;
+    assert_eq!(code, 101);
+    let mut ws = ws.unwrap();
+    // A's session only; B's is not advertised (and asking for it by id is a 404).
+    let topics: Vec<String> = channels(&mut ws, 4).await.into_values().collect();
+    assert!(topics.iter().all(|t| t.contains(&sa)), "{topics:?}");
+    assert_eq!(status(format!("?ticket={ticket}")).await.0, 401, "used up");
+    let r = a
+        .request(reqwest::Method::POST, "/v1/stream-tickets", None, "")
+        .await;
+    let ticket = r.body["ticket"].as_str().unwrap().to_string();
+    assert_eq!(
+        status(format!("?ticket={ticket}&session={sb}")).await.0,
+        404
+    );
+}
