@@ -76,18 +76,23 @@ def foxglove_channels(session_id):
         s.close()
 
 
-def test_mcap_download_matches_the_json_trajectory_and_the_live_schemas():
-    s = ok(
+def pid_session(reference, **extra):
+    """A PID session on the article's inertia, RK4 at 1 kHz, tracking `reference`."""
+    return ok(
         "POST",
         "/v1/sessions",
         {
             "inertia": {"iz": 2, "jx": 1, "jy": 4, "jz": 2},
             "integrator": {"method": "rk4", "dt": 0.001},
             "controller": {"type": "pid", "kp": [4, 4], "ki": [0.5, 0.5], "kd": [4, 4]},
-            "reference": {"type": "setpoint", "theta": 1.0, "phi": 0.5},
-            "history_capacity": 20000,
+            "reference": reference,
+            **extra,
         },
     )
+
+
+def test_mcap_download_matches_the_json_trajectory_and_the_live_schemas():
+    s = pid_session({"type": "setpoint", "theta": 1.0, "phi": 0.5}, history_capacity=20000)
     sid = s["id"]
     try:
         ok("POST", f"/v1/sessions/{sid}/step", {"steps": 3000})
@@ -147,17 +152,8 @@ def test_mcap_download_matches_the_json_trajectory_and_the_live_schemas():
 def test_a_recorded_live_run_reads_back_whole():
     import time
 
-    s = ok(
-        "POST",
-        "/v1/sessions",
-        {
-            "inertia": {"iz": 2, "jx": 1, "jy": 4, "jz": 2},
-            "integrator": {"method": "rk4", "dt": 0.001},
-            "controller": {"type": "pid", "kp": [4, 4], "ki": [0.5, 0.5], "kd": [4, 4]},
-            "reference": {"type": "sinusoid", "center": {"theta": 0.0, "phi": 0.3},
-                          "amplitude": {"theta": 0.5, "phi": 0.2}, "frequency_hz": {"theta": 0.5, "phi": 0.5}},
-        },
-    )
+    s = pid_session({"type": "sinusoid", "center": {"theta": 0.0, "phi": 0.3},
+                     "amplitude": {"theta": 0.5, "phi": 0.2}, "frequency_hz": {"theta": 0.5, "phi": 0.5}})
     sid = s["id"]
     try:
         rec = ok("POST", f"/v1/sessions/{sid}/recordings")
