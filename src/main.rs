@@ -88,6 +88,10 @@ struct Args {
     /// Seconds a heavy request may wait for a slot before it is answered 503 `overloaded`.
     #[arg(long, env = "GIMBALD_HEAVY_WAIT", default_value_t = 2.0)]
     heavy_wait: f64,
+    /// Share of the cores (0 to 1) the runners may use before new runs are refused with 503
+    /// `overloaded` (runs already going continue and report their lag).
+    #[arg(long, env = "GIMBALD_RUN_ADMISSION_LOAD", default_value_t = gimbald::http::admission::DEFAULT_THRESHOLD)]
+    run_admission_load: f64,
     /// Requests per second a tenant may make (sustained; bursts of twice that).
     #[arg(long, env = "GIMBALD_QUOTA_RATE", default_value_t = 200.0)]
     quota_rate: f64,
@@ -383,6 +387,7 @@ async fn main() -> ExitCode {
             wait: std::time::Duration::from_secs_f64(args.heavy_wait.clamp(0.0, 3600.0)),
         },
         recordings_dir,
+        run_admission_load: args.run_admission_load.clamp(0.0, 1.0),
     };
     let app = match Application::build(&settings).await {
         Ok(app) => app,

@@ -40,6 +40,8 @@ pub struct Settings {
     pub gate: http::gate::GateSettings,
     /// Where recordings of live runs are written (`None`: a folder in the temporary directory).
     pub recordings_dir: Option<std::path::PathBuf>,
+    /// Share of the cores the runners may use before new runs are refused (503).
+    pub run_admission_load: f64,
 }
 
 /// Limits of the listener.
@@ -80,6 +82,7 @@ impl Default for Settings {
             edges: Edges::default(),
             gate: http::gate::GateSettings::default(),
             recordings_dir: None,
+            run_admission_load: http::admission::DEFAULT_THRESHOLD,
         }
     }
 }
@@ -129,6 +132,7 @@ pub struct Application {
     edges: Edges,
     gate: Arc<http::gate::Gate>,
     recordings: Arc<http::recorder::Recordings>,
+    admission: Arc<http::admission::RunAdmission>,
 }
 
 impl Application {
@@ -191,6 +195,10 @@ impl Application {
             )),
             edges: settings.edges,
             gate: http::gate::Gate::new(settings.gate),
+            admission: Arc::new(http::admission::RunAdmission::new(
+                settings.run_admission_load,
+                std::thread::available_parallelism().map_or(1, |n| n.get()),
+            )),
             recordings: Arc::new(http::recorder::Recordings::new(
                 settings.recordings_dir.clone().unwrap_or_else(|| {
                     std::env::temp_dir().join(format!("gimbald-recordings-{}", std::process::id()))
@@ -219,6 +227,7 @@ impl Application {
         let last_word = self.registry.clone();
         let store = self.store.clone();
         http::credentials::spawn_refresh(self.auth.clone(), self.registry.shutdown_signal());
+        http::admission::spawn_sampler(self.admission.clone(), self.registry.clone());
         let app = http::app(http::AppState::new(http::state::Shared {
             registry: self.registry,
             auth: self.auth,
@@ -227,6 +236,7 @@ impl Application {
             gate: self.gate,
             operations: Default::default(),
             recordings: self.recordings.clone(),
+            admission: self.admission.clone(),
             body_read_timeout: self.edges.body_read_timeout,
         }));
         let deadline = self.shutdown_timeout;

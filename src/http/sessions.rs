@@ -317,7 +317,7 @@ pub(super) async fn set_reference(
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "Conflicts with the session's state (e.g. a feedback controller without a reference, or `until` already past); session unchanged", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid rate or until", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "The store could not make the change durable; session unchanged, retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The runners are saturated (`overloaded`: no new runs until they keep real time again), or the store could not make the change durable; session unchanged, retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn run_session(
     AxState(state): AxState<AppState>,
@@ -327,6 +327,7 @@ pub async fn run_session(
 ) -> Result<ApiJson<StateView>, ApiError> {
     let session = lookup(&state, &who, &id)?;
     check_running_quota(&state.registry, &state.limits, &who, &session)?;
+    state.admission.admit(&session)?;
     session.run(body.rate.into(), body.until).await?;
     Ok(ApiJson(StateView::of(&session.snapshot())?))
 }
@@ -449,6 +450,16 @@ pub async fn healthz(AxState(state): AxState<AppState>) -> ApiJson<Health> {
         status: "ok",
         version: env!("CARGO_PKG_VERSION"),
         sessions: state.registry.len(),
+        runners: {
+            let s = state.admission.sample();
+            RunnersView {
+                load: s.load,
+                admission_load: state.admission.threshold,
+                running: s.running,
+                lagging: s.lagging,
+                admitting: state.admission.saturated().is_none(),
+            }
+        },
     })
 }
 

@@ -39,6 +39,8 @@ pub struct Shared {
     pub gate: Arc<super::gate::Gate>,
     /// Long work in progress or recently finished.
     pub operations: Arc<super::jobs::Operations>,
+    /// Whether new runs are admitted.
+    pub admission: Arc<super::admission::RunAdmission>,
     /// Recordings of live runs.
     pub recordings: Arc<super::recorder::Recordings>,
     /// How long a request body may take to arrive.

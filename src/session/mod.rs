@@ -26,6 +26,7 @@ mod config;
 mod error;
 mod history;
 pub mod journal;
+pub mod load;
 mod progress;
 mod publish;
 mod registry;

@@ -573,9 +573,11 @@ impl Session {
                 if this.run_control().generation != generation || *this.shutdown.borrow() {
                     return Ok(None);
                 }
-                let deadline = std::time::Instant::now() + BATCH_BUDGET;
-                d.advance(n, Some((deadline, Budget::Partial)), None)
-                    .map(|_| Some(d.sim.time()))
+                let started = std::time::Instant::now();
+                let deadline = started + BATCH_BUDGET;
+                let r = d.advance(n, Some((deadline, Budget::Partial)), None);
+                super::load::record(started.elapsed());
+                r.map(|_| Some(d.sim.time()))
             },
             // The lag is set in the same commit, so the batch is one publication.
             move |t: &Option<f64>| {

@@ -1,5 +1,6 @@
 //! HTTP API tests: one binary, one real server per test (see `helpers`), only the wire API.
 
+mod admission;
 mod auth;
 mod control;
 mod docs;

@@ -95,6 +95,7 @@ pub async fn foxglove(
             registry: state.registry.clone(),
             limits: state.limits.clone(),
             gate: state.gate.clone(),
+            admission: state.admission.clone(),
             who,
         },
         scope: q.session,

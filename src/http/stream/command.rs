@@ -70,6 +70,8 @@ pub struct Caller {
     pub who: crate::auth::Principal,
     /// The admission gate (heavy steps pass it, as over REST).
     pub gate: Arc<crate::http::gate::Gate>,
+    /// Run admission (new runs are refused while the runners are saturated).
+    pub admission: Arc<crate::http::admission::RunAdmission>,
 }
 
 pub async fn execute(session: &Arc<Session>, caller: &Caller, text: &str) -> Message {
@@ -117,6 +119,7 @@ pub async fn apply(session: &Arc<Session>, caller: &Caller, v: Value) -> Result<
                 &caller.who,
                 session,
             )?;
+            caller.admission.admit(session)?;
             session.run(rate.into(), until).await?
         }
         Command::Pause => session.pause().await?,

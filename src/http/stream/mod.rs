@@ -124,6 +124,7 @@ pub async fn stream_session(
         registry: state.registry.clone(),
         limits: state.limits.clone(),
         gate: state.gate.clone(),
+        admission: state.admission.clone(),
         who,
     };
     let format = q.format;

@@ -606,4 +606,21 @@ pub struct Health {
     pub version: &'static str,
     /// Live sessions.
     pub sessions: usize,
+    /// How busy the runners are, and whether new runs are admitted.
+    pub runners: RunnersView,
+}
+
+/// The runners' load and run admission (README, "Live runs and streams").
+#[derive(Debug, Clone, Copy, Serialize, ToSchema)]
+pub struct RunnersView {
+    /// Share of the cores the runners used over the last half second.
+    pub load: f64,
+    /// Above this share new runs are refused (503 `overloaded`).
+    pub admission_load: f64,
+    /// Running sessions.
+    pub running: usize,
+    /// Running sessions trailing real time by more than 0.25 simulated s.
+    pub lagging: usize,
+    /// False while new runs are refused.
+    pub admitting: bool,
 }

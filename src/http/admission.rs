@@ -1,0 +1,175 @@
+//! Run admission: beyond what the machine can simulate in real time, new runs are refused
+//! (503 `overloaded`, `Retry-After`) instead of every running session falling behind.
+//!
+//! A sampler looks every [`SAMPLE_PERIOD`] at the runners' computing time (the session layer's
+//! [`load`](crate::session::load) counter) and at the running sessions' `lag`. A new run (of a
+//! session not already running) is refused while, over the last period, either the runners
+//! used more than `threshold` of the machine's cores, or more than [`LAGGING_SHARE`] of the
+//! running sessions (at least one) trailed real time by more than [`LAG_LIMIT`] simulated
+//! seconds. Runs already going are never stopped; they report their lag. The figures are in
+//! `/healthz` and the metrics (`gimbald_runner_load`, `gimbald_runner_admission_load`,
+//! `gimbald_runs_lagging`, `gimbald_rejections_total{reason="runners"}`).
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering::Relaxed};
+use std::time::{Duration, Instant};
+
+use super::wire::{ApiError, ProblemType};
+use crate::session::{Registry, Session};
+
+/// How often the load is sampled.
+pub const SAMPLE_PERIOD: Duration = Duration::from_millis(500);
+/// A running session this far behind real time (simulated s) counts as lagging.
+pub const LAG_LIMIT: f64 = 0.25;
+/// Share of running sessions lagging that closes admission.
+pub const LAGGING_SHARE: f64 = 0.05;
+/// Default share of the cores the runners may use before new runs are refused.
+pub const DEFAULT_THRESHOLD: f64 = 0.8;
+
+/// The admission state, as last sampled.
+#[derive(Debug)]
+pub struct RunAdmission {
+    /// Share of the cores the runners may use.
+    pub threshold: f64,
+    cores: usize,
+    load: AtomicU64,
+    running: AtomicUsize,
+    lagging: AtomicUsize,
+}
+
+/// One sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    /// Share of the cores the runners used over the last period.
+    pub load: f64,
+    /// Running sessions.
+    pub running: usize,
+    /// Running sessions lagging by more than [`LAG_LIMIT`].
+    pub lagging: usize,
+}
+
+impl RunAdmission {
+    /// Admission at `threshold` (share of `cores`).
+    pub fn new(threshold: f64, cores: usize) -> Self {
+        metrics::gauge!("gimbald_runner_admission_load").set(threshold);
+        Self {
+            threshold,
+            cores: cores.max(1),
+            load: AtomicU64::new(0f64.to_bits()),
+            running: AtomicUsize::new(0),
+            lagging: AtomicUsize::new(0),
+        }
+    }
+
+    /// The last sample.
+    pub fn sample(&self) -> Sample {
+        Sample {
+            load: f64::from_bits(self.load.load(Relaxed)),
+            running: self.running.load(Relaxed),
+            lagging: self.lagging.load(Relaxed),
+        }
+    }
+
+    /// Whether the last sample says the runners are past what they can keep up with.
+    pub fn saturated(&self) -> Option<String> {
+        let s = self.sample();
+        if s.load > self.threshold {
+            return Some(format!(
+                "the runners use {:.0}% of the {} cores (admission closes above {:.0}%)",
+                100.0 * s.load,
+                self.cores,
+                100.0 * self.threshold
+            ));
+        }
+        if s.lagging > 0 && s.lagging as f64 > LAGGING_SHARE * s.running as f64 {
+            return Some(format!(
+                "{} of {} running sessions trail real time by more than {LAG_LIMIT} s",
+                s.lagging, s.running
+            ));
+        }
+        None
+    }
+
+    /// Refuse a new run of `session` while saturated (a running one may change its rate).
+    pub fn admit(&self, session: &Session) -> Result<(), ApiError> {
+        if session.run_info().running {
+            return Ok(());
+        }
+        match self.saturated() {
+            None => Ok(()),
+            Some(why) => {
+                super::gate::rejected("runners");
+                Err(ApiError::new(
+                    ProblemType::Overloaded,
+                    format!("no new runs now: {why}; retry later, or pause a session"),
+                ))
+            }
+        }
+    }
+
+    fn store(&self, s: Sample) {
+        self.load.store(s.load.to_bits(), Relaxed);
+        self.running.store(s.running, Relaxed);
+        self.lagging.store(s.lagging, Relaxed);
+        metrics::gauge!("gimbald_runner_load").set(s.load);
+        metrics::gauge!("gimbald_runs_lagging").set(s.lagging as f64);
+    }
+}
+
+/// Sample every [`SAMPLE_PERIOD`] until the server stops.
+pub fn spawn_sampler(admission: Arc<RunAdmission>, registry: Arc<Registry>) {
+    let mut stop = registry.shutdown_signal();
+    tokio::spawn(async move {
+        let stopping = super::stream::conn::signalled(&mut stop);
+        tokio::pin!(stopping);
+        let mut tick = tokio::time::interval(SAMPLE_PERIOD);
+        let (mut at, mut busy) = (Instant::now(), crate::session::load::busy_seconds());
+        loop {
+            tokio::select! {
+                _ = tick.tick() => {}
+                _ = &mut stopping => return,
+            }
+            let (now, b) = (Instant::now(), crate::session::load::busy_seconds());
+            let wall = now.duration_since(at).as_secs_f64().max(1e-3);
+            let load = (b - busy) / wall / admission.cores as f64;
+            (at, busy) = (now, b);
+            let (mut running, mut lagging) = (0, 0);
+            for s in registry.list() {
+                let info = s.run_info();
+                if info.running {
+                    running += 1;
+                    lagging += usize::from(info.lag > LAG_LIMIT);
+                }
+            }
+            admission.store(Sample {
+                load,
+                running,
+                lagging,
+            });
+        }
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn admission_closes_on_load_or_on_lagging_sessions() {
+        let a = RunAdmission::new(0.8, 2);
+        let at = |load, running, lagging| {
+            a.store(Sample {
+                load,
+                running,
+                lagging,
+            });
+            a.saturated().is_some()
+        };
+        assert!(!at(0.0, 0, 0));
+        assert!(!at(0.79, 100, 5), "5% lagging is still admitted");
+        assert!(at(0.81, 100, 0), "over the load threshold");
+        assert!(at(0.1, 100, 6), "over 5% lagging");
+        assert!(at(0.1, 1, 1), "the only running session lags");
+        assert!(a.saturated().unwrap().contains("1 of 1 running sessions"));
+    }
+}
