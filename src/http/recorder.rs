@@ -150,7 +150,7 @@ impl Recordings {
     /// The recording `who` may see.
     pub fn get_for(&self, id: &str, who: &Principal) -> Result<Arc<Recording>, ApiError> {
         let id = Uuid::parse_str(id)
-            .map_err(|_| ApiError::new(ProblemType::InvalidPath, "a recording id is a UUID"))?;
+            .map_err(|_| ApiError::not_found(format!("no recording with id {id:?}")))?;
         self.map()
             .get(&id)
             .filter(|r| who.may_use(&r.owner))
