@@ -2,6 +2,7 @@
 
 pub mod analysis;
 pub mod auth;
+pub mod cli;
 pub mod control;
 pub mod geometry;
 pub mod http;
@@ -13,4 +14,5 @@ pub mod server;
 pub mod session;
 pub mod sim;
 pub mod store;
+pub mod sweep;
 pub mod torus;

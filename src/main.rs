@@ -133,6 +133,11 @@ enum Command {
         #[command(subcommand)]
         action: TokenAction,
     },
+    /// Parameter sweeps from the command line: one shard per process (README, "Sweeps").
+    Sweep {
+        #[command(subcommand)]
+        action: gimbald::cli::SweepAction,
+    },
 }
 
 #[derive(Debug, Subcommand)]
@@ -264,6 +269,15 @@ async fn main() -> ExitCode {
     if args.print_openapi {
         print!("{}", gimbald::http::openapi_json());
         return ExitCode::SUCCESS;
+    }
+    if let Some(Command::Sweep { action }) = args.command {
+        return match gimbald::cli::sweep(action) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("gimbald sweep: {e}");
+                ExitCode::from(EXIT_FAILURE)
+            }
+        };
     }
     let filter = tracing_subscriber::EnvFilter::try_from_env("GIMBALD_LOG")
         .unwrap_or_else(|_| "gimbald=info".into());

@@ -26,6 +26,7 @@ pub mod rate;
 pub mod reference;
 pub mod session;
 pub mod state;
+pub mod sweep;
 
 pub use controller::ControllerSpec;
 pub use pair::Pair;

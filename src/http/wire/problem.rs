@@ -166,6 +166,10 @@ impl ApiError {
             ),
         )
     }
+    /// What went wrong.
+    pub fn detail(&self) -> &str {
+        &self.detail
+    }
     /// The problem type.
     pub fn kind(&self) -> ProblemType {
         self.kind
