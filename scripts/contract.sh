@@ -20,7 +20,11 @@ LOG="${TMPDIR:-/tmp}/gimbald-contract.log"
 # On the durable default store (a throwaway data directory), so every case goes through the
 # journal as it does in production.
 DATA=$(mktemp -d)
-"$BIN" --listen "127.0.0.1:$PORT" --max-sessions 100000 --data-dir "$DATA" >"$LOG" 2>&1 &
+# The fuzzer starts sessions at rate "max" by the dozen on a 2-core machine, which is exactly
+# when run admission answers 503 `overloaded` (tests/api/admission.rs checks that); here it
+# admits every run so that schemathesis judges the API, not how busy the machine is.
+"$BIN" --listen "127.0.0.1:$PORT" --max-sessions 100000 --data-dir "$DATA" \
+  --run-admission-load 1 >"$LOG" 2>&1 &
 SERVER=$!
 trap 'kill "$SERVER" 2>/dev/null || true; rm -rf "$DATA"' EXIT
 if python3 - "$PORT" <<'PY'

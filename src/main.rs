@@ -89,7 +89,7 @@ struct Args {
     #[arg(long, env = "GIMBALD_HEAVY_WAIT", default_value_t = 2.0)]
     heavy_wait: f64,
     /// Share of the cores (0 to 1) the runners may use before new runs are refused with 503
-    /// `overloaded` (runs already going continue and report their lag).
+    /// `overloaded` (runs already going continue and report their lag); 1 admits every run.
     #[arg(long, env = "GIMBALD_RUN_ADMISSION_LOAD", default_value_t = gimbald::http::admission::DEFAULT_THRESHOLD)]
     run_admission_load: f64,
     /// Requests per second a tenant may make (sustained; bursts of twice that).

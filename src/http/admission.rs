@@ -6,7 +6,8 @@
 //! session not already running) is refused while, over the last period, either the runners
 //! used more than `threshold` of the machine's cores, or more than [`LAGGING_SHARE`] of the
 //! running sessions (at least one) trailed real time by more than [`LAG_LIMIT`] simulated
-//! seconds. Runs already going are never stopped; they report their lag. The figures are in
+//! seconds while the runners used at least [`LAGGING_LOAD`] x `threshold` (a session asking
+//! for more than one core can do lags on an idle machine too). Runs already going are never stopped; they report their lag. The figures are in
 //! `/healthz` and the metrics (`gimbald_runner_load`, `gimbald_runner_admission_load`,
 //! `gimbald_runs_lagging`, `gimbald_rejections_total{reason="runners"}`).
 
@@ -23,6 +24,8 @@ pub const SAMPLE_PERIOD: Duration = Duration::from_millis(500);
 pub const LAG_LIMIT: f64 = 0.25;
 /// Share of running sessions lagging that closes admission.
 pub const LAGGING_SHARE: f64 = 0.05;
+/// Lagging sessions close admission only above this share of the threshold load.
+pub const LAGGING_LOAD: f64 = 0.5;
 /// Default share of the cores the runners may use before new runs are refused.
 pub const DEFAULT_THRESHOLD: f64 = 0.8;
 
@@ -72,6 +75,9 @@ impl RunAdmission {
 
     /// Whether the last sample says the runners are past what they can keep up with.
     pub fn saturated(&self) -> Option<String> {
+        if self.threshold >= 1.0 {
+            return None;
+        }
         let s = self.sample();
         if s.load > self.threshold {
             return Some(format!(
@@ -81,10 +87,19 @@ impl RunAdmission {
                 100.0 * self.threshold
             ));
         }
-        if s.lagging > 0 && s.lagging as f64 > LAGGING_SHARE * s.running as f64 {
+        // Lagging counts only on a busy machine: a session whose rate is beyond what one core
+        // can do lags on an idle one too, and must not close admission for everyone else.
+        if s.lagging > 0
+            && s.lagging as f64 > LAGGING_SHARE * s.running as f64
+            && s.load >= LAGGING_LOAD * self.threshold
+        {
             return Some(format!(
-                "{} of {} running sessions trail real time by more than {LAG_LIMIT} s",
-                s.lagging, s.running
+                "{} of {} running sessions trail real time by more than {LAG_LIMIT} s, with the \
+                 runners using {:.0}% of the {} cores",
+                s.lagging,
+                s.running,
+                100.0 * s.load,
+                self.cores
             ));
         }
         None
@@ -168,8 +183,26 @@ mod tests {
         assert!(!at(0.0, 0, 0));
         assert!(!at(0.79, 100, 5), "5% lagging is still admitted");
         assert!(at(0.81, 100, 0), "over the load threshold");
-        assert!(at(0.1, 100, 6), "over 5% lagging");
-        assert!(at(0.1, 1, 1), "the only running session lags");
+        assert!(at(0.5, 100, 6), "over 5% lagging on a busy machine");
+        assert!(
+            !at(0.3, 100, 6),
+            "lagging on a machine with room: the sessions' own rates"
+        );
+        assert!(at(0.45, 1, 1), "the only running session lags");
         assert!(a.saturated().unwrap().contains("1 of 1 running sessions"));
+        assert!(
+            !at(0.1, 1, 1),
+            "one session beyond one core's speed on an idle machine"
+        );
+        let off = RunAdmission::new(1.0, 2);
+        off.store(Sample {
+            load: 1.0,
+            running: 10,
+            lagging: 10,
+        });
+        assert!(
+            off.saturated().is_none(),
+            "a threshold of 1 admits every run"
+        );
     }
 }
