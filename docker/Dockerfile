@@ -13,6 +13,7 @@ FROM rust:1.95-slim-trixie AS build
 WORKDIR /src
 COPY Cargo.toml Cargo.lock ./
 COPY src ./src
+COPY assets ./assets
 COPY benches ./benches
 COPY examples ./examples
 # BuildKit cache mounts keep the registry and the target directory between builds, so a

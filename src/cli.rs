@@ -101,8 +101,13 @@ pub fn sweep(action: SweepAction) -> Result<(), String> {
 fn run(spec_path: &Path, out: &Path, shard: Option<&str>, threads: usize) -> Result<(), String> {
     let text =
         std::fs::read_to_string(spec_path).map_err(|e| format!("{}: {e}", spec_path.display()))?;
-    let spec: SweepSpec =
-        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", spec_path.display()))?;
+    let at = |e: &dyn std::fmt::Display| format!("{}: {e}", spec_path.display());
+    let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| at(&e))?;
+    // The same contract as `POST /v1/sweeps`: the published schema first, then the parse.
+    crate::http::contract::install(crate::http::openapi_value);
+    crate::http::contract::check::<SweepSpec>("post", "/v1/sweeps", &value)
+        .map_err(|e| at(&e.detail()))?;
+    let spec: SweepSpec = serde_json::from_value(value).map_err(|e| at(&e))?;
     let plan = spec
         .plan()
         .map_err(|e| format!("{}: {}", spec_path.display(), e.detail()))?;

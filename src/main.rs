@@ -79,6 +79,16 @@ struct Args {
     /// or waiting at once.
     #[arg(long, env = "GIMBALD_QUOTA_HEAVY_JOBS", default_value_t = 2)]
     quota_heavy_jobs: usize,
+    /// Sweeps a tenant may have queued or running at once.
+    #[arg(long, env = "GIMBALD_QUOTA_SWEEPS", default_value_t = 2)]
+    quota_sweeps: usize,
+    /// Output intervals (runs x duration / dt) one sweep of a tenant may take.
+    #[arg(
+        long,
+        env = "GIMBALD_QUOTA_SWEEP_STEPS",
+        default_value_t = 2_000_000_000
+    )]
+    quota_sweep_steps: u64,
     /// Heavy jobs running at once over all tenants (default: one per CPU core).
     #[arg(long, env = "GIMBALD_HEAVY_SLOTS")]
     heavy_slots: Option<usize>,
@@ -362,6 +372,8 @@ async fn main() -> ExitCode {
         history_samples: args.quota_history_samples,
         running: args.quota_running,
         heavy_jobs: args.quota_heavy_jobs,
+        sweeps: args.quota_sweeps,
+        sweep_steps: args.quota_sweep_steps,
         rate: args.quota_rate,
         burst: 2.0 * args.quota_rate,
     };

@@ -235,6 +235,7 @@ impl Application {
             limits: self.limits,
             gate: self.gate,
             operations: Default::default(),
+            sweeps: Default::default(),
             recordings: self.recordings.clone(),
             admission: self.admission.clone(),
             body_read_timeout: self.edges.body_read_timeout,

@@ -34,7 +34,7 @@ metadata:
     app.kubernetes.io/component: sweep
 data:
   # The example spec of tests/sweep/basin.json at a finer grid: 100 x 100 initial angles of
-  # the augmented PD controller (10,000 runs of 20 s simulated time each). A changed spec
+  # the augmented PD controller (10,000 runs of 30 s simulated time each; docs/sweeps/basin-map.json). A changed spec
   # gets a new spec_sha256 in the Parquet metadata, so parts of different specs cannot be
   # merged by mistake; delete the old part files from the volume before running a new spec.
   sweep.json: |
@@ -43,7 +43,7 @@ data:
       "base": {
         "inertia": {"iz": 2, "jx": 1, "jy": 4, "jz": 2},
         "integrator": {"method": "rk4", "dt": 0.01},
-        "controller": {"type": "augmented_pd", "k": 2, "kd": [2, 2]},
+        "controller": {"type": "augmented_pd", "k": 4, "kd": [4, 4]},
         "reference": {"type": "setpoint", "theta": 0, "phi": 0}
       },
       "axes": [
@@ -51,7 +51,7 @@ data:
         {"path": "initial.phi", "linspace": {"start": 0, "stop": 6.283185307179586, "num": 100, "endpoint": false}}
       ],
       "combine": {"rule": "product"},
-      "duration": 20
+      "duration": 30
     }
 ---
 apiVersion: v1

@@ -25,6 +25,8 @@ pub mod restore;
 pub mod sessions;
 pub mod state;
 pub mod stream;
+pub mod sweep_jobs;
+pub mod sweeps;
 pub mod tokens;
 pub mod web;
 pub mod wire;
@@ -57,8 +59,8 @@ pub const MAX_BODY_BYTES: usize = 2 * 1024 * 1024;
                        Every error is an RFC 9457 problem (application/problem+json).",
         license(name = "MIT OR Apache-2.0")
     ),
-    components(schemas(wire::session::TrajectoryFormat, stream::StreamFormat)),
-    tags((name = "sessions", description = "Simulation sessions"), (name = "streams", description = "Websocket state streams"), (name = "geometry", description = "Exact geometry of the double-gimbal torus"), (name = "analysis", description = "Equilibria of control potentials"), (name = "meta", description = "Service"))
+    components(schemas(wire::session::TrajectoryFormat, stream::StreamFormat, wire::sweep::ResultsFormat)),
+    tags((name = "sessions", description = "Simulation sessions"), (name = "streams", description = "Websocket state streams"), (name = "geometry", description = "Exact geometry of the double-gimbal torus"), (name = "analysis", description = "Equilibria of control potentials"), (name = "sweeps", description = "Parameter sweeps over many runs"), (name = "meta", description = "Service"))
 )]
 struct ApiDoc;
 
@@ -98,6 +100,11 @@ fn api_router() -> OpenApiRouter<AppState> {
         ))
         .routes(routes!(recordings::stop_recording))
         .routes(routes!(recordings::recording_file))
+        .routes(routes!(sweeps::create_sweep, sweeps::list_sweeps))
+        .routes(routes!(sweeps::get_sweep, sweeps::delete_sweep))
+        .routes(routes!(sweeps::cancel_sweep))
+        .routes(routes!(sweeps::sweep_results))
+        .routes(routes!(sweeps::sweep_map))
         .routes(routes!(tokens::stream_ticket))
         .routes(routes!(tokens::create_token, tokens::list_tokens))
         .routes(routes!(tokens::revoke_token))

@@ -23,6 +23,10 @@ pub struct Quotas {
     pub running: usize,
     /// Heavy jobs (long steps, geometry, analysis, large downloads) running or waiting at once.
     pub heavy_jobs: usize,
+    /// Sweeps queued or running at once.
+    pub sweeps: usize,
+    /// Output intervals of one sweep (runs x duration / dt).
+    pub sweep_steps: u64,
     /// Requests per second (sustained).
     pub rate: f64,
     /// Requests in a burst above the rate.
@@ -37,6 +41,9 @@ impl Default for Quotas {
             history_samples: 2_000_000,
             running: 16,
             heavy_jobs: 2,
+            sweeps: 2,
+            // About 10 core-minutes of closed-loop steps.
+            sweep_steps: 2_000_000_000,
             rate: 200.0,
             burst: 400.0,
         }

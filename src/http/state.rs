@@ -41,6 +41,8 @@ pub struct Shared {
     pub operations: Arc<super::jobs::Operations>,
     /// Whether new runs are admitted.
     pub admission: Arc<super::admission::RunAdmission>,
+    /// Parameter sweeps.
+    pub sweeps: Arc<super::sweep_jobs::Sweeps>,
     /// Recordings of live runs.
     pub recordings: Arc<super::recorder::Recordings>,
     /// How long a request body may take to arrive.

@@ -8,6 +8,7 @@
 
 pub mod exec;
 pub mod metrics;
+pub mod picture;
 pub mod table;
 
 pub use exec::{Plan, Reached, RunRecord, RunSetup, Status, run_one, run_parallel};

@@ -14,4 +14,5 @@ mod problems;
 mod quotas;
 mod sessions;
 mod stream;
+mod sweeps;
 mod web;

@@ -625,6 +625,123 @@ impl SweepSpec {
     }
 }
 
+/// Where a sweep stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum SweepStatus {
+    /// Waiting for a slot of the heavy-work gate.
+    Queued,
+    /// Computing.
+    Running,
+    /// Every run computed (each run's own `status` says how it ended).
+    Succeeded,
+    /// Stopped by an error of the service (the runs done are kept).
+    Failed,
+    /// Cancelled (the runs done are kept).
+    Cancelled,
+}
+
+/// Statistics of one metric over the runs that have it.
+#[derive(Debug, Clone, Copy, Serialize, ToSchema)]
+pub struct MetricStatistics {
+    /// Runs with a finite value.
+    pub count: u64,
+    /// Smallest value.
+    pub min: f64,
+    /// Largest value.
+    pub max: f64,
+    /// Mean.
+    pub mean: f64,
+}
+
+/// How many runs reached one equilibrium.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct EquilibriumCount {
+    /// Index in the run's equilibria analysis (`/v1/analysis/equilibria`).
+    pub index: i32,
+    /// `stable`, `saddle`, `unstable` or `degenerate`.
+    pub kind: &'static str,
+    /// Runs that converged to it.
+    pub runs: u64,
+}
+
+/// A sweep, as `GET /v1/sweeps/{id}` shows it.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+#[schema(example = json!({"id": "0b6f2c1e-0000-4000-8000-000000000000", "name": "basin map",
+    "status": "running", "runs": 256, "runs_done": 128, "progress": 0.5, "elapsed_seconds": 1.2,
+    "eta_seconds": 1.2, "spec_sha256": "4f0c...", "statuses": {"ok": 128},
+    "equilibria": [{"index": 0, "kind": "stable", "runs": 120}], "statistics": {},
+    "results": "/v1/sweeps/0b6f2c1e-0000-4000-8000-000000000000/results"}))]
+pub struct SweepView {
+    /// Sweep id (UUID).
+    pub id: String,
+    /// The spec's label.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// Where it stands.
+    pub status: SweepStatus,
+    /// Runs in the sweep.
+    pub runs: u64,
+    /// Runs computed.
+    pub runs_done: u64,
+    /// runs_done / runs.
+    pub progress: f64,
+    /// Wall time since it was accepted (until it ended), s.
+    pub elapsed_seconds: f64,
+    /// Estimated wall time left, s (while running, once runs are done).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub eta_seconds: Option<f64>,
+    /// Identity of the spec (hex SHA-256 of its normalized JSON; the Parquet metadata's too).
+    pub spec_sha256: String,
+    /// Runs done by their `status` (ok, diverged, work_limit, failed).
+    pub statuses: std::collections::BTreeMap<String, u64>,
+    /// Runs by the equilibrium they converged to.
+    pub equilibria: Vec<EquilibriumCount>,
+    /// Per-metric statistics over the runs done.
+    pub statistics: std::collections::BTreeMap<String, MetricStatistics>,
+    /// Where the results are (`?format=parquet|csv`).
+    pub results: String,
+    /// Why it failed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+}
+
+/// Query of `GET /v1/sweeps/{id}/results`.
+#[derive(Debug, Clone, Deserialize, utoipa::IntoParams)]
+#[serde(deny_unknown_fields)]
+#[into_params(parameter_in = Query)]
+pub struct ResultsQuery {
+    /// `parquet` (default) or `csv`.
+    #[serde(default)]
+    pub format: Option<ResultsFormat>,
+}
+
+/// A results format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ResultsFormat {
+    /// Apache Parquet.
+    Parquet,
+    /// Comma-separated values with a header row.
+    Csv,
+}
+
+/// Query of `GET /v1/sweeps/{id}/map.png`.
+#[derive(Debug, Clone, Deserialize, utoipa::IntoParams)]
+#[serde(deny_unknown_fields)]
+#[into_params(parameter_in = Query)]
+pub struct MapQuery {
+    /// The axis across (an axis path of the sweep; default its first axis).
+    #[serde(default)]
+    pub x: Option<String>,
+    /// The axis up (default its second axis).
+    #[serde(default)]
+    pub y: Option<String>,
+    /// `equilibrium` (the basin map, default) or a metric column (`settling_time`, ...).
+    #[serde(default)]
+    pub metric: Option<String>,
+}
+
 fn build_run(
     base: &Value,
     expansion: &Expansion,

@@ -1,0 +1,327 @@
+//! The sweeps a server computes: each a plan, the rows done so far and where it stands; kept
+//! in memory for [`RETENTION`] after they end, at most [`MAX_KEPT_PER_TENANT`] per tenant.
+//!
+//! A sweep computes on the heavy-work gate: one worker per gate slot, each taking a slot in
+//! its fair turn, computing runs for [`SLICE`] on the blocking pool and giving the slot back,
+//! so a sweep uses every idle core and yields to other tenants' heavy requests within a slice.
+
+use std::collections::{BTreeMap, HashMap};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use uuid::Uuid;
+
+use super::gate::Gate;
+use super::wire::ApiError;
+use super::wire::sweep::{EquilibriumCount, MetricStatistics, SweepStatus, SweepView};
+use crate::auth::Principal;
+use crate::sweep::exec::Cache;
+use crate::sweep::table::{kind_name, statistics};
+use crate::sweep::{Plan, RunRecord, run_one};
+
+/// How long an ended sweep stays readable.
+pub const RETENTION: Duration = Duration::from_secs(3600);
+/// Most sweeps a tenant keeps (the oldest ended ones are forgotten first).
+pub const MAX_KEPT_PER_TENANT: usize = 16;
+/// Most runs of a sweep in the service (its rows are kept in memory); larger ones belong to
+/// the command line, sharded.
+pub const MAX_SERVICE_RUNS: u64 = 1_000_000;
+/// How long a worker computes before it gives its gate slot back.
+pub const SLICE: Duration = Duration::from_millis(100);
+
+#[derive(Debug)]
+struct JobState {
+    status: SweepStatus,
+    rows: Vec<RunRecord>,
+    sorted: bool,
+    ended: Option<Instant>,
+    error: Option<String>,
+    workers: usize,
+}
+
+/// One sweep.
+#[derive(Debug)]
+pub struct SweepJob {
+    /// Its id.
+    pub id: Uuid,
+    owner: String,
+    name: Option<String>,
+    /// What it computes.
+    pub plan: Plan,
+    accepted: Instant,
+    cancel: AtomicBool,
+    next: AtomicU64,
+    state: Mutex<JobState>,
+    ended: tokio::sync::watch::Sender<bool>,
+}
+
+impl SweepJob {
+    fn lock(&self) -> std::sync::MutexGuard<'_, JobState> {
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Whether it has ended (succeeded, failed or cancelled).
+    pub fn is_over(&self) -> bool {
+        self.lock().ended.is_some()
+    }
+
+    /// Ask it to stop: workers finish the run they compute and take no more.
+    pub fn cancel(&self) {
+        self.cancel.store(true, Relaxed);
+        let mut st = self.lock();
+        if st.workers == 0 && st.ended.is_none() {
+            st.status = SweepStatus::Cancelled;
+            st.ended = Some(Instant::now());
+            self.ended.send_replace(true);
+        }
+    }
+
+    /// Wait until it has ended.
+    pub async fn finished(&self) {
+        let mut rx = self.ended.subscribe();
+        let _ = rx.wait_for(|d| *d).await;
+    }
+
+    /// The rows done, in run order.
+    pub fn rows(&self) -> Vec<RunRecord> {
+        let mut st = self.lock();
+        if !st.sorted {
+            st.rows.sort_unstable_by_key(|r| r.run);
+            st.sorted = true;
+        }
+        st.rows.clone()
+    }
+
+    /// Its view.
+    pub fn view(&self) -> SweepView {
+        let st = self.lock();
+        let done = st.rows.len() as u64;
+        let runs = self.plan.runs;
+        let elapsed = st
+            .ended
+            .unwrap_or_else(Instant::now)
+            .duration_since(self.accepted)
+            .as_secs_f64();
+        let mut statuses = BTreeMap::new();
+        let mut reached: BTreeMap<i32, (&'static str, u64)> = BTreeMap::new();
+        for r in &st.rows {
+            *statuses.entry(r.status.name().to_string()).or_insert(0) += 1;
+            if let Some(e) = r.equilibrium {
+                reached.entry(e.index).or_insert((kind_name(e.kind), 0)).1 += 1;
+            }
+        }
+        let stats = statistics(&st.rows)
+            .into_iter()
+            .map(|(name, s)| {
+                (
+                    name.to_string(),
+                    MetricStatistics {
+                        count: s.count,
+                        min: s.min,
+                        max: s.max,
+                        mean: s.mean,
+                    },
+                )
+            })
+            .collect();
+        let eta = (st.status == SweepStatus::Running && done > 0)
+            .then(|| elapsed / done as f64 * (runs - done) as f64);
+        SweepView {
+            id: self.id.to_string(),
+            name: self.name.clone(),
+            status: st.status,
+            runs,
+            runs_done: done,
+            progress: done as f64 / runs as f64,
+            elapsed_seconds: elapsed,
+            eta_seconds: eta,
+            spec_sha256: self.plan.spec_sha256.clone(),
+            statuses,
+            equilibria: reached
+                .into_iter()
+                .map(|(index, (kind, runs))| EquilibriumCount { index, kind, runs })
+                .collect(),
+            statistics: stats,
+            results: format!("/v1/sweeps/{}/results", self.id),
+            error: st.error.clone(),
+        }
+    }
+
+    /// Compute runs for one slice; false when there are none left (or it was cancelled).
+    fn slice(&self) -> bool {
+        let started = Instant::now();
+        let mut cache = Cache::default();
+        let mut rows = Vec::new();
+        let mut more = true;
+        while started.elapsed() < SLICE {
+            if self.cancel.load(Relaxed) {
+                more = false;
+                break;
+            }
+            let i = self.next.fetch_add(1, Relaxed);
+            if i >= self.plan.runs {
+                more = false;
+                break;
+            }
+            rows.push(run_one(&self.plan, i, &mut cache));
+        }
+        let mut st = self.lock();
+        st.sorted &= rows.is_empty();
+        st.rows.append(&mut rows);
+        more
+    }
+
+    /// A worker stops; the last one says how the sweep ended.
+    fn worker_done(&self, error: Option<String>) {
+        let mut st = self.lock();
+        st.workers -= 1;
+        if error.is_some() && st.error.is_none() {
+            st.error = error;
+            self.cancel.store(true, Relaxed);
+        }
+        if st.workers == 0 && st.ended.is_none() {
+            st.status = if st.error.is_some() {
+                SweepStatus::Failed
+            } else if self.cancel.load(Relaxed) && (st.rows.len() as u64) < self.plan.runs {
+                SweepStatus::Cancelled
+            } else {
+                SweepStatus::Succeeded
+            };
+            st.ended = Some(Instant::now());
+            drop(st);
+            self.ended.send_replace(true);
+        }
+    }
+}
+
+/// One worker: a gate slot in its turn, a slice of runs on the blocking pool, again.
+async fn worker(job: Arc<SweepJob>, gate: Arc<Gate>) {
+    let error = loop {
+        if job.cancel.load(Relaxed) || job.next.load(Relaxed) >= job.plan.runs {
+            break None;
+        }
+        let permit = match gate.reenter(&job.owner).await {
+            Ok(p) => p,
+            Err(e) => break Some(e.detail().to_string()),
+        };
+        {
+            let mut st = job.lock();
+            if st.status == SweepStatus::Queued {
+                st.status = SweepStatus::Running;
+            }
+        }
+        let j = job.clone();
+        match tokio::task::spawn_blocking(move || {
+            let _slot = permit;
+            j.slice()
+        })
+        .await
+        {
+            Ok(true) => {}
+            Ok(false) => break None,
+            Err(e) => break Some(format!("a worker stopped: {e}")),
+        }
+    };
+    job.worker_done(error);
+}
+
+/// The sweeps of a server.
+#[derive(Debug, Default)]
+pub struct Sweeps {
+    all: Mutex<HashMap<Uuid, Arc<SweepJob>>>,
+}
+
+impl Sweeps {
+    fn map(&self) -> std::sync::MutexGuard<'_, HashMap<Uuid, Arc<SweepJob>>> {
+        self.all.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Sweeps of `tenant` queued or running.
+    pub fn active_of(&self, tenant: &str) -> usize {
+        self.map()
+            .values()
+            .filter(|j| j.owner == tenant && !j.is_over())
+            .count()
+    }
+
+    /// Accept a sweep of `owner` and start it on `workers` workers of `gate`.
+    pub fn start(
+        &self,
+        owner: &str,
+        name: Option<String>,
+        plan: Plan,
+        gate: Arc<Gate>,
+    ) -> Arc<SweepJob> {
+        let workers = gate.settings().slots.max(1);
+        let job = Arc::new(SweepJob {
+            id: Uuid::new_v4(),
+            owner: owner.to_string(),
+            name,
+            plan,
+            accepted: Instant::now(),
+            cancel: AtomicBool::new(false),
+            next: AtomicU64::new(0),
+            state: Mutex::new(JobState {
+                status: SweepStatus::Queued,
+                rows: Vec::new(),
+                sorted: true,
+                ended: None,
+                error: None,
+                workers,
+            }),
+            ended: tokio::sync::watch::Sender::new(false),
+        });
+        {
+            let mut all = self.map();
+            let now = Instant::now();
+            all.retain(|_, j| j.lock().ended.is_none_or(|t| now - t < RETENTION));
+            let mut ended: Vec<(Instant, Uuid)> = all
+                .values()
+                .filter(|j| j.owner == owner)
+                .filter_map(|j| j.lock().ended.map(|t| (t, j.id)))
+                .collect();
+            ended.sort();
+            let mine = all.values().filter(|j| j.owner == owner).count();
+            for (_, id) in ended
+                .iter()
+                .take((mine + 1).saturating_sub(MAX_KEPT_PER_TENANT))
+            {
+                all.remove(id);
+            }
+            all.insert(job.id, job.clone());
+        }
+        for _ in 0..workers {
+            tokio::spawn(worker(job.clone(), gate.clone()));
+        }
+        job
+    }
+
+    /// The sweep `who` may see.
+    pub fn get_for(&self, id: &str, who: &Principal) -> Result<Arc<SweepJob>, ApiError> {
+        let uuid = Uuid::parse_str(id)
+            .map_err(|_| ApiError::not_found(format!("no sweep with id {id:?}")))?;
+        self.map()
+            .get(&uuid)
+            .filter(|j| who.may_use(&j.owner))
+            .cloned()
+            .ok_or_else(|| ApiError::not_found(format!("no sweep {uuid}")))
+    }
+
+    /// The sweeps `who` may see, oldest first.
+    pub fn list_for(&self, who: &Principal) -> Vec<Arc<SweepJob>> {
+        let mut v: Vec<_> = self
+            .map()
+            .values()
+            .filter(|j| who.may_use(&j.owner))
+            .cloned()
+            .collect();
+        v.sort_by_key(|j| j.accepted);
+        v
+    }
+
+    /// Forget a sweep.
+    pub fn remove(&self, id: Uuid) {
+        self.map().remove(&id);
+    }
+}
