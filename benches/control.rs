@@ -965,5 +965,15 @@ fn pd_10s(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, closed_loop_rk4, pd_10s, torque, closed_loop_10s);
+/// Criterion's plots draw with plotters, whose text needs a registered font (the crate's own).
+fn config() -> Criterion {
+    gimbald::sweep::picture::register_font();
+    Criterion::default()
+}
+
+criterion_group! {
+    name = benches;
+    config = config();
+    targets = closed_loop_rk4, pd_10s, torque, closed_loop_10s
+}
 criterion_main!(benches);

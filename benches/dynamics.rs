@@ -105,5 +105,15 @@ fn dopri5(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, rk4, dopri5);
+/// Criterion's plots draw with plotters, whose text needs a registered font (the crate's own).
+fn config() -> Criterion {
+    gimbald::sweep::picture::register_font();
+    Criterion::default()
+}
+
+criterion_group! {
+    name = benches;
+    config = config();
+    targets = rk4, dopri5
+}
 criterion_main!(benches);

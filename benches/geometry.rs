@@ -110,10 +110,15 @@ fn geometric_pd(c: &mut Criterion) {
     }
 }
 
-criterion_group!(
-    benches,
-    distance_and_log,
-    geometric_pd,
-    cut_locus_and_injectivity
-);
+/// Criterion's plots draw with plotters, whose text needs a registered font (the crate's own).
+fn config() -> Criterion {
+    gimbald::sweep::picture::register_font();
+    Criterion::default()
+}
+
+criterion_group! {
+    name = benches;
+    config = config();
+    targets = distance_and_log, geometric_pd, cut_locus_and_injectivity
+}
 criterion_main!(benches);

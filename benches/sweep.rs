@@ -75,5 +75,15 @@ fn sweep_run(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, sweep_run);
+/// Criterion's plots draw with plotters, whose text needs a registered font (the crate's own).
+fn config() -> Criterion {
+    gimbald::sweep::picture::register_font();
+    Criterion::default()
+}
+
+criterion_group! {
+    name = benches;
+    config = config();
+    targets = sweep_run
+}
 criterion_main!(benches);

@@ -131,6 +131,7 @@ impl SweepJob {
             id: self.id.to_string(),
             name: self.name.clone(),
             status: st.status,
+            axes: self.plan.axis_names.clone(),
             runs,
             runs_done: done,
             progress: done as f64 / runs as f64,

@@ -3,7 +3,7 @@
 //! ES modules; `web/README.md` describes them).
 //!
 //! Routes (outside the OpenAPI document, which describes the API only):
-//! - `GET /`, `GET /sessions/{id}`, `GET /geometry`: the pages, for a client whose `Accept`
+//! - `GET /`, `GET /sessions/{id}`, `GET /geometry`, `GET /sweeps`: the pages, for a client whose `Accept`
 //!   names `text/html` (a browser); any other client gets the API's 404 problem, as before the
 //!   viewer existed. An unknown session id is a 404 page.
 //! - `GET /static/{build}/{path}`: the assets. `build` is a hash of every embedded asset, so an
@@ -51,6 +51,7 @@ const FILES: &[(&str, &[u8])] = assets![
     "index.html",
     "session.html",
     "geometry.html",
+    "sweeps.html",
     "notfound.html",
     "icon.svg",
     "css/app.css",
@@ -68,6 +69,7 @@ const FILES: &[(&str, &[u8])] = assets![
     "js/schemaform.js",
     "js/session.js",
     "js/stream.js",
+    "js/sweeps.js",
     "js/theme.js",
     "js/torus3d.js",
     "js/view3d.js",
@@ -87,6 +89,7 @@ enum Page {
     Index,
     Session,
     Geometry,
+    Sweeps,
     NotFound,
 }
 
@@ -96,6 +99,7 @@ impl Page {
             Page::Index => "index.html",
             Page::Session => "session.html",
             Page::Geometry => "geometry.html",
+            Page::Sweeps => "sweeps.html",
             Page::NotFound => "notfound.html",
         }
     }
@@ -103,7 +107,7 @@ impl Page {
     /// How many path segments below the root the page is served at.
     fn depth(self) -> usize {
         match self {
-            Page::Index | Page::Geometry => 0,
+            Page::Index | Page::Geometry | Page::Sweeps => 0,
             Page::Session | Page::NotFound => 1,
         }
     }
@@ -176,13 +180,19 @@ fn build() -> Built {
             Encoded::new("application/json", Bytes::from(spec.clone())),
         ));
     }
-    let pages = [Page::Index, Page::Session, Page::Geometry, Page::NotFound]
-        .into_iter()
-        .map(|p| {
-            let html = render(p, embedded(p.file()).unwrap_or_default(), &build);
-            (p, Encoded::new("text/html; charset=utf-8", html.into()))
-        })
-        .collect();
+    let pages = [
+        Page::Index,
+        Page::Session,
+        Page::Geometry,
+        Page::Sweeps,
+        Page::NotFound,
+    ]
+    .into_iter()
+    .map(|p| {
+        let html = render(p, embedded(p.file()).unwrap_or_default(), &build);
+        (p, Encoded::new("text/html; charset=utf-8", html.into()))
+    })
+    .collect();
     Built {
         build,
         assets,
@@ -449,6 +459,13 @@ async fn geometry(headers: HeaderMap) -> Response {
     page(Page::Geometry, &headers, StatusCode::OK).await
 }
 
+async fn sweeps(headers: HeaderMap) -> Response {
+    if !wants_html(&headers) {
+        return ApiError::not_found("no such route").into_response();
+    }
+    page(Page::Sweeps, &headers, StatusCode::OK).await
+}
+
 async fn session(
     State(state): State<AppState>,
     ApiPath(id): ApiPath<String>,
@@ -492,6 +509,7 @@ pub fn router(openapi: String) -> Router<AppState> {
     Router::new()
         .route("/", get(index))
         .route("/geometry", get(geometry))
+        .route("/sweeps", get(sweeps))
         .route("/sessions/{id}", get(session))
         .route("/static/{build}/{*path}", get(asset))
 }
@@ -535,7 +553,13 @@ mod tests {
     #[test]
     fn pages_name_this_build_and_root() {
         let build = build_id();
-        for page in [Page::Index, Page::Session, Page::Geometry, Page::NotFound] {
+        for page in [
+            Page::Index,
+            Page::Session,
+            Page::Geometry,
+            Page::Sweeps,
+            Page::NotFound,
+        ] {
             let html = render(page, embedded(page.file()).unwrap(), &build);
             let html = String::from_utf8(html).unwrap();
             assert!(!html.contains("{{"), "{page:?} has an unfilled placeholder");

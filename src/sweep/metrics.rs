@@ -1,7 +1,7 @@
 //! What a sweep keeps of one run: figures accumulated sample by sample, never the trajectory.
 //!
 //! Definitions (the README's "Sweeps" section documents the same):
-//! * tracking error per axis e_i = shortest_diff(q_i, r_i) in (-pi, pi]; its norm is the metric
+//! * tracking error per axis e_i = q_i - r_i wrapped into (-pi, pi]; its norm is the metric
 //!   norm |e|_g = sqrt(a(phi) e_theta^2 + jy e_phi^2) the service reports everywhere;
 //! * `settling_time`: the last time |e|_g is outside the band `band * |e(0)|_g` (the absolute
 //!   band `band` when the run starts on the reference), interpolated linearly between samples;
@@ -17,7 +17,6 @@
 //!   output samples), N^2 m^2 s.
 
 use crate::model::{Inertia, State};
-use crate::torus::shortest_diff;
 
 /// The figures of one run.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -50,9 +49,15 @@ pub struct Accumulator {
     limit: Option<[f64; 2]>,
     /// Initial error per axis and its norm (set by the first sample with a reference).
     e0: Option<([f64; 2], f64)>,
+    /// The settling band and its square; e0 / e0^2 per axis (0 where e0 = 0).
+    band_abs: f64,
+    band2: f64,
+    gain: [f64; 2],
     last_t: f64,
     last_u: [f64; 2],
-    last_norm: f64,
+    last_state: State,
+    /// |e|_g^2 of the last sample.
+    last_norm2: f64,
     /// When |e| last entered the band (interpolated), and whether it is outside now.
     settled_from: f64,
     outside: bool,
@@ -62,6 +67,26 @@ pub struct Accumulator {
     excursion: [f64; 2],
     m: Metrics,
     started: bool,
+}
+
+/// x wrapped into (-pi, pi]: the angle differences of a run are within a turn or two of the
+/// reference nearly always, so a subtraction does instead of the division of
+/// [`wrap_pi`](crate::torus::wrap_pi), which handles the rest.
+#[inline]
+fn wrapped(x: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    let y = if x > PI {
+        x - TAU
+    } else if x <= -PI {
+        x + TAU
+    } else {
+        return x;
+    };
+    if y > -PI && y <= PI {
+        y
+    } else {
+        crate::torus::wrap_pi(x)
+    }
 }
 
 /// Where a linear interpolation between (t0, y0) and (t1, y1) meets `level`.
@@ -81,9 +106,13 @@ impl Accumulator {
             band,
             limit,
             e0: None,
+            band_abs: 0.0,
+            band2: 0.0,
+            gain: [0.0; 2],
             last_t: 0.0,
             last_u: [0.0; 2],
-            last_norm: 0.0,
+            last_state: State::default(),
+            last_norm2: 0.0,
             settled_from: 0.0,
             outside: false,
             last_abs: [0.0; 2],
@@ -121,12 +150,7 @@ impl Accumulator {
             self.error(t, s, r);
         }
         self.m.final_t = t;
-        self.m.final_state = [
-            crate::torus::wrap_2pi(s.theta),
-            crate::torus::wrap_2pi(s.phi),
-            s.theta_dot,
-            s.phi_dot,
-        ];
+        self.last_state = *s;
         self.last_t = t;
         self.last_u = u;
         self.started = true;
@@ -134,24 +158,32 @@ impl Accumulator {
 
     #[inline]
     fn error(&mut self, t: f64, s: &State, r: [f64; 2]) {
-        let e = [shortest_diff(s.theta, r[0]), shortest_diff(s.phi, r[1])];
-        let norm = (self.inertia.a(s.phi) * e[0] * e[0] + self.inertia.jy() * e[1] * e[1]).sqrt();
+        let e = [wrapped(s.theta - r[0]), wrapped(s.phi - r[1])];
+        // The squared norm: a square root only where the band is crossed.
+        let norm2 = self.inertia.a(s.phi) * e[0] * e[0] + self.inertia.jy() * e[1] * e[1];
         let abs = [e[0].abs(), e[1].abs()];
-        let Some((e0, n0)) = self.e0 else {
-            self.e0 = Some((e, norm));
-            self.outside = norm > self.band_of(norm);
+        let Some((e0, _)) = self.e0 else {
+            let n0 = norm2.sqrt();
+            self.e0 = Some((e, n0));
+            self.band_abs = if n0 > 0.0 { self.band * n0 } else { self.band };
+            self.band2 = self.band_abs * self.band_abs;
+            self.gain = e.map(|x| if x == 0.0 { 0.0 } else { x / (x * x) });
+            self.outside = norm2 > self.band2;
             self.settled_from = if self.outside { f64::NAN } else { t };
-            self.last_norm = norm;
+            self.last_norm2 = norm2;
             self.last_abs = abs;
-            self.m.final_error = Some(norm);
             return;
         };
-        let band = self.band_of(n0);
-        let outside = norm > band;
+        let outside = norm2 > self.band2;
         if outside != self.outside {
-            let at = crossing(self.last_t, self.last_norm, t, norm, band);
             if !outside {
-                self.settled_from = at;
+                self.settled_from = crossing(
+                    self.last_t,
+                    self.last_norm2.sqrt(),
+                    t,
+                    norm2.sqrt(),
+                    self.band_abs,
+                );
             }
             self.outside = outside;
         }
@@ -160,29 +192,34 @@ impl Accumulator {
                 continue;
             }
             let a0 = e0[i].abs();
-            if self.crossed_90[i].is_none() && abs[i] <= 0.9 * a0 {
-                self.crossed_90[i] =
-                    Some(crossing(self.last_t, self.last_abs[i], t, abs[i], 0.9 * a0));
+            if self.crossed_10[i].is_none() {
+                if self.crossed_90[i].is_none() && abs[i] <= 0.9 * a0 {
+                    self.crossed_90[i] =
+                        Some(crossing(self.last_t, self.last_abs[i], t, abs[i], 0.9 * a0));
+                }
+                if abs[i] <= 0.1 * a0 {
+                    self.crossed_10[i] =
+                        Some(crossing(self.last_t, self.last_abs[i], t, abs[i], 0.1 * a0));
+                }
             }
-            if self.crossed_10[i].is_none() && abs[i] <= 0.1 * a0 {
-                self.crossed_10[i] =
-                    Some(crossing(self.last_t, self.last_abs[i], t, abs[i], 0.1 * a0));
-            }
-            self.excursion[i] = self.excursion[i].max(-e[i] * e0[i] / (a0 * a0));
+            self.excursion[i] = self.excursion[i].max(-e[i] * self.gain[i]);
         }
-        self.last_norm = norm;
+        self.last_norm2 = norm2;
         self.last_abs = abs;
-        self.m.final_error = Some(norm);
-    }
-
-    fn band_of(&self, n0: f64) -> f64 {
-        if n0 > 0.0 { self.band * n0 } else { self.band }
     }
 
     /// The figures so far.
     pub fn finish(&self) -> Metrics {
         let mut m = self.m;
+        let st = &self.last_state;
+        m.final_state = [
+            crate::torus::wrap_2pi(st.theta),
+            crate::torus::wrap_2pi(st.phi),
+            st.theta_dot,
+            st.phi_dot,
+        ];
         if let Some((e0, _)) = self.e0 {
+            m.final_error = Some(self.last_norm2.sqrt());
             m.settling_time = (!self.outside).then_some(self.settled_from);
             for (i, e) in e0.iter().enumerate() {
                 if *e != 0.0 {

@@ -13,7 +13,10 @@ const WIDTH: u32 = 900;
 const HEIGHT: u32 = 720;
 const FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
 
-fn register_font() {
+/// Make the embedded font plotters' `sans-serif` (once per process). plotters draws text with
+/// registered fonts only (no system fonts: the container has none), for any caller in the
+/// process: criterion's plots in the benches too.
+pub fn register_font() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
         let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);

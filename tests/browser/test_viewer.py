@@ -484,3 +484,48 @@ def test_screenshot_of_a_session_view(page, server, rest, shots):
     page.wait_for("+document.querySelector('[data-testid=sim-time]').textContent > 12.5", timeout=40, what="12.5 s of the maneuver")
     page.wait_for("document.querySelector('[data-testid=geodesic-count]').textContent !== '–'")
     page.screenshot(shots / "session.png")
+
+
+# ---- the sweeps page ----------------------------------------------------------------------
+
+
+def test_sweeps_page_starts_a_sweep_and_draws_the_servers_pictures(page, server, rest, shots):
+    page.goto(server + "/sweeps")
+    # The form holds the API's own example spec.
+    page.wait_for("document.querySelector('[data-testid=spec-json]').value.length > 0", what="the example spec")
+    spec = json.loads(page.eval("document.querySelector('[data-testid=spec-json]').value"))
+    doc = rest.ok("GET", "/openapi.json")
+    assert spec == doc["components"]["schemas"]["SweepSpec"]["example"]
+    page.click("[data-testid=start-sweep]")
+    page.wait_for("document.querySelectorAll('[data-testid=sweep-list] tr[data-sweep]').length === 1", what="the sweep row")
+    sid = page.eval("document.querySelector('[data-testid=sweep-list] tr[data-sweep]').dataset.sweep")
+    sweep = rest.ok("GET", f"/v1/sweeps/{sid}")
+    assert sweep["runs"] == 16 * 16 and sweep["axes"] == ["initial.theta", "initial.phi"]
+    # Once it has ended, the picture is the server's basin map of all its runs.
+    page.wait_for(
+        f"document.querySelector('[data-testid=sweep-map]').dataset.key?.endsWith('#{sweep['runs']}')"
+        " && document.querySelector('[data-testid=sweep-map]').complete",
+        timeout=60,
+        what="the final basin map",
+    )
+    assert page.eval("document.querySelector('[data-testid=sweep-map]').naturalWidth") == 900
+    assert rest.ok("GET", f"/v1/sweeps/{sid}")["status"] == "succeeded"
+    caption = text(page, "map-caption")
+    assert f"{sweep['runs']} of {sweep['runs']} runs" in caption
+    # The numbers beside it are the server's.
+    final = rest.ok("GET", f"/v1/sweeps/{sid}")
+    shown = page.eval("document.querySelector('[data-testid=sweep-stats]').innerText")
+    for e in final["equilibria"]:
+        assert f"equilibrium {e['index']} ({e['kind']})" in shown and f"{e['runs']} runs" in shown
+    # Another metric: a heat map.
+    page.eval(
+        "(() => { const s = document.querySelector('[data-testid=map-metric]');"
+        " s.value = 'settling_time'; s.dispatchEvent(new Event('change')); })()"
+    )
+    page.wait_for(
+        "document.querySelector('[data-testid=sweep-map]').dataset.key?.includes('metric=settling_time')"
+        " && document.querySelector('[data-testid=sweep-map]').complete",
+        what="the heat map",
+    )
+    assert "settling_time" in page.eval("document.querySelector('[data-testid=sweep-map]').alt")
+    page.screenshot(shots / "sweeps.png")

@@ -134,6 +134,27 @@ export const api = {
   cutLocus: (body, opts) => request("POST", "v1/geometry/cut-locus", body, opts),
   injectivityRadius: (body, opts) => request("POST", "v1/geometry/injectivity-radius", body, opts),
   curvature: (body, opts) => request("POST", "v1/geometry/curvature", body, opts),
+  listSweeps: () => request("GET", "v1/sweeps"),
+  getSweep: (id) => request("GET", `v1/sweeps/${enc(id)}`),
+  createSweep: (spec) => request("POST", "v1/sweeps", spec),
+  cancelSweep: (id) => request("POST", `v1/sweeps/${enc(id)}/cancel`),
+  /** The sweep's picture (a PNG blob; fetched with the credentials, which an <img> cannot send). */
+  sweepMap: async (id, query) => {
+    const r = await fetch(url(`v1/sweeps/${enc(id)}/map.png?${query}`), {
+      headers: { accept: "image/png", ...credentials.headers },
+      cache: "no-store",
+    });
+    if (!r.ok) {
+      let problem = null;
+      try {
+        problem = await r.json();
+      } catch {
+        problem = null;
+      }
+      throw new ApiError(r.status, problem);
+    }
+    return r.blob();
+  },
   /** The OpenAPI document: this build's cached copy, or the service's own. */
   openapi: () =>
     assets

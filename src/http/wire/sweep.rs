@@ -31,7 +31,7 @@ pub const MAX_AXIS_VALUES: u64 = 1_000_000;
     "base": {
         "inertia": {"iz": 2, "jx": 1, "jy": 4, "jz": 2},
         "integrator": {"method": "rk4", "dt": 0.01},
-        "controller": {"type": "augmented_pd", "k": 2, "kd": [2, 2]},
+        "controller": {"type": "augmented_pd", "k": 4, "kd": [4, 4]},
         "reference": {"type": "setpoint", "theta": 0, "phi": 0}
     },
     "axes": [
@@ -39,7 +39,7 @@ pub const MAX_AXIS_VALUES: u64 = 1_000_000;
         {"path": "initial.phi", "linspace": {"start": 0, "stop": std::f64::consts::TAU, "num": 16, "endpoint": false}}
     ],
     "combine": {"rule": "product"},
-    "duration": 20
+    "duration": 30
 }))]
 pub struct SweepSpec {
     /// Optional label, at most 200 characters.
@@ -668,7 +668,7 @@ pub struct EquilibriumCount {
 /// A sweep, as `GET /v1/sweeps/{id}` shows it.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 #[schema(example = json!({"id": "0b6f2c1e-0000-4000-8000-000000000000", "name": "basin map",
-    "status": "running", "runs": 256, "runs_done": 128, "progress": 0.5, "elapsed_seconds": 1.2,
+    "status": "running", "axes": ["initial.theta", "initial.phi"], "runs": 256, "runs_done": 128, "progress": 0.5, "elapsed_seconds": 1.2,
     "eta_seconds": 1.2, "spec_sha256": "4f0c...", "statuses": {"ok": 128},
     "equilibria": [{"index": 0, "kind": "stable", "runs": 120}], "statistics": {},
     "results": "/v1/sweeps/0b6f2c1e-0000-4000-8000-000000000000/results"}))]
@@ -680,6 +680,8 @@ pub struct SweepView {
     pub name: Option<String>,
     /// Where it stands.
     pub status: SweepStatus,
+    /// The axes' paths, in the spec's order (the axis columns of the results).
+    pub axes: Vec<String>,
     /// Runs in the sweep.
     pub runs: u64,
     /// Runs computed.
