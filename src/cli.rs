@@ -186,8 +186,23 @@ fn report(total: u64, done: &AtomicU64, finished: &AtomicBool) {
 
 fn write_atomically(file: &Path, bytes: &[u8]) -> Result<(), String> {
     let name = file.file_name().and_then(|n| n.to_str()).unwrap_or("out");
-    let tmp = file.with_file_name(format!(".{name}.tmp"));
-    std::fs::write(&tmp, bytes).map_err(|e| format!("{}: {e}", tmp.display()))?;
+    // Unique per process, so that two tasks of one index (a retried pod beside its
+    // predecessor) never write into one temporary file; synced before it takes the name.
+    let tmp = file.with_file_name(format!(
+        ".{name}.{}.{}.tmp",
+        std::process::id(),
+        uuid::Uuid::new_v4().simple()
+    ));
+    let write = || -> std::io::Result<()> {
+        use std::io::Write;
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()
+    };
+    if let Err(e) = write() {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(format!("{}: {e}", tmp.display()));
+    }
     std::fs::rename(&tmp, file).map_err(|e| format!("{}: {e}", file.display()))
 }
 

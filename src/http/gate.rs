@@ -40,6 +40,9 @@ struct Waiter {
     id: u64,
     tenant: Arc<str>,
     tx: oneshot::Sender<()>,
+    /// A new request (counted against the queue bound), not admitted work taking its turn
+    /// again (a download between chunks, a sweep's next slice).
+    bounded: bool,
 }
 
 #[derive(Default)]
@@ -237,11 +240,11 @@ impl Gate {
                     tenant,
                 });
             }
-            if wait.is_some() && g.waiting.len() >= self.settings.queue {
+            let bounded = g.waiting.iter().filter(|w| w.bounded).count();
+            if wait.is_some() && bounded >= self.settings.queue {
                 rejected("queue_full");
                 return Err(overloaded(format!(
-                    "{} heavy requests are already waiting for {} slots",
-                    g.waiting.len(),
+                    "{bounded} heavy requests are already waiting for {} slots",
                     self.settings.slots
                 )));
             }
@@ -252,6 +255,7 @@ impl Gate {
                 id,
                 tenant: tenant.clone(),
                 tx,
+                bounded: wait.is_some(),
             });
             g.dispatch();
             let place = Place {

@@ -3,7 +3,8 @@
 //!
 //! A sweep computes on the heavy-work gate: one worker per gate slot, each taking a slot in
 //! its fair turn, computing runs for [`SLICE`] on the blocking pool and giving the slot back,
-//! so a sweep uses every idle core and yields to other tenants' heavy requests within a slice.
+//! so a sweep uses every idle core and yields to other tenants' heavy requests between runs
+//! (a run in the service is at most [`MAX_SERVICE_RUN_STEPS`] output intervals).
 
 use std::collections::{BTreeMap, HashMap};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
@@ -18,15 +19,18 @@ use super::wire::sweep::{EquilibriumCount, MetricStatistics, SweepStatus, SweepV
 use crate::auth::Principal;
 use crate::sweep::exec::Cache;
 use crate::sweep::table::{kind_name, statistics};
-use crate::sweep::{Plan, RunRecord, run_one};
+use crate::sweep::{Plan, RunRecord, run_unless};
 
 /// How long an ended sweep stays readable.
 pub const RETENTION: Duration = Duration::from_secs(3600);
 /// Most sweeps a tenant keeps (the oldest ended ones are forgotten first).
-pub const MAX_KEPT_PER_TENANT: usize = 16;
-/// Most runs of a sweep in the service (its rows are kept in memory); larger ones belong to
-/// the command line, sharded.
-pub const MAX_SERVICE_RUNS: u64 = 1_000_000;
+pub const MAX_KEPT_PER_TENANT: usize = 8;
+/// Most runs of a sweep in the service (its rows are kept in memory, ~300 bytes each); larger
+/// ones belong to the command line, sharded.
+pub const MAX_SERVICE_RUNS: u64 = 200_000;
+/// Most output intervals of one run in the service (a few seconds of one core): a worker
+/// gives its slot back between runs, so this bounds how long other heavy work waits.
+pub const MAX_SERVICE_RUN_STEPS: u64 = 10_000_000;
 /// How long a worker computes before it gives its gate slot back.
 pub const SLICE: Duration = Duration::from_millis(100);
 
@@ -51,6 +55,7 @@ pub struct SweepJob {
     pub plan: Plan,
     accepted: Instant,
     cancel: AtomicBool,
+    cancelled: tokio::sync::watch::Sender<bool>,
     next: AtomicU64,
     state: Mutex<JobState>,
     ended: tokio::sync::watch::Sender<bool>,
@@ -69,6 +74,7 @@ impl SweepJob {
     /// Ask it to stop: workers finish the run they compute and take no more.
     pub fn cancel(&self) {
         self.cancel.store(true, Relaxed);
+        self.cancelled.send_replace(true);
         let mut st = self.lock();
         if st.workers == 0 && st.ended.is_none() {
             st.status = SweepStatus::Cancelled;
@@ -95,7 +101,12 @@ impl SweepJob {
 
     /// Its view.
     pub fn view(&self) -> SweepView {
-        let st = self.lock();
+        let mut st = self.lock();
+        // In run order, so that the statistics do not depend on which worker finished first.
+        if !st.sorted {
+            st.rows.sort_unstable_by_key(|r| r.run);
+            st.sorted = true;
+        }
         let done = st.rows.len() as u64;
         let runs = self.plan.runs;
         let elapsed = st
@@ -104,11 +115,11 @@ impl SweepJob {
             .duration_since(self.accepted)
             .as_secs_f64();
         let mut statuses = BTreeMap::new();
-        let mut reached: BTreeMap<i32, (&'static str, u64)> = BTreeMap::new();
+        let mut reached: BTreeMap<(i32, &'static str), u64> = BTreeMap::new();
         for r in &st.rows {
             *statuses.entry(r.status.name().to_string()).or_insert(0) += 1;
             if let Some(e) = r.equilibrium {
-                reached.entry(e.index).or_insert((kind_name(e.kind), 0)).1 += 1;
+                *reached.entry((e.index, kind_name(e.kind))).or_insert(0) += 1;
             }
         }
         let stats = statistics(&st.rows)
@@ -141,7 +152,7 @@ impl SweepJob {
             statuses,
             equilibria: reached
                 .into_iter()
-                .map(|(index, (kind, runs))| EquilibriumCount { index, kind, runs })
+                .map(|((index, kind), runs)| EquilibriumCount { index, kind, runs })
                 .collect(),
             statistics: stats,
             results: format!("/v1/sweeps/{}/results", self.id),
@@ -165,7 +176,13 @@ impl SweepJob {
                 more = false;
                 break;
             }
-            rows.push(run_one(&self.plan, i, &mut cache));
+            match run_unless(&self.plan, i, &mut cache, &self.cancel) {
+                Some(r) => rows.push(r),
+                None => {
+                    more = false;
+                    break;
+                }
+            }
         }
         let mut st = self.lock();
         st.sorted &= rows.is_empty();
@@ -202,9 +219,14 @@ async fn worker(job: Arc<SweepJob>, gate: Arc<Gate>) {
         if job.cancel.load(Relaxed) || job.next.load(Relaxed) >= job.plan.runs {
             break None;
         }
-        let permit = match gate.reenter(&job.owner).await {
-            Ok(p) => p,
-            Err(e) => break Some(e.detail().to_string()),
+        // A cancel while waiting for a slot gives the place up at once.
+        let mut cancelled = job.cancelled.subscribe();
+        let permit = tokio::select! {
+            p = gate.reenter(&job.owner) => match p {
+                Ok(p) => p,
+                Err(e) => break Some(e.detail().to_string()),
+            },
+            _ = cancelled.wait_for(|c| *c) => break None,
         };
         {
             let mut st = job.lock();
@@ -238,22 +260,22 @@ impl Sweeps {
         self.all.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// Sweeps of `tenant` queued or running.
-    pub fn active_of(&self, tenant: &str) -> usize {
-        self.map()
-            .values()
-            .filter(|j| j.owner == tenant && !j.is_over())
-            .count()
+    /// Forget sweeps ended more than [`RETENTION`] ago.
+    fn purge(all: &mut HashMap<Uuid, Arc<SweepJob>>) {
+        let now = Instant::now();
+        all.retain(|_, j| j.lock().ended.is_none_or(|t| now - t < RETENTION));
     }
 
-    /// Accept a sweep of `owner` and start it on `workers` workers of `gate`.
+    /// Accept a sweep of `owner` (refused with the count when `owner` already has `limit`
+    /// queued or running) and start it on one worker per slot of `gate`.
     pub fn start(
         &self,
         owner: &str,
         name: Option<String>,
         plan: Plan,
         gate: Arc<Gate>,
-    ) -> Arc<SweepJob> {
+        limit: Option<usize>,
+    ) -> Result<Arc<SweepJob>, usize> {
         let workers = gate.settings().slots.max(1);
         let job = Arc::new(SweepJob {
             id: Uuid::new_v4(),
@@ -262,6 +284,7 @@ impl Sweeps {
             plan,
             accepted: Instant::now(),
             cancel: AtomicBool::new(false),
+            cancelled: tokio::sync::watch::Sender::new(false),
             next: AtomicU64::new(0),
             state: Mutex::new(JobState {
                 status: SweepStatus::Queued,
@@ -275,8 +298,14 @@ impl Sweeps {
         });
         {
             let mut all = self.map();
-            let now = Instant::now();
-            all.retain(|_, j| j.lock().ended.is_none_or(|t| now - t < RETENTION));
+            Self::purge(&mut all);
+            let active = all
+                .values()
+                .filter(|j| j.owner == owner && !j.is_over())
+                .count();
+            if limit.is_some_and(|l| active >= l) {
+                return Err(active);
+            }
             let mut ended: Vec<(Instant, Uuid)> = all
                 .values()
                 .filter(|j| j.owner == owner)
@@ -295,15 +324,16 @@ impl Sweeps {
         for _ in 0..workers {
             tokio::spawn(worker(job.clone(), gate.clone()));
         }
-        job
+        Ok(job)
     }
 
     /// The sweep `who` may see.
     pub fn get_for(&self, id: &str, who: &Principal) -> Result<Arc<SweepJob>, ApiError> {
         let uuid = Uuid::parse_str(id)
             .map_err(|_| ApiError::not_found(format!("no sweep with id {id:?}")))?;
-        self.map()
-            .get(&uuid)
+        let mut all = self.map();
+        Self::purge(&mut all);
+        all.get(&uuid)
             .filter(|j| who.may_use(&j.owner))
             .cloned()
             .ok_or_else(|| ApiError::not_found(format!("no sweep {uuid}")))
@@ -311,8 +341,9 @@ impl Sweeps {
 
     /// The sweeps `who` may see, oldest first.
     pub fn list_for(&self, who: &Principal) -> Vec<Arc<SweepJob>> {
-        let mut v: Vec<_> = self
-            .map()
+        let mut all = self.map();
+        Self::purge(&mut all);
+        let mut v: Vec<_> = all
             .values()
             .filter(|j| who.may_use(&j.owner))
             .cloned()

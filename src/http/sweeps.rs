@@ -8,7 +8,7 @@ use axum::response::{IntoResponse, Response};
 
 use super::extract::{ApiJson, ApiPath, ApiQuery};
 use super::state::AppState;
-use super::sweep_jobs::MAX_SERVICE_RUNS;
+use super::sweep_jobs::{MAX_SERVICE_RUN_STEPS, MAX_SERVICE_RUNS};
 use super::wire::sweep::{MapQuery, ResultsFormat, ResultsQuery, SweepSpec, SweepView};
 use super::wire::{ApiError, Problem, ProblemType};
 use crate::auth::Principal;
@@ -19,14 +19,17 @@ use crate::sweep::table::{self, ShardInfo};
 /// Validates the spec (every axis path and grid value, the run count, the per-run work), checks
 /// the tenant's sweep quotas, and answers `202 Accepted` with the sweep and a `Location`. It
 /// computes on every idle core, in turns with other heavy work; follow it with `GET
-/// /v1/sweeps/{id}` and read the rows with `GET /v1/sweeps/{id}/results`. At most 1,000,000
-/// runs (the command line, `gimbald sweep run`, has no such limit and shards).
+/// /v1/sweeps/{id}` and read the rows with `GET /v1/sweeps/{id}/results`. At most 200,000
+/// runs of at most 10,000,000 output intervals each (the command line, `gimbald sweep run`,
+/// takes 10,000,000 runs of 100,000,000 and shards).
 #[utoipa::path(post, path = "/v1/sweeps", tag = "sweeps", request_body = SweepSpec,
     responses(
         (status = 202, description = "Accepted: the sweep, queued or running", body = SweepView),
         (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 408, description = "The body took too long to arrive", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "Invalid spec (unknown path, empty axis, invalid value, too many runs, negative duration)", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid spec (unknown path, empty axis, invalid value, too many runs or too long a run, negative duration)", body = Problem, content_type = "application/problem+json"),
         (status = 429, description = "A sweep quota (sweeps at once, steps per sweep) or the request rate is used up", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn create_sweep(
@@ -35,18 +38,15 @@ pub async fn create_sweep(
     ApiJson(spec): ApiJson<SweepSpec>,
 ) -> Result<Response, ApiError> {
     // Validation builds a configuration per grid value: off the async threads.
-    let (spec, plan) = tokio::task::spawn_blocking(move || spec.plan().map(|p| (spec, p)))
-        .await
-        .map_err(|e| ApiError::new(ProblemType::Internal, e.to_string()))??;
-    if plan.runs > MAX_SERVICE_RUNS {
-        return Err(ApiError::invalid(format!(
-            "{} runs: the service keeps at most {MAX_SERVICE_RUNS} runs' rows; run it with \
-             `gimbald sweep run --shard` instead",
-            plan.runs
-        )));
-    }
-    if let Some(q) = state.limits.of(&who) {
-        let steps = spec.total_steps(&plan);
+    let (spec, plan) = tokio::task::spawn_blocking(move || {
+        spec.plan_within(MAX_SERVICE_RUNS, MAX_SERVICE_RUN_STEPS)
+            .map(|p| (spec, p))
+    })
+    .await
+    .map_err(|e| ApiError::new(ProblemType::Internal, e.to_string()))??;
+    let quotas = state.limits.of(&who);
+    if let Some(q) = quotas {
+        let steps = plan.total_steps();
         if steps > q.sweep_steps as f64 {
             super::gate::rejected("sweep_steps");
             return Err(ApiError::new(
@@ -58,22 +58,28 @@ pub async fn create_sweep(
                 ),
             ));
         }
-        let active = state.sweeps.active_of(&who.tenant);
-        if active >= q.sweeps {
+    }
+    let limit = quotas.map(|q| q.sweeps);
+    let job = state
+        .sweeps
+        .start(
+            &who.tenant,
+            spec.name.clone(),
+            plan,
+            state.gate.clone(),
+            limit,
+        )
+        .map_err(|active| {
             super::gate::rejected("sweeps");
-            return Err(ApiError::new(
+            ApiError::new(
                 ProblemType::QuotaExceeded,
                 format!(
                     "sweeps at once: this tenant has {active} of its {} queued or running; \
                      retry when one has ended",
-                    q.sweeps
+                    limit.unwrap_or(0)
                 ),
-            ));
-        }
-    }
-    let job = state
-        .sweeps
-        .start(&who.tenant, spec.name.clone(), plan, state.gate.clone());
+            )
+        })?;
     let mut r = (StatusCode::ACCEPTED, ApiJson(job.view())).into_response();
     if let Ok(v) = format!("/v1/sweeps/{}", job.id).parse() {
         r.headers_mut().insert(header::LOCATION, v);
@@ -83,7 +89,7 @@ pub async fn create_sweep(
 
 /// The tenant's sweeps.
 ///
-/// Queued, running and ended (kept an hour after they end, at most 16 per tenant), oldest
+/// Queued, running and ended (kept an hour after they end, at most 8 per tenant), oldest
 /// first.
 #[utoipa::path(get, path = "/v1/sweeps", tag = "sweeps",
     responses(
@@ -160,6 +166,9 @@ pub async fn delete_sweep(
 ) -> Result<StatusCode, ApiError> {
     let job = state.sweeps.get_for(&id, &who)?;
     job.cancel();
+    // Forgotten once its workers have stopped (within a few thousand steps), so that a deleted
+    // sweep never computes beside the tenant's next ones.
+    let _ = tokio::time::timeout(std::time::Duration::from_secs(30), job.finished()).await;
     state.sweeps.remove(job.id);
     Ok(StatusCode::NO_CONTENT)
 }
@@ -176,6 +185,8 @@ pub async fn delete_sweep(
             content((String = "application/vnd.apache.parquet"), (String = "text/csv"))),
         (status = 400, description = "Bad query", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such sweep", body = Problem, content_type = "application/problem+json"),
+        (status = 429, description = "A quota (heavy jobs, request rate) is used up; retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "No admission-gate slot in time; retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn sweep_results(
     AxState(state): AxState<AppState>,
@@ -185,8 +196,10 @@ pub async fn sweep_results(
 ) -> Result<Response, ApiError> {
     let job = state.sweeps.get_for(&id, &who)?;
     let format = q.format.unwrap_or(ResultsFormat::Parquet);
+    let permit = state.heavy(&who).await?;
     let j = job.clone();
     let bytes = tokio::task::spawn_blocking(move || -> Result<Vec<u8>, String> {
+        let _slot = permit;
         let rows = j.rows();
         let batch = table::batch(&j.plan, &rows)?;
         let schema = table::schema(&j.plan);
@@ -236,6 +249,8 @@ pub async fn sweep_results(
         (status = 200, description = "The picture", content((String = "image/png"))),
         (status = 400, description = "Bad query", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such sweep", body = Problem, content_type = "application/problem+json"),
+        (status = 429, description = "A quota (heavy jobs, request rate) is used up; retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "No admission-gate slot in time; retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Not an axis or a metric of this sweep, or fewer than two axes", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn sweep_map(
@@ -245,7 +260,9 @@ pub async fn sweep_map(
     ApiQuery(q): ApiQuery<MapQuery>,
 ) -> Result<Response, ApiError> {
     let job = state.sweeps.get_for(&id, &who)?;
+    let permit = state.heavy(&who).await?;
     let png = tokio::task::spawn_blocking(move || {
+        let _slot = permit;
         let rows = job.rows();
         crate::sweep::picture::png(
             &job.plan,
@@ -257,6 +274,9 @@ pub async fn sweep_map(
     })
     .await
     .map_err(|e| ApiError::new(ProblemType::Internal, e.to_string()))?
-    .map_err(ApiError::invalid)?;
+    .map_err(|e| match e {
+        crate::sweep::picture::PictureError::Invalid(d) => ApiError::invalid(d),
+        crate::sweep::picture::PictureError::Drawing(d) => ApiError::new(ProblemType::Internal, d),
+    })?;
     Ok(([(header::CONTENT_TYPE, "image/png")], Body::from(png)).into_response())
 }

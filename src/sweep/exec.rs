@@ -29,8 +29,23 @@ pub struct RunSetup {
     pub axes: Vec<f64>,
 }
 
+/// Why a run's configuration is invalid, with what is known of the run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SetupError {
+    /// Its axis values.
+    pub axes: Vec<f64>,
+    /// Its seed.
+    pub seed: u64,
+    /// What is wrong.
+    pub message: String,
+}
+
 /// Builds run `i`'s setup (or says why that run's configuration is invalid).
-pub type SetupFn = dyn Fn(u64) -> Result<RunSetup, String> + Send + Sync;
+pub type SetupFn = dyn Fn(u64) -> Result<RunSetup, SetupError> + Send + Sync;
+
+/// Most equilibria analyses one worker keeps (a sweep over the controller or the reference
+/// has one per value; product order changes them rarely).
+const CACHED_ANALYSES: usize = 64;
 
 /// Everything needed to compute any run of a sweep.
 #[derive(Clone)]
@@ -48,6 +63,8 @@ pub struct Plan {
     pub axis_names: Vec<String>,
     /// Identifies the sweep (hex SHA-256 of its normalized spec).
     pub spec_sha256: String,
+    /// Output intervals of the longest run (at the smallest dt any run has).
+    pub steps_per_run: f64,
     setup: Arc<SetupFn>,
 }
 
@@ -62,7 +79,9 @@ impl std::fmt::Debug for Plan {
 }
 
 impl Plan {
-    /// A plan of `runs` runs of `duration` s, built by `setup`.
+    /// A plan of `runs` runs of `duration` s, built by `setup` (one argument per field: the
+    /// wire layer is the only caller).
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         runs: u64,
         duration: f64,
@@ -70,6 +89,7 @@ impl Plan {
         equilibrium_tolerance: f64,
         axis_names: Vec<String>,
         spec_sha256: String,
+        steps_per_run: f64,
         setup: Arc<SetupFn>,
     ) -> Self {
         Self {
@@ -79,13 +99,19 @@ impl Plan {
             equilibrium_tolerance,
             axis_names,
             spec_sha256,
+            steps_per_run,
             setup,
         }
     }
 
     /// Run `i`'s setup.
-    pub fn setup(&self, i: u64) -> Result<RunSetup, String> {
+    pub fn setup(&self, i: u64) -> Result<RunSetup, SetupError> {
         (self.setup)(i)
+    }
+
+    /// Output intervals of all runs together, at most (the figure quotas are checked against).
+    pub fn total_steps(&self) -> f64 {
+        self.runs as f64 * self.steps_per_run
     }
 
     /// The runs of shard `index` of `count`: a contiguous range, the same for a given count
@@ -162,18 +188,28 @@ type Known = ([f64; 2], EquilibriumKind);
 
 /// Compute run `i`.
 pub fn run_one(plan: &Plan, i: u64, cache: &mut Cache) -> RunRecord {
+    run_unless(plan, i, cache, &AtomicBool::new(false)).expect("never cancelled")
+}
+
+/// Compute run `i` unless `cancel` is set before it ends (looked at every 1,024 steps).
+pub fn run_unless(
+    plan: &Plan,
+    i: u64,
+    cache: &mut Cache,
+    cancel: &AtomicBool,
+) -> Option<RunRecord> {
     let setup = match plan.setup(i) {
         Ok(s) => s,
         Err(e) => {
-            return RunRecord {
+            return Some(RunRecord {
                 run: i,
-                seed: 0,
-                axes: vec![f64::NAN; plan.axis_names.len()],
+                seed: e.seed,
+                axes: e.axes,
                 status: Status::Failed,
                 metrics: Metrics::default(),
                 equilibrium: None,
-                message: Some(e),
-            };
+                message: Some(e.message),
+            });
         }
     };
     let config = &setup.config;
@@ -195,7 +231,7 @@ pub fn run_one(plan: &Plan, i: u64, cache: &mut Cache) -> RunRecord {
             Err(e) => {
                 record.status = Status::Failed;
                 record.message = Some(e.to_string());
-                return record;
+                return Some(record);
             }
         };
     let limit = config.control.plant.torque_limit.map(|l| l.limit());
@@ -205,7 +241,10 @@ pub fn run_one(plan: &Plan, i: u64, cache: &mut Cache) -> RunRecord {
     let dt = config.method.dt();
     let steps = (plan.duration / dt - 1e-9).ceil().max(0.0) as u64;
     let mut last_ref: Option<[f64; 4]> = None;
-    for _ in 0..steps {
+    for k in 0..steps {
+        if k % 1024 == 1023 && cancel.load(Relaxed) {
+            return None;
+        }
         match sim.step() {
             Ok(s) => {
                 let r = s.control.and_then(|c| c.reference);
@@ -241,7 +280,7 @@ pub fn run_one(plan: &Plan, i: u64, cache: &mut Cache) -> RunRecord {
     {
         record.equilibrium = reached(plan, &setup, [r[0], r[1]], &record.metrics, cache);
     }
-    record
+    Some(record)
 }
 
 /// The equilibrium a run ended at, if it is at rest on one.
@@ -267,6 +306,9 @@ fn reached(
         r[0].to_bits(),
         r[1].to_bits()
     );
+    if cache.equilibria.len() >= CACHED_ANALYSES && !cache.equilibria.contains_key(&key) {
+        cache.equilibria.clear();
+    }
     let list = cache.equilibria.entry(key).or_insert_with(|| {
         let rs = RefSample {
             q: r,

@@ -49,7 +49,7 @@ pub struct Accumulator {
     limit: Option<[f64; 2]>,
     /// Initial error per axis and its norm (set by the first sample with a reference).
     e0: Option<([f64; 2], f64)>,
-    /// The settling band and its square; e0 / e0^2 per axis (0 where e0 = 0).
+    /// The settling band and its square; 1 / e0 per axis (0 where e0 = 0).
     band_abs: f64,
     band2: f64,
     gain: [f64; 2],
@@ -167,7 +167,7 @@ impl Accumulator {
             self.e0 = Some((e, n0));
             self.band_abs = if n0 > 0.0 { self.band * n0 } else { self.band };
             self.band2 = self.band_abs * self.band_abs;
-            self.gain = e.map(|x| if x == 0.0 { 0.0 } else { x / (x * x) });
+            self.gain = e.map(|x| if x == 0.0 { 0.0 } else { 1.0 / x });
             self.outside = norm2 > self.band2;
             self.settled_from = if self.outside { f64::NAN } else { t };
             self.last_norm2 = norm2;

@@ -11,5 +11,7 @@ pub mod metrics;
 pub mod picture;
 pub mod table;
 
-pub use exec::{Plan, Reached, RunRecord, RunSetup, Status, run_one, run_parallel};
+pub use exec::{
+    Plan, Reached, RunRecord, RunSetup, SetupError, Status, run_one, run_parallel, run_unless,
+};
 pub use metrics::{Accumulator, Metrics};

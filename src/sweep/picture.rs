@@ -59,6 +59,15 @@ fn spacing(values: &[f64]) -> f64 {
     gaps[gaps.len() / 2]
 }
 
+/// Why there is no picture.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PictureError {
+    /// Not an axis or a metric of the sweep (the caller's mistake).
+    Invalid(String),
+    /// Drawing or encoding failed.
+    Drawing(String),
+}
+
 /// The picture of `rows` over axes `x`, `y` (names; default the first two) colored by
 /// `metric` (`equilibrium` or a metric column).
 pub fn png(
@@ -67,10 +76,15 @@ pub fn png(
     x: Option<&str>,
     y: Option<&str>,
     metric: &str,
-) -> Result<Vec<u8>, String> {
-    let (ix, iy) = (axis(plan, x, 0)?, axis(plan, y, 1)?);
+) -> Result<Vec<u8>, PictureError> {
+    let (ix, iy) = (
+        axis(plan, x, 0).map_err(PictureError::Invalid)?,
+        axis(plan, y, 1).map_err(PictureError::Invalid)?,
+    );
     if ix == iy {
-        return Err("x and y must be different axes".into());
+        return Err(PictureError::Invalid(
+            "x and y must be different axes".into(),
+        ));
     }
     let value_of: Option<fn(&super::Metrics) -> Option<f64>> = if metric == "equilibrium" {
         None
@@ -89,7 +103,8 @@ pub fn png(
                             .collect::<Vec<_>>()
                             .join(", ")
                     )
-                })?,
+                })
+                .map_err(PictureError::Invalid)?,
         )
     };
     register_font();
@@ -149,15 +164,53 @@ pub fn png(
         }
     };
 
+    draw(
+        plan,
+        ix,
+        iy,
+        metric,
+        value_of.is_none(),
+        &pts,
+        &values,
+        color,
+        (x0, x1),
+        (y0, y1),
+        grid,
+        (dx, dy),
+    )
+    .map_err(PictureError::Drawing)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn draw(
+    plan: &Plan,
+    ix: usize,
+    iy: usize,
+    metric: &str,
+    basin: bool,
+    pts: &[(f64, f64, &RunRecord)],
+    values: &[Option<f64>],
+    color: impl Fn(usize) -> RGBColor,
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+    grid: bool,
+    (dx, dy): (f64, f64),
+) -> Result<Vec<u8>, String> {
+    let (vmin, vmax) = values
+        .iter()
+        .flatten()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(*v), b.max(*v))
+        });
     let mut buf = vec![0u8; (WIDTH * HEIGHT * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut buf, (WIDTH, HEIGHT)).into_drawing_area();
         let e = |e: DrawingAreaErrorKind<_>| e.to_string();
         root.fill(&WHITE).map_err(e)?;
         let (plot, side) = root.split_horizontally(WIDTH - 190);
-        let title = match &value_of {
-            None => "basin map: the equilibrium each run converged to".to_string(),
-            Some(_) => format!("{metric} over {} runs", pts.len()),
+        let title = match basin {
+            true => "basin map: the equilibrium each run converged to".to_string(),
+            false => format!("{metric} over {} runs", pts.len()),
         };
         let mut chart = ChartBuilder::on(&plot)
             .caption(title, ("sans-serif", 20))
@@ -197,10 +250,10 @@ pub fn png(
                 .map_err(e)?;
         }
         let text = ("sans-serif", 14).into_font();
-        match value_of {
-            None => {
+        match basin {
+            true => {
                 let mut counts: BTreeMap<Option<i32>, (String, usize)> = BTreeMap::new();
-                for p in &pts {
+                for p in pts {
                     let key = p.2.equilibrium.map(|e| e.index);
                     let label = match p.2.equilibrium {
                         Some(e) => format!("{} {}", e.index, kind_name(e.kind)),
@@ -226,7 +279,7 @@ pub fn png(
                     .map_err(e)?;
                 }
             }
-            Some(_) => {
+            false => {
                 side.draw(&Text::new(metric.to_string(), (10, 40), text.clone()))
                     .map_err(e)?;
                 let (top, bottom) = (70, HEIGHT as i32 - 90);

@@ -173,6 +173,11 @@ pub fn parquet_bytes(
 
 /// Read a Parquet file's shard metadata and rows.
 pub fn read_parquet(bytes: Vec<u8>) -> Result<(ShardInfo, Vec<RecordBatch>), String> {
+    read_parts(bytes).map(|(info, _, batches)| (info, batches))
+}
+
+/// A Parquet file's shard metadata, its columns (without the file's metadata) and rows.
+fn read_parts(bytes: Vec<u8>) -> Result<(ShardInfo, SchemaRef, Vec<RecordBatch>), String> {
     let b = ParquetRecordBatchReaderBuilder::try_new(bytes::Bytes::from(bytes))
         .map_err(|e| format!("not a Parquet file: {e}"))?;
     let kv = b
@@ -201,11 +206,12 @@ pub fn read_parquet(bytes: Vec<u8>) -> Result<(ShardInfo, Vec<RecordBatch>), Str
             .parse()
             .map_err(|_| format!("bad `{KEY_RUNS}` metadata"))?,
     };
+    let schema = Arc::new(Schema::new(b.schema().fields().clone()));
     let reader = b.build().map_err(|e| e.to_string())?;
     let batches = reader
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| e.to_string())?;
-    Ok((info, batches))
+    Ok((info, schema, batches))
 }
 
 /// The `run` column's values.
@@ -231,12 +237,12 @@ pub fn merge(
     }
     let mut read = Vec::new();
     for (name, bytes) in parts {
-        let (info, batches) = read_parquet(bytes).map_err(|e| format!("{name}: {e}"))?;
-        read.push((name, info, batches));
+        let (info, schema, batches) = read_parts(bytes).map_err(|e| format!("{name}: {e}"))?;
+        read.push((name, info, schema, batches));
     }
     let (first_name, first) = (read[0].0.clone(), read[0].1.clone());
-    let mut seen: Vec<Option<String>> = vec![None; first.count as usize];
-    for (name, info, _) in &read {
+    let mut seen: std::collections::BTreeMap<u64, String> = Default::default();
+    for (name, info, _, _) in &read {
         if info.spec_sha256 != first.spec_sha256 || info.runs != first.runs {
             return Err(format!(
                 "{name} is from another sweep than {first_name} (spec {} vs {})",
@@ -250,38 +256,35 @@ pub fn merge(
                 info.index, info.count, first.index, first.count
             ));
         }
-        let slot = &mut seen[info.index as usize];
-        if let Some(other) = slot {
+        if let Some(other) = seen.insert(info.index, name.clone()) {
             return Err(format!(
                 "shard {} of {} appears twice: {other} and {name}",
                 info.index, info.count
             ));
         }
-        *slot = Some(name.clone());
     }
-    let missing: Vec<String> = seen
-        .iter()
-        .enumerate()
-        .filter(|(_, s)| s.is_none())
-        .map(|(i, _)| i.to_string())
-        .collect();
-    if !missing.is_empty() {
+    if seen.len() as u64 != first.count {
+        let missing: Vec<String> = (0..first.count)
+            .filter(|i| !seen.contains_key(i))
+            .take(10)
+            .map(|i| i.to_string())
+            .collect();
+        let more = first.count - seen.len() as u64;
         return Err(format!(
-            "shard{} {} of {} missing (part-I.parquet for I in 0..{})",
-            if missing.len() > 1 { "s" } else { "" },
-            missing.join(", "),
+            "{more} of {} shards missing: {}{} (part-I.parquet for I in 0..{})",
             first.count,
+            missing.join(", "),
+            if more > 10 { ", ..." } else { "" },
             first.count
         ));
     }
-    read.sort_by_key(|(_, info, _)| info.index);
-    let schema = read[0]
-        .2
-        .first()
-        .map(|b| b.schema())
-        .ok_or_else(|| format!("{}: no rows", read[0].0))?;
+    read.sort_by_key(|(_, info, _, _)| info.index);
+    let schema = read[0].2.clone();
     let mut all = Vec::new();
-    for (name, info, batches) in read {
+    for (name, info, cols, batches) in read {
+        if cols.fields() != schema.fields() {
+            return Err(format!("{name}: its columns differ from the other parts"));
+        }
         let runs = runs_of(&batches).map_err(|e| format!("{name}: {e}"))?;
         let want = info.range();
         if runs.len() as u64 != want.end - want.start
@@ -296,12 +299,7 @@ pub fn merge(
                 runs.len()
             ));
         }
-        for b in batches {
-            if b.schema() != schema {
-                return Err(format!("{name}: its columns differ from the other parts"));
-            }
-            all.push(b);
-        }
+        all.extend(batches);
     }
     Ok((
         ShardInfo {

@@ -12,7 +12,7 @@ use utoipa::ToSchema;
 use super::session::CreateSession;
 use super::{ApiError, ProblemType};
 use crate::plant::SplitMix64;
-use crate::sweep::{Plan, RunSetup};
+use crate::sweep::{Plan, RunSetup, SetupError};
 
 /// Most runs in one sweep.
 pub const MAX_RUNS: u64 = 10_000_000;
@@ -22,6 +22,9 @@ pub const MAX_RUN_STEPS: u64 = 100_000_000;
 pub const MAX_AXES: usize = 8;
 /// Most values of one grid axis.
 pub const MAX_AXIS_VALUES: u64 = 1_000_000;
+/// Values of each grid axis applied and parsed on their own before a sweep starts (beyond,
+/// an invalid value fails its own runs, `status = failed`).
+pub const CHECKED: usize = 10_000;
 
 /// Body of `POST /v1/sweeps` (and the file `gimbald sweep run` reads).
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
@@ -312,6 +315,14 @@ fn spacing(name: &str, s: &Spacing, log: bool) -> Result<Vec<f64>, String> {
 }
 
 impl AxisSpec {
+    /// The number of values of a grid axis (`None` for a distribution), without building it.
+    fn len(&self) -> Option<u64> {
+        if let Some(v) = &self.values {
+            return Some(v.len() as u64);
+        }
+        self.linspace.or(self.logspace).map(|s| s.num)
+    }
+
     fn parse(&self) -> Result<Axis, String> {
         let name = &self.path;
         let path = parse_path(name)?;
@@ -406,6 +417,9 @@ struct Expansion {
     axes: Vec<Axis>,
     rule: CombineRule,
     seed: u64,
+    base_seed: Option<u64>,
+    duration: f64,
+    max_run_steps: u64,
 }
 
 impl Expansion {
@@ -471,8 +485,14 @@ impl SweepSpec {
             .collect()
     }
 
-    /// Validate into a plan; every error is found before anything runs.
+    /// Validate into a plan with the command line's limits.
     pub fn plan(&self) -> Result<Plan, ApiError> {
+        self.plan_within(MAX_RUNS, MAX_RUN_STEPS)
+    }
+
+    /// Validate into a plan of at most `max_runs` runs of at most `max_run_steps` output
+    /// intervals each; every error is found before anything runs.
+    pub fn plan_within(&self, max_runs: u64, max_run_steps: u64) -> Result<Plan, ApiError> {
         if let Some(n) = &self.name
             && n.chars().count() > 200
         {
@@ -502,51 +522,44 @@ impl SweepSpec {
                 self.axes.len()
             )));
         }
-        let axes = self
-            .axes
-            .iter()
-            .map(AxisSpec::parse)
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(invalid)?;
-        for (k, a) in axes.iter().enumerate() {
-            if axes[..k].iter().any(|b| b.name == a.name) {
-                return Err(invalid(format!("axis `{}` appears twice", a.name)));
-            }
-        }
+        // The run count from the axes' lengths, before any grid is built.
         let rule = self.combine.rule;
-        let grid_len = |a: &Axis| match &a.source {
-            Source::Grid(v) => Some(v.len() as u64),
-            _ => None,
-        };
+        let mut lens = Vec::new();
+        for a in &self.axes {
+            if a.len() == Some(0) {
+                return Err(invalid(format!("axis `{}`: its grid is empty", a.path)));
+            }
+            lens.push(a.len());
+        }
         let runs = match rule {
             CombineRule::Product | CombineRule::Zip => {
                 if self.combine.samples.is_some() {
                     return Err(invalid("combine.samples goes with the random rule".into()));
                 }
-                let mut lens = Vec::new();
-                for a in &axes {
-                    lens.push(grid_len(a).ok_or_else(|| {
+                let mut grid = Vec::new();
+                for (a, n) in self.axes.iter().zip(&lens) {
+                    grid.push(n.ok_or_else(|| {
                         invalid(format!(
                             "axis `{}` is a distribution: use combine.rule = random",
-                            a.name
+                            a.path
                         ))
                     })?);
                 }
                 if rule == CombineRule::Zip {
-                    if lens.iter().any(|&n| n != lens[0]) {
+                    if grid.iter().any(|&n| n != grid[0]) {
                         return Err(invalid(format!(
-                            "zip needs axes of one length, got {lens:?}"
+                            "zip needs axes of one length, got {grid:?}"
                         )));
                     }
-                    lens[0]
+                    grid[0]
                 } else {
-                    lens.iter()
+                    grid.iter()
                         .try_fold(1u64, |acc, &n| acc.checked_mul(n))
-                        .filter(|&n| n <= MAX_RUNS)
+                        .filter(|&n| n <= max_runs)
                         .ok_or_else(|| {
                             invalid(format!(
-                                "the product of the axes ({}) is more than {MAX_RUNS} runs",
-                                lens.iter()
+                                "the product of the axes ({}) is more than {max_runs} runs",
+                                grid.iter()
                                     .map(|n| n.to_string())
                                     .collect::<Vec<_>>()
                                     .join(" x ")
@@ -559,51 +572,78 @@ impl SweepSpec {
                 .samples
                 .ok_or_else(|| invalid("combine.rule = random needs combine.samples".into()))?,
         };
-        if runs == 0 || runs > MAX_RUNS {
+        if runs == 0 || runs > max_runs {
             return Err(invalid(format!(
-                "a sweep has 1 to {MAX_RUNS} runs, got {runs}"
+                "this sweep has {runs} runs; at most {max_runs} here{}",
+                if max_runs < MAX_RUNS {
+                    " (the command line, `gimbald sweep run --shard`, takes more)"
+                } else {
+                    ""
+                }
             )));
         }
-        let base = serde_json::to_value(&self.base).expect("a session body serializes");
-        let expansion = Arc::new(Expansion {
-            axes,
-            rule,
-            seed: self.seed.unwrap_or(0),
-        });
-        let seed_given = self.base.seed.is_some() || expansion.axes.iter().any(|a| a.seed);
-        let build = {
-            let expansion = expansion.clone();
-            move |i: u64| -> Result<RunSetup, String> {
-                let values = expansion.values(i);
-                build_run(&base, &expansion, seed_given, i, values)
-            }
-        };
-        // Every grid value alone (the others at their first), so that an unknown path or an
-        // invalid value is refused now, not found in run 7,000.
-        let first = expansion.values(0);
-        build(0).map_err(invalid)?;
-        for (k, a) in expansion.axes.iter().enumerate() {
-            if let Source::Grid(v) = &a.source {
-                for &x in v.iter().take(10_000) {
-                    let mut vals = first.clone();
-                    vals[k] = x;
-                    let base = serde_json::to_value(&self.base).expect("serializes");
-                    build_run(&base, &expansion, seed_given, 0, vals).map_err(invalid)?;
-                }
+        let axes = self
+            .axes
+            .iter()
+            .map(AxisSpec::parse)
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(invalid)?;
+        for (k, a) in axes.iter().enumerate() {
+            if axes[..k].iter().any(|b| b.name == a.name) {
+                return Err(invalid(format!("axis `{}` appears twice", a.name)));
             }
         }
-        // The longest run fits the per-run work limit.
-        let dt = self
+        // The longest run fits the per-run work limit: at the smallest dt any run can have.
+        let base_dt = self
             .base
             .integrator
             .parse()
             .map_err(|e| invalid(e.detail().to_string()))?
             .dt();
-        if self.duration / dt > MAX_RUN_STEPS as f64 {
+        let min_dt = axes
+            .iter()
+            .filter(|a| a.path == [Segment::Key("integrator".into()), Segment::Key("dt".into())])
+            .map(|a| match &a.source {
+                Source::Grid(v) => v.iter().copied().fold(f64::INFINITY, f64::min),
+                Source::Uniform(lo, _) | Source::LogUniform(lo, _) => *lo,
+                Source::Normal(..) => crate::sim::MIN_DT,
+            })
+            .fold(base_dt, f64::min)
+            .max(crate::sim::MIN_DT);
+        let steps_per_run = (self.duration / min_dt - 1e-9).ceil().max(1.0);
+        if steps_per_run > max_run_steps as f64 {
             return Err(invalid(format!(
-                "duration / dt = {:.3e} output intervals per run, more than {MAX_RUN_STEPS}",
-                self.duration / dt
+                "duration / dt = {steps_per_run:.3e} output intervals per run (at the smallest \
+                 dt, {min_dt:e} s), more than {max_run_steps} here"
             )));
+        }
+        let base = Arc::new(serde_json::to_value(&self.base).expect("a session body serializes"));
+        let expansion = Arc::new(Expansion {
+            axes,
+            rule,
+            seed: self.seed.unwrap_or(0),
+            base_seed: self.base.seed,
+            duration: self.duration,
+            max_run_steps,
+        });
+        let build = {
+            let (expansion, base) = (expansion.clone(), base.clone());
+            move |i: u64| -> Result<RunSetup, SetupError> {
+                build_run(&base, &expansion, i, expansion.values(i))
+            }
+        };
+        // Grid values one by one (the others at their first; the first CHECKED of each axis),
+        // so that an unknown path or an invalid value is refused now, not found in run 7,000.
+        let first = expansion.values(0);
+        build(0).map_err(|e| invalid(e.message))?;
+        for (k, a) in expansion.axes.iter().enumerate() {
+            if let Source::Grid(v) = &a.source {
+                for &x in v.iter().take(CHECKED) {
+                    let mut vals = first.clone();
+                    vals[k] = x;
+                    build_run(&base, &expansion, 0, vals).map_err(|e| invalid(e.message))?;
+                }
+            }
         }
         let names = expansion.axes.iter().map(|a| a.name.clone()).collect();
         Ok(Plan::new(
@@ -613,15 +653,9 @@ impl SweepSpec {
             tol,
             names,
             self.sha256(),
+            steps_per_run,
             Arc::new(build),
         ))
-    }
-
-    /// Output intervals of all runs together, at the base integrator's dt (the figure quotas
-    /// are checked against).
-    pub fn total_steps(&self, plan: &Plan) -> f64 {
-        let dt = self.base.integrator.parse().map(|m| m.dt()).unwrap_or(1.0);
-        plan.runs as f64 * (self.duration / dt).ceil()
     }
 }
 
@@ -747,10 +781,23 @@ pub struct MapQuery {
 fn build_run(
     base: &Value,
     expansion: &Expansion,
-    seed_given: bool,
     i: u64,
     values: Vec<f64>,
-) -> Result<RunSetup, String> {
+) -> Result<RunSetup, SetupError> {
+    let seed_axis = expansion
+        .axes
+        .iter()
+        .zip(&values)
+        .find(|(a, _)| a.seed)
+        .map(|(_, x)| *x as u64);
+    let seed = seed_axis.or(expansion.base_seed).unwrap_or_else(|| {
+        SplitMix64::new(expansion.seed ^ i.wrapping_mul(0xA076_1D64_78BD_642F)).next_u64() >> 11
+    });
+    let fail = |message: String| SetupError {
+        axes: values.clone(),
+        seed,
+        message,
+    };
     let mut v = base.clone();
     for (a, &x) in expansion.axes.iter().zip(&values) {
         let value = if a.seed {
@@ -758,16 +805,20 @@ fn build_run(
         } else {
             serde_json::Number::from_f64(x)
                 .map(Value::Number)
-                .ok_or_else(|| format!("axis `{}`: value {x} is not finite", a.name))?
+                .ok_or_else(|| fail(format!("axis `{}`: value {x} is not finite", a.name)))?
         };
-        set_path(&mut v, &a.path, value, &a.name)?;
+        set_path(&mut v, &a.path, value, &a.name).map_err(fail)?;
     }
-    if !seed_given {
-        let mut g = SplitMix64::new(expansion.seed ^ i.wrapping_mul(0xA076_1D64_78BD_642F));
-        v["seed"] = Value::from(g.next_u64() >> 11);
+    v["seed"] = Value::from(seed);
+    let body: CreateSession = serde_json::from_value(v).map_err(|e| fail(format!("base: {e}")))?;
+    let config = body.parse().map_err(|e| fail(e.detail().to_string()))?;
+    let steps = (expansion.duration / config.method.dt() - 1e-9).ceil();
+    if steps > expansion.max_run_steps as f64 {
+        return Err(fail(format!(
+            "{steps:.3e} output intervals, more than {} per run",
+            expansion.max_run_steps
+        )));
     }
-    let body: CreateSession = serde_json::from_value(v).map_err(|e| format!("base: {e}"))?;
-    let config = body.parse().map_err(|e| e.detail().to_string())?;
     Ok(RunSetup {
         config,
         axes: values,
@@ -888,6 +939,94 @@ mod tests {
             plan.setup(0).unwrap().config.seed,
             plan.setup(1).unwrap().config.seed
         );
+    }
+
+    #[test]
+    fn shards_without_runs_merge_too() {
+        use crate::sweep::table::{ShardInfo, batch, merge, parquet_bytes, schema};
+        let plan = spec(
+            serde_json::json!([{"path": "initial.theta", "values": [0.5, 1.5]}]),
+            serde_json::json!({"rule": "product"}),
+        )
+        .plan()
+        .unwrap();
+        let mut cache = crate::sweep::exec::Cache::default();
+        // 2 runs over 4 shards: shards 0 and 2 hold none.
+        let parts: Vec<(String, Vec<u8>)> = (0..4)
+            .map(|k| {
+                let rows: Vec<_> = plan
+                    .shard(k, 4)
+                    .map(|i| crate::sweep::run_one(&plan, i, &mut cache))
+                    .collect();
+                let info = ShardInfo {
+                    spec_sha256: plan.spec_sha256.clone(),
+                    index: k,
+                    count: 4,
+                    runs: plan.runs,
+                };
+                let b = batch(&plan, &rows).unwrap();
+                (
+                    format!("part-{k}"),
+                    parquet_bytes(schema(&plan), &[b], &info).unwrap(),
+                )
+            })
+            .collect();
+        assert_eq!(plan.shard(0, 4).count(), 0);
+        let (info, _, batches) = merge(parts.clone()).unwrap();
+        assert_eq!((info.index, info.count), (0, 1));
+        assert_eq!(batches.iter().map(|b| b.num_rows()).sum::<usize>(), 2);
+        // A shard count from a stray file's metadata is not an allocation.
+        let mut few = parts;
+        few.truncate(3);
+        let e = merge(few).unwrap_err();
+        assert!(e.contains("1 of 4 shards missing: 3"), "{e}");
+    }
+
+    #[test]
+    fn a_run_whose_setup_fails_keeps_its_axis_values_and_seed() {
+        let plan = spec(
+            serde_json::json!([{"path": "inertia.jy", "values": [4.0, 3.0]}]),
+            serde_json::json!({"rule": "product"}),
+        )
+        .plan()
+        .unwrap();
+        assert!(plan.setup(1).is_ok());
+        // A random sweep whose draws can be invalid (negative inertia) fails those runs only.
+        let plan = spec(
+            serde_json::json!([{"path": "inertia.jy", "uniform": {"low": -1.0, "high": 1.0}}]),
+            serde_json::json!({"rule": "random", "samples": 50}),
+        )
+        .plan();
+        // Run 0 is checked: if its draw is invalid the spec is refused, else later ones fail alone.
+        if let Ok(plan) = plan {
+            let mut cache = crate::sweep::exec::Cache::default();
+            let bad = (0..50)
+                .map(|i| crate::sweep::run_one(&plan, i, &mut cache))
+                .find(|r| r.status == crate::sweep::Status::Failed)
+                .expect("some draws are negative");
+            assert!(bad.axes[0] <= 0.0, "{bad:?}");
+            assert_ne!(bad.seed, 0);
+            assert!(bad.message.unwrap().contains("jy"));
+        }
+    }
+
+    #[test]
+    fn a_dt_axis_counts_in_the_work_per_run() {
+        let mut s = spec(
+            serde_json::json!([{"path": "integrator.dt", "values": [0.01, 1e-8]}]),
+            serde_json::json!({"rule": "product"}),
+        );
+        s.duration = 100.0;
+        let e = s.plan().unwrap_err();
+        assert!(
+            e.detail().contains("output intervals per run"),
+            "{}",
+            e.detail()
+        );
+        s.duration = 1.0;
+        let plan = s.plan().unwrap();
+        assert_eq!(plan.steps_per_run, 1e8);
+        assert_eq!(plan.total_steps(), 2e8);
     }
 
     #[test]
