@@ -22,9 +22,11 @@ LOG="${TMPDIR:-/tmp}/gimbald-contract.log"
 DATA=$(mktemp -d)
 # The fuzzer starts sessions at rate "max" by the dozen on a 2-core machine, which is exactly
 # when run admission answers 503 `overloaded` (tests/api/admission.rs checks that); here it
-# admits every run so that schemathesis judges the API, not how busy the machine is.
+# admits every run so that schemathesis judges the API, not how busy the machine is. Its
+# sweeps are kept small (the token is an admin's, which no quota limits): a fuzzed sweep of
+# 200,000 long runs would otherwise keep both cores for the rest of the run.
 "$BIN" --listen "127.0.0.1:$PORT" --max-sessions 100000 --data-dir "$DATA" \
-  --run-admission-load 1 >"$LOG" 2>&1 &
+  --run-admission-load 1 --sweep-max-steps 1000000 >"$LOG" 2>&1 &
 SERVER=$!
 trap 'kill "$SERVER" 2>/dev/null || true; rm -rf "$DATA"' EXIT
 if python3 - "$PORT" <<'PY'

@@ -102,6 +102,10 @@ struct Args {
     /// `overloaded` (runs already going continue and report their lag); 1 admits every run.
     #[arg(long, env = "GIMBALD_RUN_ADMISSION_LOAD", default_value_t = gimbald::http::admission::DEFAULT_THRESHOLD)]
     run_admission_load: f64,
+    /// Most output intervals (runs x duration / dt) one sweep may take, for every tenant,
+    /// admins included.
+    #[arg(long, env = "GIMBALD_SWEEP_MAX_STEPS", default_value_t = gimbald::http::sweep_jobs::DEFAULT_MAX_STEPS)]
+    sweep_max_steps: f64,
     /// Requests per second a tenant may make (sustained; bursts of twice that).
     #[arg(long, env = "GIMBALD_QUOTA_RATE", default_value_t = 200.0)]
     quota_rate: f64,
@@ -414,6 +418,7 @@ async fn main() -> ExitCode {
         },
         recordings_dir,
         run_admission_load: args.run_admission_load.clamp(0.0, 1.0),
+        sweep_max_steps: args.sweep_max_steps,
     };
     let app = match Application::build(&settings).await {
         Ok(app) => app,

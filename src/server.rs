@@ -42,6 +42,8 @@ pub struct Settings {
     pub recordings_dir: Option<std::path::PathBuf>,
     /// Share of the cores the runners may use before new runs are refused (503).
     pub run_admission_load: f64,
+    /// Most output intervals one sweep may take, for every tenant (admins included).
+    pub sweep_max_steps: f64,
 }
 
 /// Limits of the listener.
@@ -83,6 +85,7 @@ impl Default for Settings {
             gate: http::gate::GateSettings::default(),
             recordings_dir: None,
             run_admission_load: http::admission::DEFAULT_THRESHOLD,
+            sweep_max_steps: http::sweep_jobs::DEFAULT_MAX_STEPS,
         }
     }
 }
@@ -133,6 +136,7 @@ pub struct Application {
     gate: Arc<http::gate::Gate>,
     recordings: Arc<http::recorder::Recordings>,
     admission: Arc<http::admission::RunAdmission>,
+    sweeps: Arc<http::sweep_jobs::Sweeps>,
 }
 
 impl Application {
@@ -199,6 +203,7 @@ impl Application {
                 settings.run_admission_load,
                 std::thread::available_parallelism().map_or(1, |n| n.get()),
             )),
+            sweeps: Arc::new(http::sweep_jobs::Sweeps::new(settings.sweep_max_steps)),
             recordings: Arc::new(http::recorder::Recordings::new(
                 settings.recordings_dir.clone().unwrap_or_else(|| {
                     std::env::temp_dir().join(format!("gimbald-recordings-{}", std::process::id()))
@@ -235,7 +240,7 @@ impl Application {
             limits: self.limits,
             gate: self.gate,
             operations: Default::default(),
-            sweeps: Default::default(),
+            sweeps: self.sweeps,
             recordings: self.recordings.clone(),
             admission: self.admission.clone(),
             body_read_timeout: self.edges.body_read_timeout,

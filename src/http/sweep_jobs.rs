@@ -2,9 +2,9 @@
 //! in memory for [`RETENTION`] after they end, at most [`MAX_KEPT_PER_TENANT`] per tenant.
 //!
 //! A sweep computes on the heavy-work gate: one worker per gate slot, each taking a slot in
-//! its fair turn, computing runs for [`SLICE`] on the blocking pool and giving the slot back,
-//! so a sweep uses every idle core and yields to other tenants' heavy requests between runs
-//! (a run in the service is at most [`MAX_SERVICE_RUN_STEPS`] output intervals).
+//! its fair turn, computing runs for [`SLICE`] on the blocking pool and giving the slot back
+//! (a run longer than a slice is paused and goes on in the worker's next slice, to the same
+//! bits), so a sweep uses every idle core and other heavy requests wait at most a slice.
 
 use std::collections::{BTreeMap, HashMap};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
@@ -19,7 +19,7 @@ use super::wire::sweep::{EquilibriumCount, MetricStatistics, SweepStatus, SweepV
 use crate::auth::Principal;
 use crate::sweep::exec::Cache;
 use crate::sweep::table::{kind_name, statistics};
-use crate::sweep::{Plan, RunRecord, run_unless};
+use crate::sweep::{Outcome, Plan, RunRecord, Running, begin, resume};
 
 /// How long an ended sweep stays readable.
 pub const RETENTION: Duration = Duration::from_secs(3600);
@@ -160,26 +160,50 @@ impl SweepJob {
         }
     }
 
-    /// Compute runs for one slice; false when there are none left (or it was cancelled).
-    fn slice(&self) -> bool {
+    /// Compute for one slice, going on with `pending` (a run the last slice stopped in) first;
+    /// whether there is more to do, and the run this slice stopped in.
+    fn slice(
+        &self,
+        mut pending: Option<Box<Running>>,
+        cache: &mut Cache,
+    ) -> (bool, Option<Box<Running>>) {
         let started = Instant::now();
-        let mut cache = Cache::default();
+        let stop = || self.cancel.load(Relaxed) || started.elapsed() >= SLICE;
         let mut rows = Vec::new();
         let mut more = true;
-        while started.elapsed() < SLICE {
+        loop {
             if self.cancel.load(Relaxed) {
-                more = false;
+                (more, pending) = (false, None);
                 break;
             }
-            let i = self.next.fetch_add(1, Relaxed);
-            if i >= self.plan.runs {
-                more = false;
-                break;
-            }
-            match run_unless(&self.plan, i, &mut cache, &self.cancel) {
-                Some(r) => rows.push(r),
+            let run = match pending.take() {
+                Some(r) => r,
                 None => {
-                    more = false;
+                    if started.elapsed() >= SLICE {
+                        break;
+                    }
+                    let i = self.next.fetch_add(1, Relaxed);
+                    if i >= self.plan.runs {
+                        more = false;
+                        break;
+                    }
+                    match begin(&self.plan, i) {
+                        Ok(r) => r,
+                        Err(failed) => {
+                            rows.push(*failed);
+                            continue;
+                        }
+                    }
+                }
+            };
+            match resume(&self.plan, run, cache, stop) {
+                Outcome::Done(r) => rows.push(*r),
+                Outcome::Paused(r) => {
+                    if self.cancel.load(Relaxed) {
+                        more = false;
+                    } else {
+                        pending = Some(r);
+                    }
                     break;
                 }
             }
@@ -187,7 +211,7 @@ impl SweepJob {
         let mut st = self.lock();
         st.sorted &= rows.is_empty();
         st.rows.append(&mut rows);
-        more
+        (more, pending)
     }
 
     /// A worker stops; the last one says how the sweep ended.
@@ -215,8 +239,13 @@ impl SweepJob {
 
 /// One worker: a gate slot in its turn, a slice of runs on the blocking pool, again.
 async fn worker(job: Arc<SweepJob>, gate: Arc<Gate>) {
+    // A run a slice stopped in goes on in the next; the equilibria analyses stay cached.
+    let mut pending: Option<Box<Running>> = None;
+    let mut cache = Some(Cache::default());
     let error = loop {
-        if job.cancel.load(Relaxed) || job.next.load(Relaxed) >= job.plan.runs {
+        if job.cancel.load(Relaxed)
+            || (pending.is_none() && job.next.load(Relaxed) >= job.plan.runs)
+        {
             break None;
         }
         // A cancel while waiting for a slot gives the place up at once.
@@ -235,27 +264,56 @@ async fn worker(job: Arc<SweepJob>, gate: Arc<Gate>) {
             }
         }
         let j = job.clone();
+        let (p, mut c) = (pending.take(), cache.take().unwrap_or_default());
         match tokio::task::spawn_blocking(move || {
             let _slot = permit;
-            j.slice()
+            let (more, p) = j.slice(p, &mut c);
+            (more, p, c)
         })
         .await
         {
-            Ok(true) => {}
-            Ok(false) => break None,
+            Ok((more, p, c)) => {
+                (pending, cache) = (p, Some(c));
+                if !more {
+                    break None;
+                }
+            }
             Err(e) => break Some(format!("a worker stopped: {e}")),
         }
     };
     job.worker_done(error);
 }
 
+/// Default of the most output intervals one sweep may take (about an hour of both cores).
+pub const DEFAULT_MAX_STEPS: f64 = 1e10;
+
 /// The sweeps of a server.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct Sweeps {
     all: Mutex<HashMap<Uuid, Arc<SweepJob>>>,
+    max_steps: f64,
+}
+
+impl Default for Sweeps {
+    fn default() -> Self {
+        Self::new(DEFAULT_MAX_STEPS)
+    }
 }
 
 impl Sweeps {
+    /// No sweeps yet; each may take at most `max_steps` output intervals.
+    pub fn new(max_steps: f64) -> Self {
+        Self {
+            all: Mutex::default(),
+            max_steps,
+        }
+    }
+
+    /// The most output intervals one sweep may take, for any tenant.
+    pub fn max_steps(&self) -> f64 {
+        self.max_steps
+    }
+
     fn map(&self) -> std::sync::MutexGuard<'_, HashMap<Uuid, Arc<SweepJob>>> {
         self.all.lock().unwrap_or_else(|e| e.into_inner())
     }

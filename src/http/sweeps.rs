@@ -44,6 +44,15 @@ pub async fn create_sweep(
     })
     .await
     .map_err(|e| ApiError::new(ProblemType::Internal, e.to_string()))??;
+    if plan.total_steps() > state.sweeps.max_steps() {
+        return Err(ApiError::invalid(format!(
+            "this sweep is up to {:.3e} output intervals; this server takes at most {:.3e} per \
+             sweep (`--sweep-max-steps`): fewer runs, a shorter duration, a larger dt, or the \
+             command line",
+            plan.total_steps(),
+            state.sweeps.max_steps()
+        )));
+    }
     let quotas = state.limits.of(&who);
     if let Some(q) = quotas {
         let steps = plan.total_steps();

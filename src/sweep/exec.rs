@@ -198,20 +198,58 @@ pub fn run_unless(
     cache: &mut Cache,
     cancel: &AtomicBool,
 ) -> Option<RunRecord> {
-    let setup = match plan.setup(i) {
-        Ok(s) => s,
-        Err(e) => {
-            return Some(RunRecord {
-                run: i,
-                seed: e.seed,
-                axes: e.axes,
-                status: Status::Failed,
-                metrics: Metrics::default(),
-                equilibrium: None,
-                message: Some(e.message),
-            });
-        }
-    };
+    match begin(plan, i) {
+        Err(done) => Some(*done),
+        Ok(run) => match resume(plan, run, cache, || cancel.load(Relaxed)) {
+            Outcome::Done(r) => Some(*r),
+            Outcome::Paused(_) => None,
+        },
+    }
+}
+
+/// A run begun and not finished: it resumes where it stopped, to the same bits.
+pub struct Running {
+    setup: RunSetup,
+    sim: crate::sim::Simulation,
+    acc: Accumulator,
+    record: RunRecord,
+    done: u64,
+    steps: u64,
+    last_ref: Option<[f64; 4]>,
+}
+
+impl std::fmt::Debug for Running {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Running")
+            .field("run", &self.record.run)
+            .field("done", &self.done)
+            .field("steps", &self.steps)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Where a run stands after [`resume`].
+#[derive(Debug)]
+pub enum Outcome {
+    /// Finished: its row.
+    Done(Box<RunRecord>),
+    /// Stopped on request, to be resumed.
+    Paused(Box<Running>),
+}
+
+/// Set run `i` up at t = 0 (a run whose setup fails is finished at once: `Err` with its row).
+pub fn begin(plan: &Plan, i: u64) -> Result<Box<Running>, Box<RunRecord>> {
+    let setup = plan.setup(i).map_err(|e| {
+        Box::new(RunRecord {
+            run: i,
+            seed: e.seed,
+            axes: e.axes,
+            status: Status::Failed,
+            metrics: Metrics::default(),
+            equilibrium: None,
+            message: Some(e.message),
+        })
+    })?;
     let config = &setup.config;
     let mut record = RunRecord {
         run: i,
@@ -222,38 +260,56 @@ pub fn run_unless(
         equilibrium: None,
         message: None,
     };
-    let mut sim =
-        match config
-            .control
-            .simulation(config.inertia, config.method, 0.0, config.initial)
-        {
-            Ok(s) => s,
-            Err(e) => {
-                record.status = Status::Failed;
-                record.message = Some(e.to_string());
-                return Some(record);
-            }
-        };
+    let sim = match config
+        .control
+        .simulation(config.inertia, config.method, 0.0, config.initial)
+    {
+        Ok(s) => s,
+        Err(e) => {
+            record.status = Status::Failed;
+            record.message = Some(e.to_string());
+            return Err(Box::new(record));
+        }
+    };
     let limit = config.control.plant.torque_limit.map(|l| l.limit());
     let mut acc = Accumulator::new(config.inertia, plan.band, limit);
     let r0 = sim.control_report().and_then(|r| r.reference).map(|r| r.q);
     acc.push(0.0, sim.state(), sim.current_torque(), r0);
-    let dt = config.method.dt();
-    let steps = (plan.duration / dt - 1e-9).ceil().max(0.0) as u64;
-    let mut last_ref: Option<[f64; 4]> = None;
-    for k in 0..steps {
-        if k % 1024 == 1023 && cancel.load(Relaxed) {
-            return None;
+    let steps = (plan.duration / config.method.dt() - 1e-9).ceil().max(0.0) as u64;
+    Ok(Box::new(Running {
+        setup,
+        sim,
+        acc,
+        record,
+        done: 0,
+        steps,
+        last_ref: None,
+    }))
+}
+
+/// Go on with a run until it ends, or until `stop()` (asked every 1,024 steps) says so.
+pub fn resume(
+    plan: &Plan,
+    mut run: Box<Running>,
+    cache: &mut Cache,
+    stop: impl Fn() -> bool,
+) -> Outcome {
+    let r = &mut *run;
+    while r.done < r.steps {
+        if r.done % 1024 == 1023 && stop() {
+            return Outcome::Paused(run);
         }
-        match sim.step() {
+        r.done += 1;
+        match r.sim.step() {
             Ok(s) => {
-                let r = s.control.and_then(|c| c.reference);
-                last_ref = r;
-                acc.push(s.t, &s.state, s.torque, r.map(|r| [r[0], r[1]]));
+                let rs = s.control.and_then(|c| c.reference);
+                r.last_ref = rs;
+                r.acc
+                    .push(s.t, &s.state, s.torque, rs.map(|x| [x[0], x[1]]));
                 let st = s.state;
                 if st.theta_dot.abs().max(st.phi_dot.abs()) > DIVERGED_SPEED {
-                    record.status = Status::Diverged;
-                    record.message = Some(format!(
+                    r.record.status = Status::Diverged;
+                    r.record.message = Some(format!(
                         "speed above {DIVERGED_SPEED:e} rad/s at t = {}",
                         s.t
                     ));
@@ -261,17 +317,24 @@ pub fn run_unless(
                 }
             }
             Err(e) => {
-                record.status = match &e {
+                r.record.status = match &e {
                     SimError::Ode(OdeError::NonFinite { .. }) => Status::Diverged,
                     SimError::Ode(OdeError::WorkLimit { .. })
                     | SimError::Ode(OdeError::StepSizeUnderflow { .. }) => Status::WorkLimit,
                     _ => Status::Failed,
                 };
-                record.message = Some(e.to_string());
+                r.record.message = Some(e.to_string());
                 break;
             }
         }
     }
+    let Running {
+        setup,
+        acc,
+        mut record,
+        last_ref,
+        ..
+    } = *run;
     record.metrics = acc.finish();
     if record.status == Status::Ok
         && let Some(r) = last_ref
@@ -280,7 +343,7 @@ pub fn run_unless(
     {
         record.equilibrium = reached(plan, &setup, [r[0], r[1]], &record.metrics, cache);
     }
-    Some(record)
+    Outcome::Done(Box::new(record))
 }
 
 /// The equilibrium a run ended at, if it is at rest on one.

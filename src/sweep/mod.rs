@@ -12,6 +12,7 @@ pub mod picture;
 pub mod table;
 
 pub use exec::{
-    Plan, Reached, RunRecord, RunSetup, SetupError, Status, run_one, run_parallel, run_unless,
+    Outcome, Plan, Reached, RunRecord, RunSetup, Running, SetupError, Status, begin, resume,
+    run_one, run_parallel, run_unless,
 };
 pub use metrics::{Accumulator, Metrics};

@@ -349,3 +349,62 @@ async fn quotas_cancel_isolation_and_pictures() {
         .await;
     assert_problem(&r, StatusCode::NOT_FOUND, "not-found");
 }
+
+#[tokio::test]
+async fn long_runs_are_sliced_so_other_heavy_work_gets_its_turn_and_give_the_cli_rows() {
+    // Two runs of 200,000 intervals each: seconds apiece in a debug build, many slices each.
+    let mut s = spec();
+    s["base"]["integrator"] = json!({"method": "rk4", "dt": 1e-4});
+    s["axes"] = json!([{"path": "initial.theta", "values": [0.5, 1.5]}]);
+    s["duration"] = json!(20);
+    let app = TestApp::spawn().await;
+    let r = post_sweep(&app, &s).await;
+    assert_eq!(r.status, StatusCode::ACCEPTED, "{}", r.text);
+    let id = r.body["id"].as_str().unwrap().to_string();
+    // Both gate slots are the sweep's, in turns: a heavy geometry request still gets one.
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let started = Instant::now();
+    let d = app
+        .distance(&json!({
+            "inertia": {"iz": 2, "jx": 1, "jy": 4, "jz": 2},
+            "from": {"theta": 0.1, "phi": 0.2},
+            "to": {"theta": 2.0, "phi": 1.0}
+        }))
+        .await;
+    let waited = started.elapsed();
+    assert_eq!(d.status, StatusCode::OK, "{}", d.text);
+    let v = app
+        .request(Method::GET, &format!("/v1/sweeps/{id}"), None, "")
+        .await
+        .body;
+    assert!(
+        v["status"] == "running" && v["runs_done"].as_u64().unwrap() < 2,
+        "the sweep should still be running: {v}"
+    );
+    assert!(
+        waited < Duration::from_secs(2),
+        "waited {waited:?} behind the sweep"
+    );
+    let v = wait_for_end(&app, &id).await;
+    assert_eq!(v["status"], "succeeded", "{v}");
+    // Paused and resumed slice after slice, the rows are the command line's, which runs each
+    // run straight through.
+    let (_, _, served) = bytes(&app, &format!("/v1/sweeps/{id}/results")).await;
+    let dir = tempdir();
+    let spec_file = dir.join("spec.json");
+    std::fs::write(&spec_file, s.to_string()).unwrap();
+    let out = dir.join("out");
+    gimbald(
+        &[
+            "sweep",
+            "run",
+            spec_file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &[],
+    );
+    let cli = std::fs::read(out.join("part-0.parquet")).unwrap();
+    assert_eq!(table_text(served), table_text(cli));
+    let _ = std::fs::remove_dir_all(&dir);
+}
