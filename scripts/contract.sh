@@ -23,10 +23,12 @@ DATA=$(mktemp -d)
 # The fuzzer starts sessions at rate "max" by the dozen on a 2-core machine, which is exactly
 # when run admission answers 503 `overloaded` (tests/api/admission.rs checks that); here it
 # admits every run so that schemathesis judges the API, not how busy the machine is. Its
-# sweeps are kept small (the token is an admin's, which no quota limits): a fuzzed sweep of
-# 200,000 long runs would otherwise keep both cores for the rest of the run.
+# sweeps are kept to 10,000 output intervals each (the token is an admin's, which no quota
+# limits): hundreds of fuzzed sweeps would otherwise keep both cores busy for the rest of the
+# run and slow every request it judges (a download racing a running session's ring buffer
+# then ends early, by design).
 "$BIN" --listen "127.0.0.1:$PORT" --max-sessions 100000 --data-dir "$DATA" \
-  --run-admission-load 1 --sweep-max-steps 1000000 >"$LOG" 2>&1 &
+  --run-admission-load 1 --sweep-max-steps 10000 >"$LOG" 2>&1 &
 SERVER=$!
 trap 'kill "$SERVER" 2>/dev/null || true; rm -rf "$DATA"' EXIT
 if python3 - "$PORT" <<'PY'

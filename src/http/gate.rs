@@ -43,6 +43,8 @@ struct Waiter {
     /// A new request (counted against the queue bound), not admitted work taking its turn
     /// again (a download between chunks, a sweep's next slice).
     bounded: bool,
+    /// Batch work (a sweep's next slice): served only when no other request waits.
+    background: bool,
 }
 
 #[derive(Default)]
@@ -77,14 +79,20 @@ impl Inner {
         }
     }
 
-    /// Hand free slots to waiters: each to the waiting tenant holding the fewest, among equals
-    /// the one served longest ago, its earliest request first.
+    /// Hand free slots to waiters: requests before batch work, then each to the waiting tenant
+    /// holding the fewest, among equals the one served longest ago, its earliest request first.
     fn dispatch(&mut self) {
         while self.free > 0 && !self.waiting.is_empty() {
             let pick = (0..self.waiting.len())
                 .min_by_key(|&i| {
-                    let t = &self.waiting[i].tenant;
-                    (self.held_by(t), self.served.get(t).copied().unwrap_or(0), i)
+                    let w = &self.waiting[i];
+                    let t = &w.tenant;
+                    (
+                        w.background,
+                        self.held_by(t),
+                        self.served.get(t).copied().unwrap_or(0),
+                        i,
+                    )
                 })
                 .expect("not empty");
             let w = self.waiting.remove(pick).expect("in range");
@@ -197,14 +205,20 @@ impl Gate {
         tenant: &str,
         quota: Option<usize>,
     ) -> Result<Permit, ApiError> {
-        self.enter_within(tenant, quota, Some(self.settings.wait))
+        self.enter_within(tenant, quota, Some(self.settings.wait), false)
             .await
     }
 
     /// A slot again for work already admitted (a download between chunks): no quota, no
     /// deadline, no queue bound (it already had its place), the same fair turn.
     pub async fn reenter(self: &Arc<Self>, tenant: &str) -> Result<Permit, ApiError> {
-        self.enter_within(tenant, None, None).await
+        self.enter_within(tenant, None, None, false).await
+    }
+
+    /// A slot for batch work taking its next turn (a sweep's slice): like [`Gate::reenter`],
+    /// but every other waiting request goes first.
+    pub async fn reenter_background(self: &Arc<Self>, tenant: &str) -> Result<Permit, ApiError> {
+        self.enter_within(tenant, None, None, true).await
     }
 
     async fn enter_within(
@@ -212,6 +226,7 @@ impl Gate {
         tenant: &str,
         quota: Option<usize>,
         wait: Option<Duration>,
+        background: bool,
     ) -> Result<Permit, ApiError> {
         let started = Instant::now();
         let tenant: Arc<str> = Arc::from(tenant);
@@ -256,6 +271,7 @@ impl Gate {
                 tenant: tenant.clone(),
                 tx,
                 bounded: wait.is_some(),
+                background,
             });
             g.dispatch();
             let place = Place {
@@ -345,6 +361,37 @@ mod tests {
         // first, then the tenant served longest ago each time; each tenant's own keep order.
         assert_eq!(*order.lock().unwrap(), ["b3", "a0", "b4", "a1", "a2"]);
         assert_eq!(g.load(), (0, 0));
+    }
+
+    #[tokio::test]
+    async fn batch_work_waits_behind_every_request_and_not_against_the_queue_bound() {
+        let g = gate(1, 1, 5_000);
+        let first = g.enter("a", None).await.unwrap();
+        let order = Arc::new(Mutex::new(Vec::new()));
+        let mut tasks = Vec::new();
+        // Two sweep slices queue first (more than the queue bound of 1), then one request of
+        // the tenant that holds the slot, which is still admitted and goes first.
+        for (k, background) in [true, true, false].into_iter().enumerate() {
+            let (g2, order) = (g.clone(), order.clone());
+            tasks.push(tokio::spawn(async move {
+                let p = if background {
+                    g2.reenter_background("a").await.unwrap()
+                } else {
+                    g2.enter("a", None).await.unwrap()
+                };
+                order.lock().unwrap().push(k);
+                tokio::time::sleep(Duration::from_millis(5)).await;
+                drop(p);
+            }));
+            while g.load().1 < k + 1 {
+                tokio::task::yield_now().await;
+            }
+        }
+        drop(first);
+        for t in tasks {
+            t.await.unwrap();
+        }
+        assert_eq!(*order.lock().unwrap(), [2, 0, 1]);
     }
 
     #[tokio::test]

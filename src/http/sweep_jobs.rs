@@ -4,7 +4,8 @@
 //! A sweep computes on the heavy-work gate: one worker per gate slot, each taking a slot in
 //! its fair turn, computing runs for [`SLICE`] on the blocking pool and giving the slot back
 //! (a run longer than a slice is paused and goes on in the worker's next slice, to the same
-//! bits), so a sweep uses every idle core and other heavy requests wait at most a slice.
+//! bits), so a sweep uses every idle core and other heavy requests wait at most a slice: a
+//! waiting sweep worker gets a slot only when no other heavy request waits.
 
 use std::collections::{BTreeMap, HashMap};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
@@ -31,8 +32,9 @@ pub const MAX_SERVICE_RUNS: u64 = 200_000;
 /// Most output intervals of one run in the service (a few seconds of one core): a worker
 /// gives its slot back between runs, so this bounds how long other heavy work waits.
 pub const MAX_SERVICE_RUN_STEPS: u64 = 10_000_000;
-/// How long a worker computes before it gives its gate slot back.
-pub const SLICE: Duration = Duration::from_millis(100);
+/// How long a worker computes before it gives its gate slot back (other heavy requests wait
+/// at most this for a slot a sweep holds; sweeps take their turns after every other request).
+pub const SLICE: Duration = Duration::from_millis(25);
 
 #[derive(Debug)]
 struct JobState {
@@ -251,7 +253,7 @@ async fn worker(job: Arc<SweepJob>, gate: Arc<Gate>) {
         // A cancel while waiting for a slot gives the place up at once.
         let mut cancelled = job.cancelled.subscribe();
         let permit = tokio::select! {
-            p = gate.reenter(&job.owner) => match p {
+            p = gate.reenter_background(&job.owner) => match p {
                 Ok(p) => p,
                 Err(e) => break Some(e.detail().to_string()),
             },
