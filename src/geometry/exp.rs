@@ -5,7 +5,7 @@
 //! Integration: Dormand-Prince 5(4) at rtol = atol = 1e-13 (non-flat); straight lines (flat).
 //! Energy and the Clairaut integral are conserved; the tests check both.
 
-use super::error::{GeometryError, Result, check_finite};
+use super::error::{Result, check_finite};
 use super::ode::dopri5;
 use crate::model::Inertia;
 use crate::torus::Config;
@@ -104,11 +104,6 @@ pub fn geodesic_rhs(inertia: &Inertia, y: &[f64; 4]) -> [f64; 4] {
     ]
 }
 
-/// Most adaptive steps one geodesic may take (a few seconds): a longer one (a fast phi
-/// oscillation of a strongly anisotropic metric followed for long) is refused as not
-/// converged rather than computed for minutes.
-pub const MAX_EXP_STEPS: usize = 10_000_000;
-
 fn integrate(inertia: &Inertia, y0: [f64; 4], t: f64) -> Result<[f64; 4]> {
     // Geodesics are affinely parametrized: the one with velocity v followed for t is the one
     // with velocity t v followed for 1. A very short time is integrated that way, so the
@@ -121,7 +116,7 @@ fn integrate(inertia: &Inertia, y0: [f64; 4], t: f64) -> Result<[f64; 4]> {
     // Steps scale with the length and, through the phi oscillation's frequency, with the
     // anisotropy sqrt(a_max / min(a_min, jy)) of the metric.
     let anisotropy = (inertia.a_max() / inertia.a_min().min(inertia.jy())).sqrt();
-    let steps = 10_000 + (2000.0 * speed * t.abs() * anisotropy).min(MAX_EXP_STEPS as f64) as usize;
+    let steps = 10_000 + (2000.0 * speed * t.abs() * anisotropy).min(1e8) as usize;
     dopri5(
         |_, y| geodesic_rhs(inertia, y),
         0.0,
@@ -131,19 +126,6 @@ fn integrate(inertia: &Inertia, y0: [f64; 4], t: f64) -> Result<[f64; 4]> {
         1e-13,
         steps,
     )
-    .map_err(|e| match e {
-        GeometryError::NotConverged {
-            iterations,
-            residual,
-            ..
-        } if iterations >= steps => GeometryError::NotConverged {
-            what: "the geodesic within its work limit of 10,000,000 steps (a shorter duration \
-                   or a slower velocity would do)",
-            iterations,
-            residual,
-        },
-        e => e,
-    })
 }
 
 /// exp_q(t v): follow the geodesic from q with velocity v for time t (t may be negative).

@@ -108,6 +108,35 @@ pub(crate) fn minimal_geodesics_hinted(
         }
     }
     if all.is_empty() {
+        // Points a hair apart (the search's relative tolerances cannot resolve them): the
+        // geodesic is the straight one of the metric at their midpoint, to a relative error of
+        // the curvature times the squared separation (below 1e-12 here).
+        let (dt, dp) = (
+            crate::torus::shortest_diff(r.theta, p.theta),
+            crate::torus::shortest_diff(r.phi, p.phi),
+        );
+        if dt.abs().max(dp.abs()) < 1e-6 {
+            let a = inertia.a(p.phi + 0.5 * dp);
+            let m = dt.abs().max(dp.abs());
+            let (ut, up) = (dt / m, dp / m);
+            let n = (a * ut * ut + inertia.jy() * up * up).sqrt();
+            let v = [ut / n, up / n];
+            let g = Geodesic {
+                initial_velocity: v,
+                final_velocity: v,
+                length: (a * dt * dt + inertia.jy() * dp * dp).sqrt(),
+                winding: [0, 0],
+                displacement: [dt, dp],
+                clairaut: a * v[0],
+                family: Family::Flat,
+            };
+            return Ok(MinimalGeodesics {
+                distance: g.length,
+                geodesics: vec![g],
+                on_cut_locus: false,
+                margin: f64::INFINITY,
+            });
+        }
         return Err(super::error::GeometryError::NotConverged {
             what: "minimal geodesic search",
             iterations: 0,

@@ -61,6 +61,7 @@ pub struct Heavy {
 pub fn trajectory(
     session: Arc<Session>,
     window: (u64, u64, u64),
+    first: Vec<Sample>,
     encoding: Encoding,
     file_name: String,
     heavy: Option<Heavy>,
@@ -85,6 +86,7 @@ pub fn trajectory(
         at: window.0,
         end: window.1,
         evicted: window.2,
+        first,
         encoding,
         events,
         parts: None,
@@ -216,6 +218,8 @@ struct Encoder {
     at: u64,
     end: u64,
     evicted: u64,
+    /// The window's first chunk, read with the window.
+    first: Vec<Sample>,
     encoding: Encoding,
     events: Vec<EventView>,
     /// The CSV's optional columns (found in a first pass).
@@ -233,6 +237,9 @@ impl Encoder {
     /// Up to [`CHUNK_SAMPLES`] samples from `from` on.
     fn read(&self, from: u64) -> Result<Vec<Sample>, Stop> {
         let want = (self.end.saturating_sub(from) as usize).min(CHUNK_SAMPLES);
+        if from == self.start && want <= self.first.len() {
+            return Ok(self.first[..want].to_vec());
+        }
         self.session
             .history_chunk(from, want)
             .ok_or(Stop::Overtaken)

@@ -145,7 +145,7 @@ pub async fn log(
         (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
         (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "Invalid parameters, or a geodesic beyond the work limit of 10,000,000 steps (`geometry-not-converged`)", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid parameters", body = Problem, content_type = "application/problem+json"),
         (status = 429, description = "The tenant's heavy-jobs quota is used up; retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
         (status = 503, description = "No admission-gate slot in time; retry after `Retry-After`", body = Problem, content_type = "application/problem+json"),
     ))]

@@ -400,7 +400,9 @@ pub async fn get_trajectory(
     ApiQuery(q): ApiQuery<TrajectoryQuery>,
 ) -> Result<Response, ApiError> {
     let session = lookup(&state, &who, &id)?;
-    let window = session.history_window(q.since);
+    // The window and its first chunk at once: a history that fits in one chunk is downloaded
+    // whole even while the session runs and evicts.
+    let (window, first) = session.history_window_chunk(q.since, super::download::CHUNK_SAMPLES);
     let heavy = if window.1 - window.0 > super::download::HEAVY_SAMPLES {
         Some(super::download::Heavy {
             permit: state.heavy(&who).await?,
@@ -417,7 +419,7 @@ pub async fn get_trajectory(
     };
     let name = csv_file_name(session.config.name.as_deref(), session.id);
     Ok(super::download::trajectory(
-        session, window, encoding, name, heavy,
+        session, window, first, encoding, name, heavy,
     ))
 }
 

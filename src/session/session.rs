@@ -455,6 +455,20 @@ impl Session {
         )
     }
 
+    /// [`Session::history_window`] and the window's first `max` samples, taken together, so
+    /// that a running session cannot evict them in between.
+    pub fn history_window_chunk(
+        &self,
+        since: Option<f64>,
+        max: usize,
+    ) -> ((u64, u64, u64), Vec<Sample>) {
+        let d = self.lock();
+        let start = d.history.first_since(since);
+        let window = (start, d.history.recorded(), d.history.evicted());
+        let first = d.history.chunk(start, max).unwrap_or_default();
+        (window, first)
+    }
+
     /// Up to `max` samples from absolute index `from` ([`History::chunk`]).
     pub fn history_chunk(&self, from: u64, max: usize) -> Option<Vec<Sample>> {
         self.lock().history.chunk(from, max)

@@ -390,3 +390,50 @@ async fn overflowing_inputs_are_refused_and_nothing_is_null() {
         assert_eq!(first_null(&r.body, "$"), None, "{}", r.text);
     }
 }
+
+/// A history that fits in one download chunk is read with the download's window, so a running
+/// session evicting samples as fast as it can never cuts such a download short.
+#[tokio::test]
+async fn a_small_history_downloads_whole_while_the_session_runs_flat_out() {
+    let app = TestApp::spawn().await;
+    let id = app
+        .create(&json!({
+            "inertia": crate::helpers::fig10_inertia(),
+            "integrator": {"method": "rk4", "dt": 0.001},
+            "controller": {"type": "pid", "kp": [4, 4], "kd": [4, 4]},
+            "reference": {"type": "setpoint", "theta": 1.0, "phi": 0.5},
+            "history_capacity": 5
+        }))
+        .await;
+    let r = app.run(&id, &json!({"rate": "max", "until": 1.0e9})).await;
+    assert_eq!(r.status, reqwest::StatusCode::OK, "{}", r.text);
+    tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    for format in ["", "?format=csv", "?format=mcap"] {
+        for _ in 0..20 {
+            let r = app
+                .client
+                .get(app.url(&format!("/v1/sessions/{id}/trajectory{format}")))
+                .send()
+                .await
+                .unwrap();
+            assert_eq!(r.status(), reqwest::StatusCode::OK);
+            let body = r.bytes().await.expect("a complete body");
+            if format.is_empty() {
+                let v: serde_json::Value = serde_json::from_slice(&body).unwrap();
+                let t: Vec<f64> = v["samples"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|s| s["t"].as_f64().unwrap())
+                    .collect();
+                // The whole ring buffer, consecutive samples of dt = 1 ms.
+                assert_eq!(t.len(), 5, "{t:?}");
+                assert!(
+                    t.windows(2).all(|w| (w[1] - w[0] - 0.001).abs() < 1e-9),
+                    "{t:?}"
+                );
+            }
+        }
+    }
+    app.pause(&id).await;
+}
