@@ -117,9 +117,15 @@ impl Plan {
     /// The runs of shard `index` of `count`: a contiguous range, the same for a given count
     /// whoever computes it.
     pub fn shard(&self, index: u64, count: u64) -> std::ops::Range<u64> {
-        let bound = |k: u64| ((self.runs as u128 * k as u128) / count as u128) as u64;
-        bound(index)..bound(index + 1)
+        shard_range(self.runs, index, count)
     }
+}
+
+/// Runs `floor(runs index / count)..floor(runs (index + 1) / count)`: shard `index` of `count`
+/// (the one partition the command line, the merge and the service use).
+pub fn shard_range(runs: u64, index: u64, count: u64) -> std::ops::Range<u64> {
+    let bound = |k: u64| ((runs as u128 * k as u128) / count as u128) as u64;
+    bound(index)..bound(index + 1)
 }
 
 /// How a run ended.

@@ -171,7 +171,7 @@ pub fn png(
         metric,
         value_of.is_none(),
         &pts,
-        &values,
+        (vmin, vmax),
         color,
         (x0, x1),
         (y0, y1),
@@ -189,19 +189,13 @@ fn draw(
     metric: &str,
     basin: bool,
     pts: &[(f64, f64, &RunRecord)],
-    values: &[Option<f64>],
+    (vmin, vmax): (f64, f64),
     color: impl Fn(usize) -> RGBColor,
     (x0, x1): (f64, f64),
     (y0, y1): (f64, f64),
     grid: bool,
     (dx, dy): (f64, f64),
 ) -> Result<Vec<u8>, String> {
-    let (vmin, vmax) = values
-        .iter()
-        .flatten()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-            (a.min(*v), b.max(*v))
-        });
     let mut buf = vec![0u8; (WIDTH * HEIGHT * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut buf, (WIDTH, HEIGHT)).into_drawing_area();

@@ -139,8 +139,7 @@ pub struct ShardInfo {
 impl ShardInfo {
     /// The runs of this shard (the partition of [`Plan::shard`]).
     pub fn range(&self) -> std::ops::Range<u64> {
-        let bound = |k: u64| ((self.runs as u128 * k as u128) / self.count as u128) as u64;
-        bound(self.index)..bound(self.index + 1)
+        super::exec::shard_range(self.runs, self.index, self.count)
     }
 }
 
