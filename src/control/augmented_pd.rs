@@ -42,7 +42,7 @@ impl AugmentedPd {
 }
 
 impl Controller for AugmentedPd {
-    #[inline]
+    #[inline(always)]
     fn torque(&self, ctx: &ControlContext) -> Result<[f64; 2], ControlError> {
         check_inputs(NAME, ctx)?;
         let (q, qdot) = q_qdot(ctx.measured);

@@ -35,7 +35,7 @@ impl ComputedTorque {
 }
 
 impl Controller for ComputedTorque {
-    #[inline]
+    #[inline(always)]
     fn torque(&self, ctx: &ControlContext) -> Result<[f64; 2], ControlError> {
         check_inputs(NAME, ctx)?;
         let (q, qdot) = q_qdot(ctx.measured);

@@ -28,7 +28,7 @@ impl ConstantTorque {
 }
 
 impl Controller for ConstantTorque {
-    #[inline]
+    #[inline(always)]
     fn torque(&self, _ctx: &ControlContext) -> Result<[f64; 2], ControlError> {
         Ok(self.torque)
     }

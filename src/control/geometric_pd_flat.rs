@@ -73,7 +73,7 @@ impl GeometricPdFlat {
 }
 
 impl Controller for GeometricPdFlat {
-    #[inline]
+    #[inline(always)]
     fn torque(&self, ctx: &ControlContext) -> Result<[f64; 2], ControlError> {
         Self::check_inertia(ctx.inertia)?;
         check_inputs(NAME, ctx)?;

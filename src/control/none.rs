@@ -7,7 +7,7 @@ use super::law::{ControlContext, ControlError, Controller};
 pub struct NoControl;
 
 impl Controller for NoControl {
-    #[inline]
+    #[inline(always)]
     fn torque(&self, _ctx: &ControlContext) -> Result<[f64; 2], ControlError> {
         Ok([0.0; 2])
     }

@@ -110,6 +110,7 @@ impl Pid {
     }
 
     /// The position error this controller uses.
+    #[inline]
     pub fn error(&self, q: [f64; 2], r: [f64; 2]) -> [f64; 2] {
         if self.unwrapped {
             // Deliberately the raw difference on the real line (the `unwrapped` option).
@@ -150,7 +151,7 @@ impl Pid {
 }
 
 impl Controller for Pid {
-    #[inline]
+    #[inline(always)]
     fn torque(&self, ctx: &ControlContext) -> Result<[f64; 2], ControlError> {
         check_inputs(NAME, ctx)?;
         let (q, qdot) = q_qdot(ctx.measured);

@@ -90,7 +90,7 @@ impl Pointing {
 }
 
 impl Controller for Pointing {
-    #[inline]
+    #[inline(always)]
     fn torque(&self, ctx: &ControlContext) -> Result<[f64; 2], ControlError> {
         check_inputs(NAME, ctx)?;
         let s = ctx.measured;

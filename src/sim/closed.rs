@@ -31,13 +31,13 @@ use std::sync::Arc;
 
 use super::error::{LoopError, SimError};
 use super::method::Method;
-use super::stepper::{Flow, Stepper};
+use super::stepper::{Flow, Stages, Stepper};
 use crate::control::{
     ControlContext, ControlError, Controller, Law, RefSample, Scratch, StageLaw, TrackingError,
     pointing_error_angle, tracking_error,
 };
 use crate::model::{Inertia, State, state_derivative};
-use crate::ode::{OdeError, StepStats};
+use crate::ode::{OdeError, StepStats, rk4_step};
 use crate::plant::{Disturbance, Plant, StickSlip};
 use crate::reference::{Preimage, Reference};
 
@@ -387,6 +387,7 @@ impl Closed {
 
     /// Advance one output interval [t, t1] (output index n -> n + 1); commits only on success.
     /// With `record`, also returns what the sample at t1 records.
+    #[inline]
     pub(super) fn step(
         &mut self,
         inertia: &Inertia,
@@ -415,6 +416,22 @@ impl Closed {
             t1,
             record,
         };
+        if period_steps.is_none()
+            && cfg.plant.friction.is_none()
+            && matches!(run.stepper, Stepper::Rk4 { .. })
+        {
+            return match law {
+                Law::None(l) => rk4_continuous(l, &cfg, run, &i, state),
+                Law::ConstantTorque(l) => rk4_continuous(l, &cfg, run, &i, state),
+                Law::Pid(l) => rk4_continuous(l, &cfg, run, &i, state),
+                Law::ComputedTorque(l) => rk4_continuous(l, &cfg, run, &i, state),
+                Law::Pointing(l) => rk4_continuous(l, &cfg, run, &i, state),
+                Law::AugmentedPd(l) => rk4_continuous(l, &cfg, run, &i, state),
+                Law::GeometricPdFlat(l) => rk4_continuous(l, &cfg, run, &i, state),
+                Law::GeometricPd(l) => rk4_continuous(l, &cfg, run, &i, state),
+                Law::Other(l) => rk4_continuous(l.as_ref(), &cfg, run, &i, state),
+            };
+        }
         match law {
             Law::None(l) => step_with(l, &cfg, run, &i, state),
             Law::ConstantTorque(l) => step_with(l, &cfg, run, &i, state),
@@ -594,11 +611,27 @@ fn step_with<L: StageLaw + ?Sized>(
     if !i.record && !fsal {
         return Ok(None);
     }
-    let evaluated = flow.at.eval(t1, &next, integral, flow.scratch);
+    Ok(here_at_end(&mut flow, run, i, &next, integral, fsal))
+}
+
+/// The continuous loop at the end of an interval, at (t1, next, integral): what the sample
+/// records and, when the method starts with f at its start (`fsal`), the next interval's
+/// first stage.
+#[inline(always)]
+fn here_at_end<L: StageLaw + ?Sized>(
+    flow: &mut LoopFlow<'_, '_, L>,
+    run: &mut Run,
+    i: &Interval,
+    next: &State,
+    integral: [f64; 2],
+    fsal: bool,
+) -> Option<Recorded> {
+    let (t1, plant, reference) = (i.t1, flow.plant, flow.at.reference);
+    let evaluated = flow.at.eval(t1, next, integral, flow.scratch);
     let (u, r) = match evaluated {
         Ok((u, dz, r)) => {
             if fsal {
-                let k = flow.derivative(t1, &next, u, dz);
+                let k = flow.derivative(t1, next, u, dz);
                 run.here = Some(Here { u, k });
                 if L::USES_SCRATCH {
                     run.here_scratch = *flow.scratch;
@@ -610,11 +643,71 @@ fn step_with<L: StageLaw + ?Sized>(
         // interval fails at its first stage).
         Err(_) => ([0.0; 2], flow.at.reference_at(t1, [next.theta, next.phi])),
     };
-    Ok(i.record.then(|| Recorded {
+    i.record.then(|| Recorded {
         torque: plant.saturate(u),
         reference: reference.is_some().then_some(r),
         measured: None,
-    }))
+    })
+}
+
+/// [`step_with`] for the common case, continuous control integrated by RK4 without friction,
+/// in a function of its own: the general one carries the adaptive and implicit integrators,
+/// the sampled mode and friction's roll-back, and compiled together their spills cost this
+/// path as much as its arithmetic. Same operations in the same order, so the same bits.
+#[inline(never)]
+fn rk4_continuous<L: StageLaw + ?Sized>(
+    law: &L,
+    cfg: &Cfg,
+    run: &mut Run,
+    i: &Interval,
+    state: &mut State,
+) -> Result<Option<Recorded>, SimError> {
+    let (inertia, t, t1) = (i.inertia, i.t, i.t1);
+    let plant = cfg.plant;
+    let here = run.here.as_ref();
+    let mut scratch = if L::USES_SCRATCH {
+        if here.is_some() {
+            run.here_scratch
+        } else {
+            run.ls.scratch
+        }
+    } else {
+        Scratch::default()
+    };
+    let reference = cfg.control.reference.as_deref();
+    let integral = run.ls.integral;
+    let mut flow = LoopFlow {
+        at: At {
+            law,
+            reference,
+            inertia,
+            cache: RefCache::new(reference),
+        },
+        plant,
+        ideal: plant.torque_limit.is_none() && matches!(plant.disturbance, Disturbance::None),
+        stick: run.ls.stick,
+        held: None,
+        scratch: &mut scratch,
+        failure: None,
+        first: here.map(|h| h.k),
+    };
+    let x0 = x6(state, integral);
+    let x1 = rk4_step(&mut Stages(&mut flow), t, &x0, t1 - t);
+    flow.check(t1, &x1)?;
+    if let Stepper::Rk4 { stats } = &mut run.stepper {
+        stats.steps += 1;
+        stats.evaluations += 4;
+    }
+    let next = State::new(x1[0], x1[1], x1[2], x1[3]);
+    let integral = [x1[4], x1[5]];
+    // Committed from here on: nothing below fails.
+    *state = next;
+    run.ls.integral = integral;
+    run.here = None;
+    if L::USES_SCRATCH {
+        run.ls.scratch = *flow.scratch;
+    }
+    Ok(here_at_end(&mut flow, run, i, &next, integral, true))
 }
 
 /// The last reference sample of a time-only reference, by time (stages at the same time share

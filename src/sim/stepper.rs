@@ -46,7 +46,7 @@ pub(super) trait Flow<const N: usize> {
 }
 
 /// A flow's right-hand side as the integrators call it (inlined into their stages).
-struct Stages<'a, F>(&'a mut F);
+pub(super) struct Stages<'a, F>(pub(super) &'a mut F);
 
 impl<const N: usize, F: Flow<N>> Rhs<N> for Stages<'_, F> {
     #[inline(always)]
