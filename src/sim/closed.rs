@@ -30,7 +30,7 @@
 use std::sync::Arc;
 
 use super::error::{LoopError, SimError};
-use super::method::Method;
+use super::method::{MAX_INTERNAL_STEPS_PER_INTERVAL, Method};
 use super::stepper::{Flow, Stages, Stepper};
 use crate::control::{
     ControlContext, ControlError, Controller, Law, RefSample, Scratch, StageLaw, TrackingError,
@@ -416,21 +416,12 @@ impl Closed {
             t1,
             record,
         };
-        if period_steps.is_none()
-            && cfg.plant.friction.is_none()
-            && matches!(run.stepper, Stepper::Rk4 { .. })
-        {
-            return match law {
-                Law::None(l) => rk4_continuous(l, &cfg, run, &i, state),
-                Law::ConstantTorque(l) => rk4_continuous(l, &cfg, run, &i, state),
-                Law::Pid(l) => rk4_continuous(l, &cfg, run, &i, state),
-                Law::ComputedTorque(l) => rk4_continuous(l, &cfg, run, &i, state),
-                Law::Pointing(l) => rk4_continuous(l, &cfg, run, &i, state),
-                Law::AugmentedPd(l) => rk4_continuous(l, &cfg, run, &i, state),
-                Law::GeometricPdFlat(l) => rk4_continuous(l, &cfg, run, &i, state),
-                Law::GeometricPd(l) => rk4_continuous(l, &cfg, run, &i, state),
-                Law::Other(l) => rk4_continuous(l.as_ref(), &cfg, run, &i, state),
-            };
+        if period_steps.is_none() && cfg.plant.friction.is_none() {
+            match run.stepper {
+                Stepper::Rk4 { .. } => return law_continuous::<true>(law, &cfg, run, &i, state),
+                Stepper::Dopri5(_) => return law_continuous::<false>(law, &cfg, run, &i, state),
+                Stepper::ImplicitMidpoint { .. } => {}
+            }
         }
         match law {
             Law::None(l) => step_with(l, &cfg, run, &i, state),
@@ -490,6 +481,28 @@ impl Closed {
             on_cut_locus: (self.control.controller.name() == "geometric_pd")
                 .then_some(ls.scratch.on_cut_locus),
         }
+    }
+}
+
+/// [`continuous`] for the law `law` holds (RK4 when `RK4`, else DOPRI5).
+#[inline(always)]
+fn law_continuous<const RK4: bool>(
+    law: &Law,
+    cfg: &Cfg,
+    run: &mut Run,
+    i: &Interval,
+    state: &mut State,
+) -> Result<Option<Recorded>, SimError> {
+    match law {
+        Law::None(l) => continuous::<_, RK4>(l, cfg, run, i, state),
+        Law::ConstantTorque(l) => continuous::<_, RK4>(l, cfg, run, i, state),
+        Law::Pid(l) => continuous::<_, RK4>(l, cfg, run, i, state),
+        Law::ComputedTorque(l) => continuous::<_, RK4>(l, cfg, run, i, state),
+        Law::Pointing(l) => continuous::<_, RK4>(l, cfg, run, i, state),
+        Law::AugmentedPd(l) => continuous::<_, RK4>(l, cfg, run, i, state),
+        Law::GeometricPdFlat(l) => continuous::<_, RK4>(l, cfg, run, i, state),
+        Law::GeometricPd(l) => continuous::<_, RK4>(l, cfg, run, i, state),
+        Law::Other(l) => continuous::<_, RK4>(l.as_ref(), cfg, run, i, state),
     }
 }
 
@@ -650,12 +663,12 @@ fn here_at_end<L: StageLaw + ?Sized>(
     })
 }
 
-/// [`step_with`] for the common case, continuous control integrated by RK4 without friction,
-/// in a function of its own: the general one carries the adaptive and implicit integrators,
+/// [`step_with`] for the common case, continuous control without friction integrated by RK4
+/// (`RK4`) or DOPRI5, in a function of its own: the general one carries the implicit midpoint,
 /// the sampled mode and friction's roll-back, and compiled together their spills cost this
 /// path as much as its arithmetic. Same operations in the same order, so the same bits.
 #[inline(never)]
-fn rk4_continuous<L: StageLaw + ?Sized>(
+fn continuous<L: StageLaw + ?Sized, const RK4: bool>(
     law: &L,
     cfg: &Cfg,
     run: &mut Run,
@@ -664,7 +677,8 @@ fn rk4_continuous<L: StageLaw + ?Sized>(
 ) -> Result<Option<Recorded>, SimError> {
     let (inertia, t, t1) = (i.inertia, i.t, i.t1);
     let plant = cfg.plant;
-    let here = run.here.as_ref();
+    // Only RK4 (which starts with f at its start) keeps the loop at the current instant.
+    let here = if RK4 { run.here.as_ref() } else { None };
     let mut scratch = if L::USES_SCRATCH {
         if here.is_some() {
             run.here_scratch
@@ -692,12 +706,38 @@ fn rk4_continuous<L: StageLaw + ?Sized>(
         first: here.map(|h| h.k),
     };
     let x0 = x6(state, integral);
-    let x1 = rk4_step(&mut Stages(&mut flow), t, &x0, t1 - t);
-    flow.check(t1, &x1)?;
-    if let Stepper::Rk4 { stats } = &mut run.stepper {
-        stats.steps += 1;
-        stats.evaluations += 4;
-    }
+    let x1 = match &mut run.stepper {
+        Stepper::Rk4 { stats } if RK4 => {
+            let x1 = rk4_step(&mut Stages(&mut flow), t, &x0, t1 - t);
+            flow.check(t1, &x1)?;
+            stats.steps += 1;
+            stats.evaluations += 4;
+            x1
+        }
+        Stepper::Dopri5(d) if !RK4 => {
+            if t1 <= d.time() {
+                // Inside the last accepted step: dense output only, nothing changes.
+                let x1 =
+                    d.advance_to(&mut Stages(&mut flow), t1, MAX_INTERNAL_STEPS_PER_INTERVAL)?;
+                flow.check(t1, &x1)?;
+                x1
+            } else {
+                let backup = d.clone();
+                let x1 = d
+                    .advance_to(&mut Stages(&mut flow), t1, MAX_INTERNAL_STEPS_PER_INTERVAL)
+                    .map_err(SimError::from)
+                    .and_then(|x1| flow.check(t1, &x1).map(|()| x1));
+                match x1 {
+                    Ok(x1) => x1,
+                    Err(e) => {
+                        *d = backup;
+                        return Err(e);
+                    }
+                }
+            }
+        }
+        _ => unreachable!("continuous::<RK4> is called for its own stepper"),
+    };
     let next = State::new(x1[0], x1[1], x1[2], x1[3]);
     let integral = [x1[4], x1[5]];
     // Committed from here on: nothing below fails.
@@ -707,7 +747,10 @@ fn rk4_continuous<L: StageLaw + ?Sized>(
     if L::USES_SCRATCH {
         run.ls.scratch = *flow.scratch;
     }
-    Ok(here_at_end(&mut flow, run, i, &next, integral, true))
+    if !i.record && !RK4 {
+        return Ok(None);
+    }
+    Ok(here_at_end(&mut flow, run, i, &next, integral, RK4))
 }
 
 /// The last reference sample of a time-only reference, by time (stages at the same time share
