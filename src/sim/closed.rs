@@ -535,35 +535,11 @@ fn step_with<L: StageLaw + ?Sized>(
     let fsal = run.stepper.starts_with_f_at_start();
     let here = if sampled { None } else { run.here.as_ref() };
     let first = here.filter(|_| fsal).map(|h| h.k);
-    // The scratch the stages carry: the one after the evaluation at the start of the interval
-    // when that is known, else the committed one.
-    let mut scratch = if L::USES_SCRATCH {
-        if here.is_some() {
-            run.here_scratch
-        } else {
-            run.ls.scratch
-        }
-    } else {
-        Scratch::default()
-    };
+    let mut scratch = carried_scratch::<L>(run, here.is_some());
     let reference = cfg.control.reference.as_deref();
-    let mut flow = LoopFlow {
-        at: At {
-            law,
-            reference,
-            inertia,
-            cache: RefCache::new(reference),
-        },
-        plant,
-        ideal: plant.torque_limit.is_none()
-            && matches!(plant.disturbance, Disturbance::None)
-            && plant.friction.is_none(),
-        stick,
-        held: sampled.then_some(held),
-        scratch: &mut scratch,
-        failure: None,
-        first,
-    };
+    let mut flow = LoopFlow::new(law, cfg, inertia, stick, &mut scratch);
+    flow.held = sampled.then_some(held);
+    flow.first = first;
     // Friction decides after the interval, where the controller may still fail: keep the
     // integrator to put back (friction is not the fast path).
     let backup = plant.friction.is_some().then(|| run.stepper.clone());
@@ -676,35 +652,12 @@ fn continuous<L: StageLaw + ?Sized, const RK4: bool>(
     state: &mut State,
 ) -> Result<Option<Recorded>, SimError> {
     let (inertia, t, t1) = (i.inertia, i.t, i.t1);
-    let plant = cfg.plant;
     // Only RK4 (which starts with f at its start) keeps the loop at the current instant.
     let here = if RK4 { run.here.as_ref() } else { None };
-    let mut scratch = if L::USES_SCRATCH {
-        if here.is_some() {
-            run.here_scratch
-        } else {
-            run.ls.scratch
-        }
-    } else {
-        Scratch::default()
-    };
-    let reference = cfg.control.reference.as_deref();
+    let mut scratch = carried_scratch::<L>(run, here.is_some());
     let integral = run.ls.integral;
-    let mut flow = LoopFlow {
-        at: At {
-            law,
-            reference,
-            inertia,
-            cache: RefCache::new(reference),
-        },
-        plant,
-        ideal: plant.torque_limit.is_none() && matches!(plant.disturbance, Disturbance::None),
-        stick: run.ls.stick,
-        held: None,
-        scratch: &mut scratch,
-        failure: None,
-        first: here.map(|h| h.k),
-    };
+    let mut flow = LoopFlow::new(law, cfg, inertia, run.ls.stick, &mut scratch);
+    flow.first = here.map(|h| h.k);
     let x0 = x6(state, integral);
     let x1 = match &mut run.stepper {
         Stepper::Rk4 { stats } if RK4 => {
@@ -838,6 +791,49 @@ struct LoopFlow<'a, 's, L: StageLaw + ?Sized> {
     failure: Option<ControlError>,
     /// f(t, x) at the start of the interval, when already known.
     first: Option<[f64; 6]>,
+}
+
+/// The scratch the stages of an interval carry: the one after the evaluation at its start
+/// when that is known (`here_known`), else the committed one (none for a law without scratch).
+#[inline(always)]
+fn carried_scratch<L: StageLaw + ?Sized>(run: &Run, here_known: bool) -> Scratch {
+    match (L::USES_SCRATCH, here_known) {
+        (false, _) => Scratch::default(),
+        (true, true) => run.here_scratch,
+        (true, false) => run.ls.scratch,
+    }
+}
+
+impl<'a, 's, L: StageLaw + ?Sized> LoopFlow<'a, 's, L> {
+    /// The continuous loop's right-hand side for one interval, in friction mode `stick`
+    /// (callers set `held` for sampled control and `first` when f at the start is known).
+    #[inline(always)]
+    fn new(
+        law: &'a L,
+        cfg: &Cfg<'a>,
+        inertia: &'a Inertia,
+        stick: StickSlip,
+        scratch: &'s mut Scratch,
+    ) -> Self {
+        let (plant, reference) = (cfg.plant, cfg.control.reference.as_deref());
+        Self {
+            at: At {
+                law,
+                reference,
+                inertia,
+                cache: RefCache::new(reference),
+            },
+            plant,
+            ideal: plant.torque_limit.is_none()
+                && matches!(plant.disturbance, Disturbance::None)
+                && plant.friction.is_none(),
+            stick,
+            held: None,
+            scratch,
+            failure: None,
+            first: None,
+        }
+    }
 }
 
 impl<L: StageLaw + ?Sized> LoopFlow<'_, '_, L> {
