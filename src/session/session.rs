@@ -41,8 +41,9 @@ pub(super) struct SessionData {
     pub(super) history: History,
     /// The current control configuration (core values).
     pub(super) control: Control,
-    /// Its echo in the caller's form.
-    pub(super) echo: ControlEcho,
+    /// Its echo in the caller's form (shared with drafts: a mutation that does not change it,
+    /// such as every runner batch, does not copy it).
+    pub(super) echo: Arc<ControlEcho>,
     /// Live changes, oldest first (the newest [`MAX_EVENTS`]).
     pub(super) events: VecDeque<Event>,
     /// Live changes ever made (the index the next one gets).
@@ -182,7 +183,7 @@ pub(super) type Hook<'a> = dyn FnMut(u64, f64) -> Result<(), SessionError> + Sen
 pub(super) struct Draft {
     pub(super) sim: Simulation,
     control: Control,
-    echo: ControlEcho,
+    echo: Arc<ControlEcho>,
     capacity: usize,
     /// The last `capacity` new samples, and how many were recorded in all.
     samples: VecDeque<Sample>,
@@ -301,8 +302,10 @@ impl Draft {
                 .map_err(change_error)?;
         }
         match kind {
-            ChangeKind::Controller => self.echo.controller = echo.clone().unwrap_or_default(),
-            ChangeKind::Reference => self.echo.reference = echo.clone(),
+            ChangeKind::Controller => {
+                Arc::make_mut(&mut self.echo).controller = echo.clone().unwrap_or_default()
+            }
+            ChangeKind::Reference => Arc::make_mut(&mut self.echo).reference = echo.clone(),
         }
         self.control = control;
         self.event = Some(Event {
@@ -352,7 +355,7 @@ impl Session {
             sim,
             history,
             control: config.control.clone(),
-            echo: config.echo.clone(),
+            echo: Arc::new(config.echo.clone()),
             events: VecDeque::new(),
             changes: 0,
             log: LogPosition::default(),
@@ -477,7 +480,10 @@ impl Session {
     /// The current control configuration in the caller's form, and the live changes so far.
     pub fn control_echo(&self) -> (ControlEcho, Vec<Event>) {
         let d = self.lock();
-        (d.echo.clone(), d.events.iter().cloned().collect())
+        (
+            ControlEcho::clone(&d.echo),
+            d.events.iter().cloned().collect(),
+        )
     }
 
     /// The live changes from index `from` on that are still kept, and the index the next change

@@ -47,8 +47,17 @@ impl<W: Sink<Message> + Unpin> Writer<W> {
 
     /// Send a message; false when the client is gone or stopped reading.
     pub async fn send(&mut self, msg: Message) -> bool {
+        // Most sends complete at once (the socket has room): those arm no timer, which at
+        // thousands of streams would be a timer-wheel entry, and its lock, per frame.
+        let mut sending = self.tx.send(msg);
+        let first =
+            std::future::poll_fn(|cx| std::task::Poll::Ready(Pin::new(&mut sending).poll(cx)))
+                .await;
+        if let std::task::Poll::Ready(r) = first {
+            return r.is_ok();
+        }
         matches!(
-            tokio::time::timeout(SEND_TIMEOUT, self.tx.send(msg)).await,
+            tokio::time::timeout(SEND_TIMEOUT, sending).await,
             Ok(Ok(()))
         )
     }
