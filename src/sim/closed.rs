@@ -13,7 +13,9 @@
 //! update, stick/slip transition, controller or reference change).
 
 //!
-//! The hot path ([`Closed::step`]) is compiled per controller type ([`Law`], [`StageLaw`]): no
+//! The hot path ([`Closed::step`]) is compiled per controller type ([`Law`], [`StageLaw`]), and
+//! its common case (continuous control without friction on RK4 or DOPRI5) in a function of its
+//! own, `continuous`, apart from sampled control, friction and the implicit midpoint: no
 //! virtual call per stage, the torque and the integral rate from one evaluation. Per interval it
 //! hoists what the stages share (the plant's options, whether the reference depends on time
 //! alone, so that stages at the same time share one reference sample), and in continuous
@@ -219,6 +221,27 @@ impl Cfg<'_> {
     }
 }
 
+/// `$call` with `$l` bound to the controller behind `$law` by its concrete type: one
+/// monomorphization of the call per controller type (dynamic dispatch for a foreign one).
+macro_rules! by_law {
+    ($law:expr, |$l:ident| $call:expr) => {
+        match $law {
+            Law::None($l) => $call,
+            Law::ConstantTorque($l) => $call,
+            Law::Pid($l) => $call,
+            Law::ComputedTorque($l) => $call,
+            Law::Pointing($l) => $call,
+            Law::AugmentedPd($l) => $call,
+            Law::GeometricPdFlat($l) => $call,
+            Law::GeometricPd($l) => $call,
+            Law::Other(other) => {
+                let $l = other.as_ref();
+                $call
+            }
+        }
+    };
+}
+
 impl Closed {
     pub(super) fn new(
         method: &Method,
@@ -418,22 +441,16 @@ impl Closed {
         };
         if period_steps.is_none() && cfg.plant.friction.is_none() {
             match run.stepper {
-                Stepper::Rk4 { .. } => return law_continuous::<true>(law, &cfg, run, &i, state),
-                Stepper::Dopri5(_) => return law_continuous::<false>(law, &cfg, run, &i, state),
+                Stepper::Rk4 { .. } => {
+                    return by_law!(law, |l| continuous::<_, true>(l, &cfg, run, &i, state));
+                }
+                Stepper::Dopri5(_) => {
+                    return by_law!(law, |l| continuous::<_, false>(l, &cfg, run, &i, state));
+                }
                 Stepper::ImplicitMidpoint { .. } => {}
             }
         }
-        match law {
-            Law::None(l) => step_with(l, &cfg, run, &i, state),
-            Law::ConstantTorque(l) => step_with(l, &cfg, run, &i, state),
-            Law::Pid(l) => step_with(l, &cfg, run, &i, state),
-            Law::ComputedTorque(l) => step_with(l, &cfg, run, &i, state),
-            Law::Pointing(l) => step_with(l, &cfg, run, &i, state),
-            Law::AugmentedPd(l) => step_with(l, &cfg, run, &i, state),
-            Law::GeometricPdFlat(l) => step_with(l, &cfg, run, &i, state),
-            Law::GeometricPd(l) => step_with(l, &cfg, run, &i, state),
-            Law::Other(l) => step_with(l.as_ref(), &cfg, run, &i, state),
-        }
+        by_law!(law, |l| step_with(l, &cfg, run, &i, state))
     }
 
     /// The actuator torque that applies now (saturated).
@@ -481,28 +498,6 @@ impl Closed {
             on_cut_locus: (self.control.controller.name() == "geometric_pd")
                 .then_some(ls.scratch.on_cut_locus),
         }
-    }
-}
-
-/// [`continuous`] for the law `law` holds (RK4 when `RK4`, else DOPRI5).
-#[inline(always)]
-fn law_continuous<const RK4: bool>(
-    law: &Law,
-    cfg: &Cfg,
-    run: &mut Run,
-    i: &Interval,
-    state: &mut State,
-) -> Result<Option<Recorded>, SimError> {
-    match law {
-        Law::None(l) => continuous::<_, RK4>(l, cfg, run, i, state),
-        Law::ConstantTorque(l) => continuous::<_, RK4>(l, cfg, run, i, state),
-        Law::Pid(l) => continuous::<_, RK4>(l, cfg, run, i, state),
-        Law::ComputedTorque(l) => continuous::<_, RK4>(l, cfg, run, i, state),
-        Law::Pointing(l) => continuous::<_, RK4>(l, cfg, run, i, state),
-        Law::AugmentedPd(l) => continuous::<_, RK4>(l, cfg, run, i, state),
-        Law::GeometricPdFlat(l) => continuous::<_, RK4>(l, cfg, run, i, state),
-        Law::GeometricPd(l) => continuous::<_, RK4>(l, cfg, run, i, state),
-        Law::Other(l) => continuous::<_, RK4>(l.as_ref(), cfg, run, i, state),
     }
 }
 
