@@ -72,8 +72,14 @@ pub fn new_token(tenant: &str, admin: bool, created: i64) -> (String, TokenRecor
 
 /// SHA-256 of a secret, hex.
 pub fn hash(secret: &str) -> String {
-    let d = Sha256::digest(secret.as_bytes());
-    d.iter().map(|b| format!("{b:02x}")).collect()
+    const HEX: &[u8; 16] = b"0123456789abcdef";
+    // Every request's token is hashed: one allocation, no formatting machinery per byte.
+    let mut out = String::with_capacity(64);
+    for b in Sha256::digest(secret.as_bytes()) {
+        out.push(HEX[usize::from(b >> 4)] as char);
+        out.push(HEX[usize::from(b & 15)] as char);
+    }
+    out
 }
 
 /// A tenant name: 1 to 63 characters of `a-z`, `0-9`, `-`, `_`, starting with a letter or digit.

@@ -149,7 +149,9 @@ pub async fn record(state: State<AppState>, req: Request, next: Next) -> Respons
             .as_ref()
             .and_then(|v| v.to_str().ok())
             .unwrap_or("");
-        tracing::info!(target: "gimbald::access", method = %method, route = %route, status,
+        // Fields as `&str` (recorded as strings), not `%` (formatted through `Display`).
+        let method: &str = &method;
+        tracing::info!(target: "gimbald::access", method, route, status,
             latency_us = elapsed.as_micros() as u64, request_id = id, tenant, "request");
     }
     resp

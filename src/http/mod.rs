@@ -215,11 +215,8 @@ async fn edge_checks(
     next: axum::middleware::Next,
 ) -> axum::response::Response {
     use axum::response::IntoResponse;
-    let id = req
-        .headers()
-        .get("x-request-id")
-        .and_then(|v| v.to_str().ok())
-        .map(str::to_string);
+    // Kept as the header value (shared bytes); made a string only for a problem.
+    let id = req.headers().get("x-request-id").cloned();
     let resp = if req.headers().len() > MAX_HEADERS {
         ApiError::new(
             ProblemType::HeadersTooLarge,
@@ -233,7 +230,10 @@ async fn edge_checks(
         .headers()
         .get(axum::http::header::CONTENT_TYPE)
         .is_some_and(|v| v.as_bytes() == b"application/problem+json");
-    let Some(id) = id.filter(|_| is_problem) else {
+    let Some(id) = id
+        .filter(|_| is_problem)
+        .and_then(|v| v.to_str().ok().map(str::to_string))
+    else {
         return resp;
     };
     let (parts, body) = resp.into_parts();

@@ -85,9 +85,13 @@ impl Limits {
         };
         let mut b = self.buckets.lock().unwrap_or_else(|e| e.into_inner());
         let now = Instant::now();
-        let (tokens, at) = b
-            .entry(who.tenant.clone())
-            .or_insert((q.burst.max(1.0), now));
+        // Looked up by `&str` first: the tenant's name is copied once, not per request.
+        if !b.contains_key(who.tenant.as_str()) {
+            b.insert(who.tenant.clone(), (q.burst.max(1.0), now));
+        }
+        let Some((tokens, at)) = b.get_mut(who.tenant.as_str()) else {
+            return Ok(());
+        };
         *tokens = (*tokens + now.duration_since(*at).as_secs_f64() * q.rate).min(q.burst.max(1.0));
         *at = now;
         if *tokens >= 1.0 {
