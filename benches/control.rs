@@ -1,10 +1,11 @@
 //! Controller and closed-loop benchmarks (issue 9), all on this machine's core library:
 //!
 //! * `torque/<controller>`: one torque evaluation through `dyn Controller`;
-//! * `closed_loop_rk4/<controller>/<reference>/{library,library_with_sample,inlined}`: 1,000
+//! * `closed_loop_rk4/<controller>/<reference>/{library,library_with_sample,library_steps,inlined}`: 1,000
 //!   RK4 steps (dt = 1e-3; 20 for the curved geometric PD on a sinusoid) of the closed loop from
 //!   its initial state (criterion's throughput line gives steps/s; time / 1,000 is ns/step): `Simulation::advance` (the step alone),
-//!   `Simulation::step` (the step and its recorded sample), and a hand-inlined RK4 loop of the
+//!   `Simulation::step` (the step and its recorded sample), `Simulation::steps` (the batch the
+//!   session and the sweeps run: every sample built and handed to a sink), and a hand-inlined RK4 loop of the
 //!   same law, reference and dynamics written out in this file (the target is library <= 1.2x
 //!   inlined). The inlined loop follows the library's formulas operation by operation, so the
 //!   two agree to the bit; the setup checks that over 2,000 steps;
@@ -38,7 +39,7 @@ use gimbald::geometry::transport::transport_along_geodesic;
 use gimbald::model::{Inertia, State};
 use gimbald::plant::Plant;
 use gimbald::reference::{Reference, Setpoint, Sinusoid};
-use gimbald::sim::{ControlLoop, Method, Sample, Simulation};
+use gimbald::sim::{ControlLoop, Method, Sample, SimError, Simulation};
 use gimbald::torus::{Config, shortest_diff};
 
 const DT: f64 = 1e-3;
@@ -617,6 +618,20 @@ fn bench_pair<L: InlineLaw, R: InlineRef>(
             BatchSize::SmallInput,
         )
     });
+    g.bench_function(format!("{name}/{rname}/library_steps"), |b| {
+        b.iter_batched_ref(
+            || proto.clone(),
+            |sim| {
+                sim.steps(batch, |s, _| {
+                    black_box(s);
+                    Ok::<_, SimError>(true)
+                })
+                .unwrap();
+                black_box(sim.state().theta)
+            },
+            BatchSize::SmallInput,
+        )
+    });
     g.bench_function(format!("{name}/{rname}/inlined"), |b| {
         b.iter_batched_ref(
             || Inlined::new(inline_law, inline_r, inertia, s0),
@@ -822,11 +837,14 @@ fn pd_setpoint() -> Reference {
 }
 
 /// Run `n` output intervals, recording every sample into `out` (cleared first).
+/// `n` samples into `out`, through `Simulation::steps` as the session records them.
 fn record(sim: &mut Simulation, n: usize, out: &mut Vec<Sample>) {
     out.clear();
-    for _ in 0..n {
-        out.push(sim.step().unwrap());
-    }
+    sim.steps(n as u64, |s, _| {
+        out.push(*s);
+        Ok::<_, SimError>(true)
+    })
+    .unwrap();
 }
 
 /// The Rust port of the plain C RK4 PD loop (`gcc -O2`, 64.4 ns/step on this machine in the

@@ -175,6 +175,16 @@ enum Budget {
     Refuse(u64),
 }
 
+/// Why a batch of intervals stopped: the simulation failed ([`SessionError::Sim`]) or the
+/// session's per-interval checks refused.
+struct Stepping(SessionError);
+
+impl From<SimError> for Stepping {
+    fn from(e: SimError) -> Self {
+        Self(SessionError::Sim(e))
+    }
+}
+
 /// What a long step calls between intervals: progress, cancellation.
 pub(super) type Hook<'a> = dyn FnMut(u64, f64) -> Result<(), SessionError> + Send + 'a;
 
@@ -219,51 +229,53 @@ impl Draft {
         self.samples
             .reserve(self.capacity.min(n as usize).min(1 << 16));
         // The clock is read every 16 intervals, or sooner when the adaptive method has taken
-        // many internal steps since the last reading (one interval can hold many).
-        let mut internal = before.steps + before.rejected;
-        let mut internal_at_check = internal;
+        // many internal steps since the last reading (one interval can hold many): before
+        // interval i, i.e. after interval i - 1, never after the last one.
+        let mut internal_at_check = before.steps + before.rejected;
         let watched = deadline.is_some() || hook.is_some();
-        for i in 0..n {
-            if watched && (i % 16 == 15 || internal - internal_at_check > 1024) {
+        let (samples, capacity, recorded) = (&mut self.samples, self.capacity, &mut self.recorded);
+        let mut done = 0u64;
+        let run = self.sim.steps(n, |s: &Sample, now: &StepStats| {
+            done += 1;
+            if s.state.theta_dot.abs() > MAX_RATE || s.state.phi_dot.abs() > MAX_RATE {
+                return Err(Stepping(SessionError::Overflow { t: s.t }));
+            }
+            let internal = now.steps + now.rejected;
+            if limited && internal - before.steps - before.rejected > MAX_INTERNAL_STEPS_PER_REQUEST
+            {
+                return Err(Stepping(
+                    WorkLimit::InternalSteps {
+                        max: MAX_INTERNAL_STEPS_PER_REQUEST,
+                        t: s.t,
+                    }
+                    .into(),
+                ));
+            }
+            if samples.len() == capacity {
+                samples.pop_front();
+            }
+            samples.push_back(*s);
+            *recorded += 1;
+            let i = done;
+            if watched && i < n && (i % 16 == 15 || internal - internal_at_check > 1024) {
                 internal_at_check = internal;
                 if let Some(h) = hook.as_mut() {
-                    h(i, self.sim.time())?;
+                    h(i, s.t).map_err(Stepping)?;
                 }
                 if let Some((d, budget)) = deadline
                     && std::time::Instant::now() > d
                 {
-                    match budget {
-                        Budget::Partial => break,
+                    return match budget {
+                        Budget::Partial => Ok(false),
                         Budget::Refuse(seconds) => {
-                            return Err(WorkLimit::WallTime {
-                                seconds,
-                                t: self.sim.time(),
-                            }
-                            .into());
+                            Err(Stepping(WorkLimit::WallTime { seconds, t: s.t }.into()))
                         }
-                    }
+                    };
                 }
             }
-            let s = self.sim.step().map_err(SessionError::Sim)?;
-            if s.state.theta_dot.abs() > MAX_RATE || s.state.phi_dot.abs() > MAX_RATE {
-                return Err(SessionError::Overflow { t: s.t });
-            }
-            let now = self.sim.stats();
-            internal = now.steps + now.rejected;
-            if limited && internal - before.steps - before.rejected > MAX_INTERNAL_STEPS_PER_REQUEST
-            {
-                return Err(WorkLimit::InternalSteps {
-                    max: MAX_INTERNAL_STEPS_PER_REQUEST,
-                    t: s.t,
-                }
-                .into());
-            }
-            if self.samples.len() == self.capacity {
-                self.samples.pop_front();
-            }
-            self.samples.push_back(s);
-            self.recorded += 1;
-        }
+            Ok(true)
+        });
+        run.map_err(|Stepping(e)| e)?;
         let after = self.sim.stats();
         Ok(StepStats {
             steps: after.steps - before.steps,

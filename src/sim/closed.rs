@@ -22,7 +22,9 @@
 //! control it evaluates the loop once at the new instant: that evaluation gives the sample's
 //! torque and reference and is the next interval's first stage (RK4's k1, the implicit
 //! midpoint's predictor), so nothing is evaluated twice. Nothing is allocated or cloned per
-//! step; a failed step commits nothing.
+//! step; a failed step commits nothing. Batches of intervals ([`Closed::run`], behind
+//! `Simulation::steps`) run that common case in one loop compiled per controller and caller,
+//! so no result or sample is returned and copied between intervals.
 //!
 //! Why one file of some 750 lines: the continuous and sampled modes, the stage evaluation and
 //! the live changes all work on the private loop state (`LoopState`) whose copy-and-commit
@@ -453,6 +455,54 @@ impl Closed {
         by_law!(law, |l| step_with(l, &cfg, run, &i, state))
     }
 
+    /// Whether [`Closed::run`] takes this loop (continuous control without friction on RK4 or
+    /// DOPRI5); otherwise the caller steps interval by interval.
+    pub(super) fn runs_in_batches(&self) -> bool {
+        self.period_steps.is_none()
+            && self.plant.friction.is_none()
+            && !matches!(self.run.stepper, Stepper::ImplicitMidpoint { .. })
+    }
+
+    /// `count` intervals from `clock.n` in one loop (see `continuous_run`); only when
+    /// [`Closed::runs_in_batches`]. Returns the intervals done.
+    pub(super) fn run<E, F>(
+        &mut self,
+        inertia: &Inertia,
+        clock: Clock<'_>,
+        (count, state): (u64, &mut State),
+        sink: &mut F,
+    ) -> Result<u64, E>
+    where
+        E: From<SimError>,
+        F: FnMut(f64, &State, Recorded, &StepStats) -> Result<bool, E>,
+    {
+        debug_assert!(self.runs_in_batches());
+        let Self {
+            control,
+            plant,
+            law,
+            period_steps,
+            period,
+            run,
+        } = self;
+        let cfg = Cfg {
+            control,
+            plant,
+            period_steps: *period_steps,
+            period: *period,
+        };
+        let work = (count, state);
+        if matches!(run.stepper, Stepper::Rk4 { .. }) {
+            by_law!(law, |l| continuous_run::<_, true, E, F>(
+                l, &cfg, run, inertia, clock, work, sink
+            ))
+        } else {
+            by_law!(law, |l| continuous_run::<_, false, E, F>(
+                l, &cfg, run, inertia, clock, work, sink
+            ))
+        }
+    }
+
     /// The actuator torque that applies now (saturated).
     pub(super) fn current_torque(&self, inertia: &Inertia, t: f64, state: &State) -> [f64; 2] {
         let u = self
@@ -640,6 +690,73 @@ fn here_at_end<L: StageLaw + ?Sized>(
 /// path as much as its arithmetic. Same operations in the same order, so the same bits.
 #[inline(never)]
 fn continuous<L: StageLaw + ?Sized, const RK4: bool>(
+    law: &L,
+    cfg: &Cfg,
+    run: &mut Run,
+    i: &Interval,
+    state: &mut State,
+) -> Result<Option<Recorded>, SimError> {
+    continuous_interval::<L, RK4>(law, cfg, run, i, state)
+}
+
+/// `count` intervals of [`continuous`] in one loop compiled per controller and sink: the
+/// interval's body, the sample and the caller's per-interval work inline into it, so nothing
+/// is returned or copied between intervals. Each interval commits (and advances `clock.n`)
+/// before `sink` sees it, with the interval's end time; `sink` returning `false` stops after
+/// that interval.
+#[inline(never)]
+fn continuous_run<L, const RK4: bool, E, F>(
+    law: &L,
+    cfg: &Cfg,
+    run: &mut Run,
+    inertia: &Inertia,
+    clock: Clock<'_>,
+    (count, state): (u64, &mut State),
+    sink: &mut F,
+) -> Result<u64, E>
+where
+    L: StageLaw + ?Sized,
+    E: From<SimError>,
+    F: FnMut(f64, &State, Recorded, &StepStats) -> Result<bool, E>,
+{
+    for done in 1..=count {
+        let n = *clock.n;
+        let i = Interval {
+            inertia,
+            n,
+            t: clock.time(n),
+            t1: clock.time(n + 1),
+            record: true,
+        };
+        let recorded = continuous_interval::<L, RK4>(law, cfg, run, &i, state)?;
+        *clock.n = n + 1;
+        let Some(recorded) = recorded else {
+            unreachable!("an interval asked to record returns its record")
+        };
+        if !sink(i.t1, state, recorded, &run.stepper.stats())? {
+            return Ok(done);
+        }
+    }
+    Ok(count)
+}
+
+/// Output instants t0 + n dt (the formula of [`super::Simulation::time`]) and the output index.
+pub(super) struct Clock<'a> {
+    pub(super) t0: f64,
+    pub(super) dt: f64,
+    pub(super) n: &'a mut u64,
+}
+
+impl Clock<'_> {
+    #[inline(always)]
+    fn time(&self, n: u64) -> f64 {
+        self.t0 + n as f64 * self.dt
+    }
+}
+
+/// The body of [`continuous`] (inlined into it and into [`continuous_run`]).
+#[inline(always)]
+fn continuous_interval<L: StageLaw + ?Sized, const RK4: bool>(
     law: &L,
     cfg: &Cfg,
     run: &mut Run,

@@ -2,7 +2,7 @@
 
 use std::sync::Arc;
 
-use super::closed::{Closed, ControlLoop, ControlReport, Recorded};
+use super::closed::{Clock, Closed, ControlLoop, ControlReport, Recorded};
 use super::error::{LoopError, SimError};
 use super::method::Method;
 use super::sample::{Sample, SampleControl};
@@ -188,15 +188,7 @@ impl Simulation {
         let recorded = self.advance_interval(true)?;
         let (t, state) = (self.time(), self.state);
         Ok(match recorded {
-            Some(r) => Sample {
-                t,
-                state,
-                torque: r.torque,
-                control: Some(SampleControl {
-                    reference: r.reference.map(|r| [r.q[0], r.q[1], r.qdot[0], r.qdot[1]]),
-                    measured: r.measured,
-                }),
-            },
+            Some(r) => closed_sample(t, state, r),
             None => Sample {
                 t,
                 state,
@@ -204,6 +196,45 @@ impl Simulation {
                 control: None,
             },
         })
+    }
+
+    /// Up to `count` calls of [`Simulation::step`], each sample handed to `sink` with the
+    /// integrator's counters so far as soon as its interval is committed; `sink` returning
+    /// `Ok(false)` stops after that interval, an error stops the run with that error (the
+    /// intervals before it stay done). Returns the intervals done. The same samples as
+    /// `step` gives, but for the common closed loop (continuous control without friction, RK4
+    /// or DOPRI5) in one loop compiled per controller and sink, with no call, result or
+    /// sample copied between intervals.
+    pub fn steps<E, F>(&mut self, count: u64, mut sink: F) -> Result<u64, E>
+    where
+        E: From<SimError>,
+        F: FnMut(&Sample, &StepStats) -> Result<bool, E>,
+    {
+        let (t0, dt) = (self.t0, self.method.dt());
+        if let Engine::Closed(c) = &mut self.engine
+            && c.runs_in_batches()
+        {
+            let clock = Clock {
+                t0,
+                dt,
+                n: &mut self.n,
+            };
+            return c.run(
+                &self.inertia,
+                clock,
+                (count, &mut self.state),
+                &mut |t: f64, state: &State, r: Recorded, stats: &StepStats| {
+                    sink(&closed_sample(t, *state, r), stats)
+                },
+            );
+        }
+        for done in 1..=count {
+            let s = self.step()?;
+            if !sink(&s, &self.stats())? {
+                return Ok(done);
+            }
+        }
+        Ok(count)
     }
 
     /// Advance by one output interval without recording a sample (the integrator step alone).
@@ -276,5 +307,19 @@ impl Flow<4> for OpenFlow<'_> {
             u[0],
             0.5 * y[2] * y[2] * da / (a * a) + u[1],
         ]
+    }
+}
+
+/// The sample at the end of a closed-loop interval, at time `t`.
+#[inline(always)]
+fn closed_sample(t: f64, state: State, r: Recorded) -> Sample {
+    Sample {
+        t,
+        state,
+        torque: r.torque,
+        control: Some(SampleControl {
+            reference: r.reference.map(|r| [r.q[0], r.q[1], r.qdot[0], r.qdot[1]]),
+            measured: r.measured,
+        }),
     }
 }

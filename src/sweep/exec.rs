@@ -301,38 +301,50 @@ pub fn resume(
     stop: impl Fn() -> bool,
 ) -> Outcome {
     let r = &mut *run;
-    while r.done < r.steps {
-        if r.done % 1024 == 1023 && stop() {
-            return Outcome::Paused(run);
+    if r.done % 1024 == 1023 && r.done < r.steps && stop() {
+        return Outcome::Paused(run);
+    }
+    let mut paused = false;
+    let (acc, last_ref, record, done, steps) = (
+        &mut r.acc,
+        &mut r.last_ref,
+        &mut r.record,
+        &mut r.done,
+        r.steps,
+    );
+    let ran = r.sim.steps(steps - *done, |s, _| {
+        *done += 1;
+        let rs = s.control.and_then(|c| c.reference);
+        *last_ref = rs;
+        acc.push(s.t, &s.state, s.torque, rs.map(|x| [x[0], x[1]]));
+        let st = s.state;
+        if st.theta_dot.abs().max(st.phi_dot.abs()) > DIVERGED_SPEED {
+            record.status = Status::Diverged;
+            record.message = Some(format!(
+                "speed above {DIVERGED_SPEED:e} rad/s at t = {}",
+                s.t
+            ));
+            return Ok(false);
         }
+        // Asked before every 1,024th step, i.e. after the one before it.
+        if *done % 1024 == 1023 && *done < steps && stop() {
+            paused = true;
+            return Ok(false);
+        }
+        Ok::<_, SimError>(true)
+    });
+    if let Err(e) = ran {
+        // The failed step counts as done (it is not retried).
         r.done += 1;
-        match r.sim.step() {
-            Ok(s) => {
-                let rs = s.control.and_then(|c| c.reference);
-                r.last_ref = rs;
-                r.acc
-                    .push(s.t, &s.state, s.torque, rs.map(|x| [x[0], x[1]]));
-                let st = s.state;
-                if st.theta_dot.abs().max(st.phi_dot.abs()) > DIVERGED_SPEED {
-                    r.record.status = Status::Diverged;
-                    r.record.message = Some(format!(
-                        "speed above {DIVERGED_SPEED:e} rad/s at t = {}",
-                        s.t
-                    ));
-                    break;
-                }
-            }
-            Err(e) => {
-                r.record.status = match &e {
-                    SimError::Ode(OdeError::NonFinite { .. }) => Status::Diverged,
-                    SimError::Ode(OdeError::WorkLimit { .. })
-                    | SimError::Ode(OdeError::StepSizeUnderflow { .. }) => Status::WorkLimit,
-                    _ => Status::Failed,
-                };
-                r.record.message = Some(e.to_string());
-                break;
-            }
-        }
+        r.record.status = match &e {
+            SimError::Ode(OdeError::NonFinite { .. }) => Status::Diverged,
+            SimError::Ode(OdeError::WorkLimit { .. })
+            | SimError::Ode(OdeError::StepSizeUnderflow { .. }) => Status::WorkLimit,
+            _ => Status::Failed,
+        };
+        r.record.message = Some(e.to_string());
+    } else if paused {
+        return Outcome::Paused(run);
     }
     let Running {
         setup,

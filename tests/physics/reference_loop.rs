@@ -29,8 +29,8 @@ use gimbald::model::{Inertia, State};
 use gimbald::plant::{Disturbance, Friction, Plant, Sensor, StickSlip, TorqueLimit};
 use gimbald::reference::{Direction, Reference, Samples, Setpoint, Sinusoid, Waypoint, Waypoints};
 use gimbald::sim::{
-    ControlLoop, Dopri5, MAX_INTERNAL_STEPS_PER_INTERVAL, Method, Sample, Simulation, StepStats,
-    implicit_midpoint_step, rk4_step,
+    ControlLoop, Dopri5, MAX_INTERNAL_STEPS_PER_INTERVAL, Method, Sample, SimError, Simulation,
+    StepStats, implicit_midpoint_step, rk4_step,
 };
 
 /// The straightforward loop.
@@ -323,6 +323,7 @@ fn bits(s: &Sample) -> Vec<u64> {
 }
 
 /// A change applied to both loops after a number of output intervals.
+#[derive(Clone)]
 enum Change {
     Reference(Option<Reference>),
     Controller(Arc<dyn Controller>),
@@ -376,7 +377,10 @@ fn check(case: Case) {
         "{}: initial state and torque",
         case.name
     );
+    let mut batched = sim.clone();
+    let mut samples = Vec::with_capacity(case.steps);
     let mut change = case.change;
+    let batched_change = change.clone();
     for k in 0..case.steps {
         if let Some((at, _)) = &change
             && *at == k
@@ -396,6 +400,7 @@ fn check(case: Case) {
             .step()
             .unwrap_or_else(|e| panic!("{}: step {k}: {e}", case.name));
         let b = straight.step();
+        samples.push(bits(&a));
         assert_eq!(
             bits(&a),
             bits(&b),
@@ -414,6 +419,51 @@ fn check(case: Case) {
         _ => straight.stats,
     };
     assert_eq!(sim.stats(), expected, "{}: step statistics", case.name);
+    // The same intervals through `Simulation::steps` (the batch the session and the sweeps
+    // use), in batches of assorted sizes up to the change and after it: the same samples, bit
+    // for bit, and the same statistics; a sink that stops ends the batch after that interval.
+    let mut got = Vec::with_capacity(case.steps);
+    let sizes = [1u64, 2, 5, 16, 37, 100];
+    let mut change = batched_change;
+    let mut b = 0;
+    while got.len() < case.steps {
+        let k = got.len();
+        if let Some((at, _)) = &change
+            && *at == k
+        {
+            match change.take().unwrap().1 {
+                Change::Reference(r) => batched.set_reference(r).unwrap(),
+                Change::Controller(c) => batched.set_controller(c).unwrap(),
+            }
+        }
+        let until = change.as_ref().map_or(case.steps, |(at, _)| *at);
+        let ask = sizes[b % sizes.len()].min((until - k) as u64);
+        // Every third batch is stopped by its sink after its first interval.
+        let stop_early = b % 3 == 2;
+        b += 1;
+        let done = batched
+            .steps(ask, |smp, _| {
+                got.push(bits(smp));
+                Ok::<_, SimError>(!stop_early)
+            })
+            .unwrap_or_else(|e| panic!("{}: steps from {k}: {e}", case.name));
+        assert_eq!(done, if stop_early { 1 } else { ask }, "{}", case.name);
+    }
+    for (k, (a, b)) in samples.iter().zip(&got).enumerate() {
+        assert_eq!(a, b, "{}: batched sample {k} differs", case.name);
+    }
+    assert_eq!(
+        batched.stats(),
+        expected,
+        "{}: batched statistics",
+        case.name
+    );
+    assert_eq!(
+        batched.state().to_array().map(f64::to_bits),
+        sim.state().to_array().map(f64::to_bits),
+        "{}",
+        case.name
+    );
 }
 
 fn sinusoid() -> Reference {
