@@ -9,7 +9,14 @@ use std::f64::consts::{PI, TAU};
 /// Wrap an angle (radians) into [0, 2 pi).
 #[inline]
 pub fn wrap_2pi(x: f64) -> f64 {
-    let r = x.rem_euclid(TAU);
+    // fmod is exact and gives x itself when |x| < 2 pi, so there (the common case, an angle
+    // difference near zero) rem_euclid is x or x + 2 pi: the same bits without the
+    // software fmod, which costs a controller evaluation as much as its arithmetic.
+    let r = if x.abs() < TAU {
+        if x < 0.0 { x + TAU } else { x }
+    } else {
+        x.rem_euclid(TAU)
+    };
     // rem_euclid can return TAU itself for tiny negative inputs because of rounding.
     if r >= TAU { 0.0 } else { r }
 }
@@ -75,6 +82,43 @@ impl Config {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn wrapping_skips_fmod_with_the_same_bits() {
+        let plain = |x: f64| {
+            let r = x.rem_euclid(TAU);
+            if r >= TAU { 0.0 } else { r }
+        };
+        let mut xs = vec![
+            0.0,
+            -0.0,
+            TAU,
+            -TAU,
+            TAU.next_down(),
+            (-TAU).next_up(),
+            PI,
+            -PI,
+            1e-300,
+            -1e-300,
+            -1e-17,
+            f64::MIN_POSITIVE,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            1e300,
+        ];
+        // A deterministic spread over (-3 tau, 3 tau) (a 64-bit LCG).
+        let mut u: u64 = 0x9e37_79b9_7f4a_7c15;
+        for _ in 0..100_000 {
+            u = u
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            xs.push(((u >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 6.0 * TAU);
+        }
+        for x in xs {
+            assert_eq!(wrap_2pi(x).to_bits(), plain(x).to_bits(), "{x:e}");
+        }
+    }
 
     #[test]
     fn wrap_ranges() {
