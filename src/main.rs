@@ -311,6 +311,7 @@ async fn main() -> ExitCode {
             .with_current_span(true)
             .with_env_filter(filter)
             .with_writer(writer)
+            .event_format(gimbald::http::access_log::JsonLines::default())
             .init();
     } else {
         tracing_subscriber::fmt()

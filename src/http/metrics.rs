@@ -140,6 +140,7 @@ pub async fn record(state: State<AppState>, req: Request, next: Next) -> Respons
     let elapsed = t0.elapsed();
     let status = resp.status().as_u16();
     request_metrics(route, &method, status).record(elapsed.as_secs_f64());
+    // Target `super::access_log::TARGET` (a macro needs the literal).
     if tracing::enabled!(target: "gimbald::access", tracing::Level::INFO) {
         let tenant = resp
             .extensions()

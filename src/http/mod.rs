@@ -4,6 +4,7 @@
 //! and render. The OpenAPI 3.1 document is generated from the handlers' annotations
 //! ([`openapi`]); `api/openapi.json` is that document, checked by a test.
 
+pub mod access_log;
 pub mod admission;
 pub mod analysis;
 pub mod auth;
