@@ -7,9 +7,12 @@
 //! used more than `threshold` of the machine's cores, or more than [`LAGGING_SHARE`] of the
 //! running sessions (at least one) trailed real time by more than [`LAG_LIMIT`] simulated
 //! seconds while the runners used at least [`LAGGING_LOAD`] x `threshold` (a session asking
-//! for more than one core can do lags on an idle machine too). Runs already going are never stopped; they report their lag. The figures are in
-//! `/healthz` and the metrics (`gimbald_runner_load`, `gimbald_runner_admission_load`,
-//! `gimbald_runs_lagging`, `gimbald_rejections_total{reason="runners"}`).
+//! for more than one core can do lags on an idle machine too), or the streams skipped more than
+//! [`DROPPED_SHARE`] of their due frames while the runners or the whole process used more than
+//! `threshold` of the cores. Runs already going are never stopped; they report their lag. The
+//! figures are in `/healthz` and the metrics (`gimbald_runner_load`,
+//! `gimbald_runner_admission_load`, `gimbald_runs_lagging`, `gimbald_stream_dropped_share`,
+//! `gimbald_rejections_total{reason="runners"}`).
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering::Relaxed};
@@ -26,6 +29,11 @@ pub const LAG_LIMIT: f64 = 0.25;
 pub const LAGGING_SHARE: f64 = 0.05;
 /// Lagging sessions close admission only above this share of the threshold load.
 pub const LAGGING_LOAD: f64 = 0.5;
+/// Share of the streams' due frames skipped over a period that closes admission (with the
+/// runners, or the whole process, using more than `threshold` of the cores).
+pub const DROPPED_SHARE: f64 = 0.1;
+/// Frames the streams must have had due over a period for their skipped share to count.
+pub const MIN_FRAMES_DUE: u64 = 600;
 /// Default share of the cores the runners may use before new runs are refused.
 pub const DEFAULT_THRESHOLD: f64 = 0.8;
 
@@ -38,6 +46,9 @@ pub struct RunAdmission {
     load: AtomicU64,
     running: AtomicUsize,
     lagging: AtomicUsize,
+    frames_due: AtomicU64,
+    dropped_share: AtomicU64,
+    process_load: AtomicU64,
 }
 
 /// One sample.
@@ -49,6 +60,13 @@ pub struct Sample {
     pub running: usize,
     /// Running sessions lagging by more than [`LAG_LIMIT`].
     pub lagging: usize,
+    /// State frames the streams had due over the last period (sent or skipped).
+    pub frames_due: u64,
+    /// The share of those the streams skipped.
+    pub dropped_share: f64,
+    /// Share of the cores the whole process used over the last period (runners, streams,
+    /// requests); 0 where the platform does not tell.
+    pub process_load: f64,
 }
 
 impl RunAdmission {
@@ -61,6 +79,9 @@ impl RunAdmission {
             load: AtomicU64::new(0f64.to_bits()),
             running: AtomicUsize::new(0),
             lagging: AtomicUsize::new(0),
+            frames_due: AtomicU64::new(0),
+            dropped_share: AtomicU64::new(0f64.to_bits()),
+            process_load: AtomicU64::new(0f64.to_bits()),
         }
     }
 
@@ -70,6 +91,9 @@ impl RunAdmission {
             load: f64::from_bits(self.load.load(Relaxed)),
             running: self.running.load(Relaxed),
             lagging: self.lagging.load(Relaxed),
+            frames_due: self.frames_due.load(Relaxed),
+            dropped_share: f64::from_bits(self.dropped_share.load(Relaxed)),
+            process_load: f64::from_bits(self.process_load.load(Relaxed)),
         }
     }
 
@@ -102,6 +126,22 @@ impl RunAdmission {
                 self.cores
             ));
         }
+        // Streams skipping frames count on a busy process only (the runners, or the whole
+        // process, above the threshold): one client that reads slowly skips frames on an idle
+        // machine.
+        if s.frames_due >= MIN_FRAMES_DUE
+            && s.dropped_share > DROPPED_SHARE
+            && s.load.max(s.process_load) >= self.threshold
+        {
+            return Some(format!(
+                "the streams skipped {:.0}% of their frames over the last {} s, with the server \
+                 using {:.0}% of the {} cores",
+                100.0 * s.dropped_share,
+                SAMPLE_PERIOD.as_secs_f64(),
+                100.0 * s.load.max(s.process_load),
+                self.cores
+            ));
+        }
         None
     }
 
@@ -126,9 +166,25 @@ impl RunAdmission {
         self.load.store(s.load.to_bits(), Relaxed);
         self.running.store(s.running, Relaxed);
         self.lagging.store(s.lagging, Relaxed);
+        self.frames_due.store(s.frames_due, Relaxed);
+        self.dropped_share.store(s.dropped_share.to_bits(), Relaxed);
+        self.process_load.store(s.process_load.to_bits(), Relaxed);
+        metrics::gauge!("gimbald_stream_dropped_share").set(s.dropped_share);
         metrics::gauge!("gimbald_runner_load").set(s.load);
         metrics::gauge!("gimbald_runs_lagging").set(s.lagging as f64);
     }
+}
+
+/// The process's CPU time (user + system), s, from `/proc/self/stat` (Linux; in USER_HZ = 100
+/// ticks per second, fixed by the kernel's ABI); `None` elsewhere.
+fn process_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the command name (which is in parentheses and may hold spaces): state is
+    // field 3, utime 14 and stime 15.
+    let rest = &stat[stat.rfind(')')? + 1..];
+    let mut f = rest.split_whitespace().skip(11);
+    let (u, s): (f64, f64) = (f.next()?.parse().ok()?, f.next()?.parse().ok()?);
+    Some((u + s) / 100.0)
 }
 
 /// Sample every [`SAMPLE_PERIOD`] until the server stops.
@@ -139,6 +195,8 @@ pub fn spawn_sampler(admission: Arc<RunAdmission>, registry: Arc<Registry>) {
         tokio::pin!(stopping);
         let mut tick = tokio::time::interval(SAMPLE_PERIOD);
         let (mut at, mut busy) = (Instant::now(), crate::session::load::busy_seconds());
+        let mut frames = super::stream::conn::frame_counts();
+        let mut cpu = process_cpu_seconds();
         loop {
             tokio::select! {
                 _ = tick.tick() => {}
@@ -148,6 +206,16 @@ pub fn spawn_sampler(admission: Arc<RunAdmission>, registry: Arc<Registry>) {
             let wall = now.duration_since(at).as_secs_f64().max(1e-3);
             let load = (b - busy) / wall / admission.cores as f64;
             (at, busy) = (now, b);
+            let f = super::stream::conn::frame_counts();
+            let (sent, dropped) = (f.0 - frames.0, f.1 - frames.1);
+            frames = f;
+            let frames_due = sent + dropped;
+            let c = process_cpu_seconds();
+            let process_load = match (c, cpu) {
+                (Some(c), Some(c0)) => (c - c0) / wall / admission.cores as f64,
+                _ => 0.0,
+            };
+            cpu = c;
             let (mut running, mut lagging) = (0, 0);
             for s in registry.list() {
                 let info = s.run_info();
@@ -160,6 +228,9 @@ pub fn spawn_sampler(admission: Arc<RunAdmission>, registry: Arc<Registry>) {
                 load,
                 running,
                 lagging,
+                frames_due,
+                dropped_share: dropped as f64 / frames_due.max(1) as f64,
+                process_load,
             });
         }
     });
@@ -177,6 +248,9 @@ mod tests {
                 load,
                 running,
                 lagging,
+                frames_due: 0,
+                dropped_share: 0.0,
+                process_load: 0.0,
             });
             a.saturated().is_some()
         };
@@ -199,10 +273,47 @@ mod tests {
             load: 1.0,
             running: 10,
             lagging: 10,
+            frames_due: 10_000,
+            dropped_share: 0.9,
+            process_load: 1.0,
         });
         assert!(
             off.saturated().is_none(),
             "a threshold of 1 admits every run"
+        );
+    }
+
+    #[test]
+    fn admission_closes_when_the_streams_skip_frames_on_a_busy_machine() {
+        let a = RunAdmission::new(0.8, 2);
+        let at = |process_load, frames_due, dropped_share| {
+            a.store(Sample {
+                load: 0.3,
+                running: 100,
+                lagging: 0,
+                frames_due,
+                dropped_share,
+                process_load,
+            });
+            a.saturated()
+        };
+        assert!(
+            at(0.9, 30_000, 0.05).is_none(),
+            "5% skipped is still admitted"
+        );
+        let why = at(0.9, 30_000, 0.5).expect("half the frames skipped, the server busy");
+        assert!(why.contains("skipped 50% of their frames"), "{why}");
+        assert!(
+            at(0.5, 30_000, 0.5).is_none(),
+            "skipping on a machine with room: slow clients"
+        );
+        assert!(
+            at(0.9, MIN_FRAMES_DUE - 1, 1.0).is_none(),
+            "too few frames to judge"
+        );
+        assert!(
+            process_cpu_seconds().is_some_and(|s| s >= 0.0),
+            "Linux: the process's CPU time"
         );
     }
 }

@@ -70,6 +70,10 @@ fn describe() {
         "gimbald_stream_frames_dropped_total",
         "State frames skipped for slow stream clients (latest wins)"
     );
+    describe_gauge!(
+        "gimbald_stream_dropped_share",
+        "Share of the streams' due state frames skipped over the last admission period"
+    );
     describe_histogram!(
         "gimbald_store_commit_seconds",
         metrics::Unit::Seconds,

@@ -25,6 +25,18 @@ static FRAMES_SENT: std::sync::LazyLock<metrics::Counter> =
 static FRAMES_DROPPED: std::sync::LazyLock<metrics::Counter> =
     std::sync::LazyLock::new(|| metrics::counter!("gimbald_stream_frames_dropped_total"));
 
+/// State frames sent and skipped by every stream since the start (counters: take differences),
+/// for run admission: streams skipping frames on a busy machine mean it is past what it can
+/// serve.
+static SENT_N: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+static DROPPED_N: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+/// (frames sent, frames skipped) by all streams so far.
+pub fn frame_counts() -> (u64, u64) {
+    use std::sync::atomic::Ordering::Relaxed;
+    (SENT_N.load(Relaxed), DROPPED_N.load(Relaxed))
+}
+
 /// The sending half of a connection: frame numbering, drop accounting, send timeouts.
 pub struct Writer<W> {
     tx: W,
@@ -66,8 +78,10 @@ impl<W: Sink<Message> + Unpin> Writer<W> {
     pub async fn frame(&mut self, f: frame::StateFrame) -> bool {
         let msg = f.encode(self.seq, self.dropped, self.format);
         FRAMES_SENT.increment(1);
+        SENT_N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         if self.dropped > 0 {
             FRAMES_DROPPED.increment(self.dropped);
+            DROPPED_N.fetch_add(self.dropped, std::sync::atomic::Ordering::Relaxed);
         }
         self.seq += 1;
         self.dropped = 0;
