@@ -304,6 +304,26 @@ impl Closed {
         })
     }
 
+    /// The configuration, the law and the run state, borrowed apart (for the hot path).
+    #[inline(always)]
+    fn split(&mut self) -> (Cfg<'_>, &Law, &mut Run) {
+        let Self {
+            control,
+            plant,
+            law,
+            period_steps,
+            period,
+            run,
+        } = self;
+        let cfg = Cfg {
+            control,
+            plant,
+            period_steps: *period_steps,
+            period: *period,
+        };
+        (cfg, law, run)
+    }
+
     fn cfg(&self) -> Cfg<'_> {
         Cfg {
             control: &self.control,
@@ -420,20 +440,7 @@ impl Closed {
         state: &mut State,
         record: bool,
     ) -> Result<Option<Recorded>, SimError> {
-        let Self {
-            control,
-            plant,
-            law,
-            period_steps,
-            period,
-            run,
-        } = self;
-        let cfg = Cfg {
-            control,
-            plant,
-            period_steps: *period_steps,
-            period: *period,
-        };
+        let (cfg, law, run) = self.split();
         let i = Interval {
             inertia,
             n,
@@ -441,7 +448,7 @@ impl Closed {
             t1,
             record,
         };
-        if period_steps.is_none() && cfg.plant.friction.is_none() {
+        if cfg.period_steps.is_none() && cfg.plant.friction.is_none() {
             match run.stepper {
                 Stepper::Rk4 { .. } => {
                     return by_law!(law, |l| continuous::<_, true>(l, &cfg, run, &i, state));
@@ -477,20 +484,7 @@ impl Closed {
         F: FnMut(f64, &State, Recorded, &StepStats) -> Result<bool, E>,
     {
         debug_assert!(self.runs_in_batches());
-        let Self {
-            control,
-            plant,
-            law,
-            period_steps,
-            period,
-            run,
-        } = self;
-        let cfg = Cfg {
-            control,
-            plant,
-            period_steps: *period_steps,
-            period: *period,
-        };
+        let (cfg, law, run) = self.split();
         let work = (count, state);
         if matches!(run.stepper, Stepper::Rk4 { .. }) {
             by_law!(law, |l| continuous_run::<_, true, E, F>(
