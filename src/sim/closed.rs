@@ -825,6 +825,7 @@ struct RefCache {
 }
 
 impl RefCache {
+    #[inline(always)]
     fn new(reference: Option<&Reference>) -> Self {
         Self {
             time_only: reference.is_some_and(|r| r.direction().is_none()),
@@ -849,6 +850,10 @@ impl<L: StageLaw + ?Sized> At<'_, L> {
         let Some(reference) = self.reference else {
             return RefSample::default();
         };
+        // The commonest reference, a constant, without the call through the enum.
+        if let Reference::Setpoint(sp) = reference {
+            return sp.sample();
+        }
         if !self.cache.time_only {
             return reference.sample(t, q);
         }
