@@ -440,6 +440,8 @@ impl Closed {
         state: &mut State,
         record: bool,
     ) -> Result<Option<Recorded>, SimError> {
+        // The common case, on the continuous path (the rule the batches use).
+        let fast = self.runs_in_batches();
         let (cfg, law, run) = self.split();
         let i = Interval {
             inertia,
@@ -448,16 +450,12 @@ impl Closed {
             t1,
             record,
         };
-        if cfg.period_steps.is_none() && cfg.plant.friction.is_none() {
-            match run.stepper {
-                Stepper::Rk4 { .. } => {
-                    return by_law!(law, |l| continuous::<_, true>(l, &cfg, run, &i, state));
-                }
-                Stepper::Dopri5(_) => {
-                    return by_law!(law, |l| continuous::<_, false>(l, &cfg, run, &i, state));
-                }
-                Stepper::ImplicitMidpoint { .. } => {}
-            }
+        if fast {
+            return if matches!(run.stepper, Stepper::Rk4 { .. }) {
+                by_law!(law, |l| continuous::<_, true>(l, &cfg, run, &i, state))
+            } else {
+                by_law!(law, |l| continuous::<_, false>(l, &cfg, run, &i, state))
+            };
         }
         by_law!(law, |l| step_with(l, &cfg, run, &i, state))
     }
