@@ -297,9 +297,8 @@ pub fn search_extra_branches(
     let node = |i: usize, j: usize| {
         Config::new(p.theta + h * (i as f64 + 0.5), p.phi + h * (j as f64 + 0.5))
     };
-    let mut hints = Hints::default();
-    let mut dir_dist = |x: Config| -> Result<(f64, f64)> {
-        let m = minimal_geodesics_hinted(inertia, p, x, Some(&mut hints))?;
+    let dir_dist = |x: Config, hints: &mut Hints| -> Result<(f64, f64)> {
+        let m = minimal_geodesics_hinted(inertia, p, x, Some(hints))?;
         Ok((
             frame_angle(inertia, p.phi, m.geodesics[0].initial_velocity),
             m.distance,
@@ -307,12 +306,20 @@ pub fn search_extra_branches(
     };
     let mut ang = vec![0.0; n * n];
     let mut dist = vec![0.0; n * n];
+    // The nodes as a continuation: along each column of the grid (equally spaced in phi,
+    // extrapolated hints), columns in alternate directions so that a column starts next to
+    // where the last one ended.
+    let mut hints = Hints::uniform();
     for i in 0..n {
-        for j in 0..n {
-            (ang[i * n + j], dist[i * n + j]) = dir_dist(node(i, j))?;
+        hints.restart_line();
+        for jj in 0..n {
+            let j = if i % 2 == 0 { jj } else { n - 1 - jj };
+            (ang[i * n + j], dist[i * n + j]) = dir_dist(node(i, j), &mut hints)?;
         }
     }
-    let mut dir = |x: Config| dir_dist(x).map(|r| r.0);
+    // the bisections: each a continuation of its own (seeded from the last one)
+    let mut hints = Hints::default();
+    let mut dir = |x: Config| dir_dist(x, &mut hints).map(|r| r.0);
     // Klingenberg: every cut point of p is at least min(pi / sqrt(K_max), l / 2) from p (l the
     // shortest closed geodesic), so an edge whose points are all closer (distance of one end plus
     // the flat upper bound of the edge) holds none: its direction change is continuous.
@@ -419,8 +426,8 @@ pub fn cut_locus_with_search(
     let mut branches = Vec::new();
     let mut push = |kind, pts: Vec<Config>, uncertified: &mut usize| -> Result<()> {
         let mut points = Vec::with_capacity(pts.len());
-        // consecutive points of a branch are a continuation: warm-start each from the last
-        let mut hints = Hints::default();
+        // consecutive points of a branch are a continuation: warm-start each from the last two
+        let mut hints = Hints::uniform();
         for x in pts {
             match certify_hinted(inertia, p, x, Some(&mut hints))? {
                 Some(c) => points.push(c),

@@ -23,20 +23,58 @@ const FAMILY_PRUNE_SLACK: f64 = 0.05;
 #[derive(Debug, Default, Clone)]
 pub(crate) struct Hints {
     prev: Vec<(HintKey, (f64, f64))>,
+    /// The roots of the call before `prev` (kept only for [`Hints::uniform`]).
+    before: Vec<(HintKey, (f64, f64))>,
     next: Vec<(HintKey, (f64, f64))>,
+    /// Targets equally spaced along a smooth curve: extrapolate the root linearly from the last
+    /// two calls (an error O(h^2) instead of O(h)).
+    uniform: bool,
 }
 
 type HintKey = (i64, i64, u32, bool);
 
 impl Hints {
+    /// Hints for a continuation over equally spaced targets (see the field `uniform`).
+    pub(crate) fn uniform() -> Self {
+        Self {
+            uniform: true,
+            ..Self::default()
+        }
+    }
+    /// The next target starts a new line of the continuation (it is near the last one, but not
+    /// along the same line): the next call seeds from the last roots without extrapolating.
+    pub(crate) fn restart_line(&mut self) {
+        self.before.clear();
+    }
     /// (root, d dtheta / d root or NaN)
     fn get(&self, k: HintKey) -> Option<(f64, f64)> {
-        self.prev.iter().find(|(kk, _)| *kk == k).map(|x| x.1)
+        let find = |v: &[(HintKey, (f64, f64))]| v.iter().find(|(kk, _)| *kk == k).map(|x| x.1);
+        let last = find(&self.prev)?;
+        if self.uniform
+            && let Some(b) = find(&self.before)
+        {
+            let x = 2.0 * last.0 - b.0;
+            // the slope as well (it changes by percents per step along a branch)
+            let slope = 2.0 * last.1 - b.1;
+            // keep the extrapolation where the roots live (v > 0, s > 0), within a factor 2
+            if x > 0.5 * last.0 && x < 2.0 * last.0 {
+                let slope = if slope > 0.5 * last.1 && slope < 2.0 * last.1 {
+                    slope
+                } else {
+                    last.1
+                };
+                return Some((x, slope));
+            }
+        }
+        Some(last)
     }
     fn put(&mut self, k: HintKey, v: (f64, f64)) {
         self.next.push((k, v));
     }
     fn advance(&mut self) {
+        if self.uniform {
+            std::mem::swap(&mut self.before, &mut self.prev);
+        }
         std::mem::swap(&mut self.prev, &mut self.next);
         self.next.clear();
     }
