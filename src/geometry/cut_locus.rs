@@ -13,22 +13,34 @@
 //! * any other branch: a grid search flags neighbouring targets whose minimal geodesics leave
 //!   p in directions that jump (a cut point lies between), away from the known branches, and
 //!   bisects to the jump. Edges within Klingenberg's bound min(pi / sqrt(K_max), l / 2) of p
-//!   hold no cut point and are skipped, and a bisection stops once the bracketed direction
-//!   change has shrunk below 1e-4 rad (a fast but continuous change).
+//!   hold no cut point and are skipped, and so are edges (and, while bisecting, halves) covered
+//!   by their ends' margins: a target's minimal geodesic stays the unique one while the target
+//!   moves less than half its margin (the gap to the next geodesic), so no tie lies there. A
+//!   bisection also stops once the bracketed direction change has shrunk below 1e-4 rad (a fast
+//!   but continuous change).
 //!
 //! Points along a branch (and the samples of the distance minimization and of the grid search)
-//! are a continuation: each solve is warm-started from the previous one's roots.
+//! are a continuation: each solve is warm-started from the previous roots, extrapolated along
+//! equally spaced targets. Along a branch the tied minimal geodesics are followed: only their
+//! families are solved while a lower bound on every other geodesic, from the last full search
+//! and decreased by each step's length, stays above them (see `Follow`).
 //!
-//! Every returned point is certified: [`minimal_geodesics`](super::minimal::minimal_geodesics) finds >= 2 minimal geodesics of
-//! equal length (within [`TIE_TOLERANCE`](super::geodesic::TIE_TOLERANCE)) with distinct initial
-//! directions. Points that fail are dropped (counted in `uncertified`).
+//! Every returned point is certified: >= 2 minimal geodesics of equal length (within
+//! [`TIE_TOLERANCE`](super::geodesic::TIE_TOLERANCE)) with distinct initial directions, found by
+//! [`minimal_geodesics`](super::minimal::minimal_geodesics) or by following them with that
+//! bound. Points that fail are dropped (counted in `uncertified`).
 
 use super::error::{Result, check_finite};
 use super::families::candidates::Hints;
+use super::families::candidates::{Root, extrapolate, solve_family};
+use super::families::common::{Cand, Setup};
+use super::geodesic::{Family, Geodesic, TIE_TOLERANCE};
 use super::log::frame_angle;
 #[cfg(test)]
 use super::minimal::minimal_geodesics;
-use super::minimal::{distance, minimal_geodesics_hinted};
+use super::minimal::{
+    distance, distinct, geodesic_of, minimal_geodesics_competing, minimal_geodesics_hinted,
+};
 use super::roots::sampled_min;
 use crate::model::Inertia;
 use crate::torus::{Config, shortest_diff, wrap_2pi, wrap_pi};
@@ -94,6 +106,232 @@ fn certify_hinted(
         lengths: m.geodesics.iter().map(|g| g.length).collect(),
         directions: m.geodesics.iter().map(|g| g.initial_velocity).collect(),
     }))
+}
+
+/// A continuation along a branch that follows the branch's tied minimal geodesics instead of
+/// searching all families at every point.
+///
+/// A full search ([`minimal_geodesics_competing`]) at a point x0 gives the tied set T and a
+/// lower bound C0 on the length of every other geodesic to x0 (the shortest other candidate or
+/// the smallest pruning bound). Along the continuation every geodesic from p moves with its end
+/// point (the family solves hand a geodesic on from one family to the next at their common end
+/// v = 0, where an end is a turning point; within a family the root is unique), and its length
+/// changes by at most the metric length of the end point's path (first variation, unit speed),
+/// which is at most the flat upper bound sqrt(a_max dtheta^2 + jy dphi^2) of each straight
+/// step. So after steps of total bound S every geodesic outside T is at least C0 - S long. At the
+/// next point only the families of T are solved (warm-started from their last two roots); the
+/// point is certified when they are still tied (within the tie tolerance), their directions
+/// distinct, and C0 - S exceeds their length by more than the tie tolerance: then they are the
+/// minimal geodesics the full search would return. Otherwise (the bound used up, a family gone,
+/// the tie broken) the point gets a full search, which restarts the bound.
+struct Follow {
+    /// Hints of the full searches.
+    hints: Hints,
+    /// The followed geodesics: (displacement, turns, up, last root, root before).
+    tied: Vec<Tracked>,
+    /// Lower bound on the length of every geodesic to the current target outside `tied`.
+    competitor: f64,
+    /// The previous target and whether it was certified by following.
+    last: Option<Config>,
+    followed_last: bool,
+}
+
+#[derive(Clone, Copy)]
+struct Tracked {
+    displacement: [f64; 2],
+    turns: u32,
+    up: bool,
+    /// (root, slope) of the last three points, newest first; `known` of them are set.
+    roots: [Root; 3],
+    known: usize,
+}
+
+impl Tracked {
+    /// The seed of the next solve: the last three roots extrapolated quadratically (two:
+    /// linearly), kept within a factor 2 of the last root; the slope linearly.
+    fn guess(&self) -> Option<Root> {
+        let [r1, r2, r3] = self.roots;
+        match self.known {
+            0 => None,
+            1 => Some(r1),
+            2 => Some(extrapolate(r1, r2)),
+            _ => {
+                let (x, slope) = extrapolate(r1, r2);
+                let q = 3.0 * r1.0 - 3.0 * r2.0 + r3.0;
+                Some((
+                    if q > 0.5 * r1.0 && q < 2.0 * r1.0 {
+                        q
+                    } else {
+                        x
+                    },
+                    slope,
+                ))
+            }
+        }
+    }
+    fn record(&mut self, root: Root) {
+        self.roots = [root, self.roots[0], self.roots[1]];
+        self.known = (self.known + 1).min(3);
+    }
+}
+
+impl Follow {
+    fn new() -> Self {
+        Self {
+            hints: Hints::uniform(),
+            tied: Vec::new(),
+            competitor: f64::NEG_INFINITY,
+            last: None,
+            followed_last: false,
+        }
+    }
+
+    /// Certify x (the next point of the continuation), following when the bound allows.
+    fn certify(&mut self, inertia: &Inertia, p: Config, x: Config) -> Result<Option<CutPoint>> {
+        check_finite(&[p.theta, p.phi, x.theta, x.phi], "point")?;
+        let step = self.last.map_or([0.0; 2], |l| {
+            [shortest_diff(x.theta, l.theta), shortest_diff(x.phi, l.phi)]
+        });
+        self.last = Some(x);
+        if let Some(cp) = self.follow(inertia, p, x, step) {
+            self.followed_last = true;
+            return Ok(Some(cp));
+        }
+        if self.followed_last {
+            // the full search's hints are from several steps back: no extrapolation from them
+            self.hints.restart_line();
+            self.followed_last = false;
+        }
+        let (m, competitor) = minimal_geodesics_competing(inertia, p, x, Some(&mut self.hints))?;
+        self.tied.clear();
+        if !m.on_cut_locus {
+            return Ok(None);
+        }
+        let followable = m.geodesics.iter().all(|g| {
+            matches!(
+                g.family,
+                Family::Monotone | Family::Meridian | Family::Bound { .. }
+            )
+        });
+        if followable && !inertia.is_flat() {
+            self.competitor = competitor;
+            // seeded by the roots the full search recorded in its hints
+            self.tied = m
+                .geodesics
+                .iter()
+                .map(|g| {
+                    let turns = g.family.turning_points();
+                    let up = match g.family {
+                        Family::Bound { up, .. } => up,
+                        _ => g.displacement[1] > 0.0,
+                    };
+                    let mut t = Tracked {
+                        displacement: g.displacement,
+                        turns,
+                        up,
+                        roots: [(f64::NAN, f64::NAN); 3],
+                        known: 0,
+                    };
+                    if let Some((root, before)) = self.hints.last(g.winding, turns, up) {
+                        if let Some(b) = before {
+                            t.record(b);
+                        }
+                        t.record(root);
+                    }
+                    t
+                })
+                .collect();
+        }
+        Ok(Some(CutPoint {
+            point: x.wrapped(),
+            lengths: m.geodesics.iter().map(|g| g.length).collect(),
+            directions: m.geodesics.iter().map(|g| g.initial_velocity).collect(),
+        }))
+    }
+
+    /// The followed families at x, when they certify it (see the type's docs).
+    fn follow(
+        &mut self,
+        inertia: &Inertia,
+        p: Config,
+        x: Config,
+        step: [f64; 2],
+    ) -> Option<CutPoint> {
+        if self.tied.is_empty() {
+            return None;
+        }
+        let moved = (inertia.a_max() * step[0] * step[0] + inertia.jy() * step[1] * step[1]).sqrt();
+        self.competitor -= moved;
+        let st = Setup::new(inertia, p, x);
+        let mut found: Vec<Geodesic> = Vec::with_capacity(self.tied.len());
+        let mut next = self.tied.clone();
+        // mirror images (the two sides of a ring: same |dtheta| and dphi) share one solve
+        type Key = (u64, u64, u32, bool);
+        let mut solved: Vec<(Key, (Cand, Root))> = Vec::new();
+        for t in next.iter_mut() {
+            let want = [t.displacement[0] + step[0], t.displacement[1] + step[1]];
+            let winding = [
+                ((want[0] - st.dtheta0) / TAU).round() as i64,
+                ((want[1] - st.dpsi0) / TAU).round() as i64,
+            ];
+            let guess = t.guess();
+            let dt = st.dtheta0 + TAU * winding[0] as f64;
+            let dp = st.dpsi0 + TAU * winding[1] as f64;
+            // (a monotone arc over a psi-interval of length exactly pi has the same integrals up
+            // or down: a has period pi)
+            let dp_key = if t.turns == 0 && dp.abs() == PI {
+                PI
+            } else {
+                dp
+            };
+            let key = (
+                dt.abs().to_bits(),
+                dp_key.to_bits(),
+                t.turns,
+                t.up || t.turns == 0,
+            );
+            let (c, root) = match solved.iter().find(|(k, _)| *k == key) {
+                Some(&(_, (c, root))) => {
+                    // the same solve with this lift's displacement
+                    let mut c = c;
+                    c.dtheta = dt;
+                    c.dpsi = dp;
+                    c.up = t.up;
+                    c.winding = winding;
+                    (c, root)
+                }
+                None => {
+                    let r = solve_family(&st, winding, t.turns, t.up, guess)?;
+                    solved.push((key, r));
+                    r
+                }
+            };
+            let g = geodesic_of(&st, &c);
+            t.displacement = g.displacement;
+            t.record(root);
+            found.push(g);
+        }
+        found.sort_by(|a, b| a.length.total_cmp(&b.length));
+        let d = found[0].length;
+        let tol = TIE_TOLERANCE * d.max(1.0);
+        let tied = found.last().is_some_and(|g| g.length <= d + tol);
+        let alone = d + tol < self.competitor;
+        let apart = found.iter().enumerate().all(|(k, g)| {
+            found[..k]
+                .iter()
+                .all(|h| distinct(inertia, p.phi, g.initial_velocity, h.initial_velocity))
+        });
+        if !(tied && alone && apart) {
+            self.tied.clear();
+            return None;
+        }
+        self.tied = next;
+        Some(CutPoint {
+            point: x.wrapped(),
+            lengths: found.iter().map(|g| g.length).collect(),
+            directions: found.iter().map(|g| g.initial_velocity).collect(),
+        })
+    }
 }
 
 /// phi of the reflected parallel 2 phi* - phi_p, or None (flat, or it coincides with the
@@ -297,15 +535,17 @@ pub fn search_extra_branches(
     let node = |i: usize, j: usize| {
         Config::new(p.theta + h * (i as f64 + 0.5), p.phi + h * (j as f64 + 0.5))
     };
-    let dir_dist = |x: Config, hints: &mut Hints| -> Result<(f64, f64)> {
+    let dir_dist = |x: Config, hints: &mut Hints| -> Result<(f64, f64, f64)> {
         let m = minimal_geodesics_hinted(inertia, p, x, Some(hints))?;
         Ok((
             frame_angle(inertia, p.phi, m.geodesics[0].initial_velocity),
             m.distance,
+            m.margin,
         ))
     };
     let mut ang = vec![0.0; n * n];
     let mut dist = vec![0.0; n * n];
+    let mut margin = vec![0.0; n * n];
     // The nodes as a continuation: along each column of the grid (equally spaced in phi,
     // extrapolated hints), columns in alternate directions so that a column starts next to
     // where the last one ended.
@@ -314,12 +554,13 @@ pub fn search_extra_branches(
         hints.restart_line();
         for jj in 0..n {
             let j = if i % 2 == 0 { jj } else { n - 1 - jj };
-            (ang[i * n + j], dist[i * n + j]) = dir_dist(node(i, j), &mut hints)?;
+            (ang[i * n + j], dist[i * n + j], margin[i * n + j]) =
+                dir_dist(node(i, j), &mut hints)?;
         }
     }
     // the bisections: each a continuation of its own (seeded from the last one)
     let mut hints = Hints::default();
-    let mut dir = |x: Config| dir_dist(x, &mut hints).map(|r| r.0);
+    let mut dir = |x: Config| dir_dist(x, &mut hints).map(|r| (r.0, r.2));
     // Klingenberg: every cut point of p is at least min(pi / sqrt(K_max), l / 2) from p (l the
     // shortest closed geodesic), so an edge whose points are all closer (distance of one end plus
     // the flat upper bound of the edge) holds none: its direction change is continuous.
@@ -361,12 +602,23 @@ pub fn search_extra_branches(
                     ),
                 );
                 let jump = wrap_pi(ang[i * n + j] - ang[i2 * n + j2]).abs();
-                if jump < 0.5 || near_known(a, b) || dist[i * n + j] + edge_upper < cut_lb {
+                // Margins: a target's minimal geodesic stays the unique one while the target
+                // moves less than half its margin (each length moves at most as far as the end
+                // point: see [`Follow`]), so a stretch of the edge whose ends' half margins
+                // together exceed its length bound holds no tie.
+                let covered = |m0: f64, m1: f64, frac: f64| 0.5 * (m0 + m1) > frac * edge_upper;
+                let (ma, mb) = (margin[i * n + j], margin[i2 * n + j2]);
+                if jump < 0.5
+                    || near_known(a, b)
+                    || dist[i * n + j] + edge_upper < cut_lb
+                    || covered(ma, mb, 1.0)
+                {
                     continue;
                 }
                 let (mut lo, mut hi) = (0.0, 1.0);
                 let (da, db) = (ang[i * n + j], ang[i2 * n + j2]);
                 let (mut alo, mut ahi) = (da, db);
+                let (mut mlo, mut mhi) = (ma, mb);
                 let mut continuous = false;
                 let at = |t: f64| {
                     Config::new(
@@ -376,11 +628,22 @@ pub fn search_extra_branches(
                 };
                 for _ in 0..28 {
                     let mid = 0.5 * (lo + hi);
-                    let dm = dir(at(mid))?;
-                    if wrap_pi(dm - da).abs() < 0.25 {
-                        (lo, alo) = (mid, dm)
+                    let (dm, mm) = dir(at(mid))?;
+                    let (cov_lo, cov_hi) = (covered(mlo, mm, mid - lo), covered(mm, mhi, hi - mid));
+                    if cov_lo && cov_hi {
+                        continuous = true;
+                        break;
+                    }
+                    // into the half that may hold a tie; when both may, where the direction jumps
+                    let upper = if cov_lo != cov_hi {
+                        cov_lo
                     } else {
-                        (hi, ahi) = (mid, dm)
+                        wrap_pi(dm - da).abs() < 0.25
+                    };
+                    if upper {
+                        (lo, alo, mlo) = (mid, dm, mm)
+                    } else {
+                        (hi, ahi, mhi) = (mid, dm, mm)
                     }
                     if wrap_pi(ahi - alo).abs() < CONTINUOUS_JUMP {
                         continuous = true;
@@ -426,10 +689,10 @@ pub fn cut_locus_with_search(
     let mut branches = Vec::new();
     let mut push = |kind, pts: Vec<Config>, uncertified: &mut usize| -> Result<()> {
         let mut points = Vec::with_capacity(pts.len());
-        // consecutive points of a branch are a continuation: warm-start each from the last two
-        let mut hints = Hints::uniform();
+        // consecutive points of a branch are a continuation: follow its tied geodesics
+        let mut follow = Follow::new();
         for x in pts {
-            match certify_hinted(inertia, p, x, Some(&mut hints))? {
+            match follow.certify(inertia, p, x)? {
                 Some(c) => points.push(c),
                 None => *uncertified += 1,
             }

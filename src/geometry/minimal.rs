@@ -12,7 +12,7 @@
 
 use super::error::{Result, check_finite};
 use super::families::candidates::{Hints, candidates_hinted};
-use super::families::common::{Setup, velocities};
+use super::families::common::{Cand, Setup, velocities};
 use super::flat::flat_minimal_lifts;
 use crate::model::Inertia;
 use crate::torus::{Config, shortest_diff};
@@ -29,9 +29,25 @@ fn frame_dir(inertia: &Inertia, phi: f64, v: [f64; 2]) -> [f64; 2] {
     [inertia.a(phi).sqrt() * v[0], inertia.jy().sqrt() * v[1]]
 }
 
-fn distinct(inertia: &Inertia, phi: f64, u: [f64; 2], v: [f64; 2]) -> bool {
+/// Whether two unit initial directions at phi are distinct (see [`DIRECTION_TOLERANCE`]).
+pub(crate) fn distinct(inertia: &Inertia, phi: f64, u: [f64; 2], v: [f64; 2]) -> bool {
     let (a, b) = (frame_dir(inertia, phi, u), frame_dir(inertia, phi, v));
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt() > DIRECTION_TOLERANCE
+}
+
+/// The geodesic of a solved candidate.
+pub(crate) fn geodesic_of(st: &Setup, c: &Cand) -> Geodesic {
+    let (v0, v1) = velocities(st, c);
+    let sg = if c.dtheta < 0.0 { -1.0 } else { 1.0 };
+    Geodesic {
+        initial_velocity: v0,
+        final_velocity: v1,
+        length: c.length,
+        winding: c.winding,
+        displacement: [c.dtheta, c.dpsi],
+        clairaut: sg * c.s.sqrt(),
+        family: c.family,
+    }
 }
 
 /// Every minimal geodesic from `p` to `r` (see the module docs).
@@ -47,6 +63,18 @@ pub(crate) fn minimal_geodesics_hinted(
     r: Config,
     hints: Option<&mut Hints>,
 ) -> Result<MinimalGeodesics> {
+    minimal_geodesics_competing(inertia, p, r, hints).map(|m| m.0)
+}
+
+/// [`minimal_geodesics_hinted`] and a lower bound on the length of every other geodesic from
+/// `p` to `r` (the shortest non-minimal candidate or the smallest pruning bound; infinity when
+/// there is none), also on the cut locus (where `margin` is 0).
+pub(crate) fn minimal_geodesics_competing(
+    inertia: &Inertia,
+    p: Config,
+    r: Config,
+    hints: Option<&mut Hints>,
+) -> Result<(MinimalGeodesics, f64)> {
     check_finite(&[p.theta, p.phi, r.theta, r.phi], "point")?;
     let (dt0, dp0) = (shortest_diff(r.theta, p.theta), shortest_diff(r.phi, p.phi));
     if dt0 == 0.0 && dp0 == 0.0 {
@@ -59,12 +87,15 @@ pub(crate) fn minimal_geodesics_hinted(
             clairaut: 0.0,
             family: Family::Zero,
         };
-        return Ok(MinimalGeodesics {
-            distance: 0.0,
-            geodesics: vec![g],
-            on_cut_locus: false,
-            margin: f64::INFINITY,
-        });
+        return Ok((
+            MinimalGeodesics {
+                distance: 0.0,
+                geodesics: vec![g],
+                on_cut_locus: false,
+                margin: f64::INFINITY,
+            },
+            f64::INFINITY,
+        ));
     }
     let mut all: Vec<Geodesic> = Vec::new();
     let pruned;
@@ -93,19 +124,7 @@ pub(crate) fn minimal_geodesics_hinted(
         let st = Setup::new(inertia, p, r);
         let (cands, pr) = candidates_hinted(&st, hints);
         pruned = pr;
-        for c in &cands {
-            let (v0, v1) = velocities(&st, c);
-            let sg = if c.dtheta < 0.0 { -1.0 } else { 1.0 };
-            all.push(Geodesic {
-                initial_velocity: v0,
-                final_velocity: v1,
-                length: c.length,
-                winding: c.winding,
-                displacement: [c.dtheta, c.dpsi],
-                clairaut: sg * c.s.sqrt(),
-                family: c.family,
-            });
-        }
+        all.extend(cands.iter().map(|c| geodesic_of(&st, c)));
     }
     if all.is_empty() {
         // Points a hair apart (the search's relative tolerances cannot resolve them): the
@@ -130,12 +149,15 @@ pub(crate) fn minimal_geodesics_hinted(
                 clairaut: a * v[0],
                 family: Family::Flat,
             };
-            return Ok(MinimalGeodesics {
-                distance: g.length,
-                geodesics: vec![g],
-                on_cut_locus: false,
-                margin: f64::INFINITY,
-            });
+            return Ok((
+                MinimalGeodesics {
+                    distance: g.length,
+                    geodesics: vec![g],
+                    on_cut_locus: false,
+                    margin: f64::INFINITY,
+                },
+                f64::INFINITY,
+            ));
         }
         return Err(super::error::GeometryError::NotConverged {
             what: "minimal geodesic search",
@@ -163,12 +185,15 @@ pub(crate) fn minimal_geodesics_hinted(
     }
     let on_cut = mins.len() >= 2;
     let margin = if on_cut { 0.0 } else { competitor - dist };
-    Ok(MinimalGeodesics {
-        distance: dist,
-        geodesics: mins,
-        on_cut_locus: on_cut,
-        margin,
-    })
+    Ok((
+        MinimalGeodesics {
+            distance: dist,
+            geodesics: mins,
+            on_cut_locus: on_cut,
+            margin,
+        },
+        competitor,
+    ))
 }
 
 /// The geodesic `g` from `from` sampled at `n` >= 2 points equally spaced in arc length

@@ -127,3 +127,36 @@ fn grid_search_finds_no_branch_beyond_the_known_ones_for_figure10() {
         search_extra_branches(&i, p, if cfg!(debug_assertions) { 8 } else { 24 }, x_e).unwrap();
     assert!(extra.is_empty(), "{extra:?}");
 }
+
+/// The branch points certified by following their tied geodesics ([`Follow`]) are what a full
+/// search at each point returns: the same minimal geodesics (count, lengths, directions).
+#[test]
+fn followed_branch_points_match_a_full_search() {
+    let n = if cfg!(debug_assertions) { 12 } else { 64 };
+    let mut checked = 0;
+    for (name, i) in test_inertias() {
+        let mut rng = Rng(7);
+        for _ in 0..if cfg!(debug_assertions) { 1 } else { 4 } {
+            let p = Config::new(rng.uniform(0.0, TAU), rng.uniform(0.0, TAU));
+            let c = cut_locus_with_search(&i, p, n, 0).unwrap();
+            for b in &c.branches {
+                for pt in &b.points {
+                    let m = minimal_geodesics(&i, p, pt.point).unwrap();
+                    assert!(m.on_cut_locus, "{name} {p:?} {:?}", pt.point);
+                    assert_eq!(m.geodesics.len(), pt.lengths.len(), "{name} {p:?} {pt:?}");
+                    for (l, d) in pt.lengths.iter().zip(&pt.directions) {
+                        let tol = 1e-12 * l.max(1.0);
+                        assert!(
+                            m.geodesics.iter().any(|g| (g.length - l).abs() <= tol
+                                && (g.initial_velocity[0] - d[0]).abs() <= 1e-9
+                                && (g.initial_velocity[1] - d[1]).abs() <= 1e-9),
+                            "{name} {p:?} {pt:?} {m:?}"
+                        );
+                    }
+                    checked += 1;
+                }
+            }
+        }
+    }
+    assert!(checked > 0);
+}

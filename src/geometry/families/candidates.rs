@@ -6,7 +6,7 @@
 use super::bound::solve_bound;
 use super::common::{Cand, FOLD_SLACK, Setup};
 use super::monotone::solve_monotone;
-use crate::geometry::clairaut::{Band, Param};
+use crate::geometry::clairaut::{Band, Pair, Param};
 use crate::geometry::geodesic::{Family, PARALLEL_SNAP, TIE_TOLERANCE};
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
@@ -32,6 +32,8 @@ pub(crate) struct Hints {
 }
 
 type HintKey = (i64, i64, u32, bool);
+/// A family solve's (root, d dtheta / d root or NaN).
+pub(crate) type Root = (f64, f64);
 
 impl Hints {
     /// Hints for a continuation over equally spaced targets (see the field `uniform`).
@@ -46,27 +48,26 @@ impl Hints {
     pub(crate) fn restart_line(&mut self) {
         self.before.clear();
     }
+    /// The roots recorded by the last call for the family `turns`, `up` on the lift `winding`
+    /// (up = true for monotone arcs, turns = 0), and those of the call before when kept.
+    pub(crate) fn last(
+        &self,
+        winding: [i64; 2],
+        turns: u32,
+        up: bool,
+    ) -> Option<(Root, Option<Root>)> {
+        let k = (winding[0], winding[1], turns, up || turns == 0);
+        let find = |v: &[(HintKey, (f64, f64))]| v.iter().find(|(kk, _)| *kk == k).map(|x| x.1);
+        Some((find(&self.prev)?, find(&self.before)))
+    }
     /// (root, d dtheta / d root or NaN)
     fn get(&self, k: HintKey) -> Option<(f64, f64)> {
         let find = |v: &[(HintKey, (f64, f64))]| v.iter().find(|(kk, _)| *kk == k).map(|x| x.1);
         let last = find(&self.prev)?;
-        if self.uniform
-            && let Some(b) = find(&self.before)
-        {
-            let x = 2.0 * last.0 - b.0;
-            // the slope as well (it changes by percents per step along a branch)
-            let slope = 2.0 * last.1 - b.1;
-            // keep the extrapolation where the roots live (v > 0, s > 0), within a factor 2
-            if x > 0.5 * last.0 && x < 2.0 * last.0 {
-                let slope = if slope > 0.5 * last.1 && slope < 2.0 * last.1 {
-                    slope
-                } else {
-                    last.1
-                };
-                return Some((x, slope));
-            }
-        }
-        Some(last)
+        Some(match self.uniform.then(|| find(&self.before)).flatten() {
+            Some(b) => extrapolate(last, b),
+            None => last,
+        })
     }
     fn put(&mut self, k: HintKey, v: (f64, f64)) {
         self.next.push((k, v));
@@ -77,6 +78,22 @@ impl Hints {
         }
         std::mem::swap(&mut self.prev, &mut self.next);
         self.next.clear();
+    }
+}
+
+/// The (root, slope) hint of the next of three equally spaced targets from those of the last
+/// two: linear extrapolation of both (the slope changes by percents per step along a branch),
+/// each kept where the roots live (v > 0, s > 0) and within a factor 2 of the last value.
+pub(crate) fn extrapolate(last: (f64, f64), before: (f64, f64)) -> (f64, f64) {
+    let x = 2.0 * last.0 - before.0;
+    if !(x > 0.5 * last.0 && x < 2.0 * last.0) {
+        return last;
+    }
+    let slope = 2.0 * last.1 - before.1;
+    if slope > 0.5 * last.1 && slope < 2.0 * last.1 {
+        (x, slope)
+    } else {
+        (x, last.1)
     }
 }
 
@@ -228,20 +245,14 @@ pub(crate) fn candidates_hinted(st: &Setup, mut hints: Option<&mut Hints>) -> (V
             !h
         } {
             let nmax = 1 + (adt / theta_half_min).floor() as u32;
-            // On the reflected parallel (psi_t = -psi_p up to the rounding of the target's phi)
-            // the up and down paths are swapped by the isometry (theta, psi) -> (c - theta, -psi)
-            // with reversal: solve them at psi_t = -psi_p exactly. Near the family's end v = 0
-            // (the arc's conjugate point) the integrals to a turning point change like the
-            // square root of the offset, so a 1e-16 asymmetry would split the twins by 5e-8
-            // and drop one of them there.
-            let twin = (psi_t + st.psi_p).abs() <= 4.0 * f64::EPSILON;
-            let psi_t = if twin { -st.psi_p } else { psi_t };
             // dtheta is smallest at the family's end v = 0 (an end is the turning point), where
             // the parameter is the same for every (n, up): reject hopeless families at once.
-            let sin2 = st.psi_p.sin().powi(2).max(psi_t.sin().powi(2));
-            let cos2 = st.psi_p.cos().powi(2).min(psi_t.cos().powi(2));
-            let end = Param::bound(b, sin2, cos2, 0.0);
-            let (q0, ht0, hp0) = b.bound_parts(end, st.psi_p, psi_t);
+            let BoundEnd {
+                psi_t,
+                twin,
+                end,
+                parts: (q0, ht0, hp0),
+            } = BoundEnd::new(st, psi_t);
             'turns: for n in 1..=nmax {
                 for up in [true, false] {
                     let lb = bound_lb(n, up);
@@ -294,4 +305,93 @@ pub(crate) fn candidates_hinted(st: &Setup, mut hints: Option<&mut Hints>) -> (V
         h.advance();
     }
     (out, pruned)
+}
+
+/// The end v = 0 of the bound families of one lift (an end is the turning point: the parameter
+/// is the same for every (turns, up)), and the integrals there.
+struct BoundEnd {
+    /// The target's psi; exactly -psi_p for twins.
+    psi_t: f64,
+    /// On the reflected parallel (psi_t = -psi_p up to the rounding of the target's phi) the up
+    /// and down paths are swapped by the isometry (theta, psi) -> (c - theta, -psi) with
+    /// reversal: they are solved at psi_t = -psi_p exactly. Near the family's end v = 0 (the
+    /// arc's conjugate point) the integrals to a turning point change like the square root of
+    /// the offset, so a 1e-16 asymmetry would split the twins by 5e-8 and drop one of them there.
+    twin: bool,
+    end: Param,
+    /// [`Band::bound_parts`] at `end`.
+    parts: (Pair, Pair, Pair),
+}
+
+impl BoundEnd {
+    fn new(st: &Setup, psi_t: f64) -> Self {
+        let b = &st.band;
+        let twin = (psi_t + st.psi_p).abs() <= 4.0 * f64::EPSILON;
+        let psi_t = if twin { -st.psi_p } else { psi_t };
+        let sin2 = st.psi_p.sin().powi(2).max(psi_t.sin().powi(2));
+        let cos2 = st.psi_p.cos().powi(2).min(psi_t.cos().powi(2));
+        let end = Param::bound(b, sin2, cos2, 0.0);
+        Self {
+            psi_t,
+            twin,
+            end,
+            parts: b.bound_parts(end, st.psi_p, psi_t),
+        }
+    }
+}
+
+/// One family on one lift, solved alone (a continuation that follows known geodesics): the
+/// monotone arc (`turns` = 0) or the bound path with `turns` turning points leaving `up`, on the
+/// lift with `winding`, seeded by `guess` = (root, d dtheta / d root) as in [`Hints`]. Returns
+/// the candidate and its (root, slope) for the next call; None when the family has no geodesic
+/// to this lift (or is not one of these two kinds).
+pub(crate) fn solve_family(
+    st: &Setup,
+    winding: [i64; 2],
+    turns: u32,
+    up: bool,
+    guess: Option<(f64, f64)>,
+) -> Option<(Cand, Root)> {
+    let b = &st.band;
+    let dt = st.dtheta0 + TAU * winding[0] as f64;
+    let dp = st.dpsi0 + TAU * winding[1] as f64;
+    let adt = dt.abs();
+    let psi_t = st.psi_p + dp;
+    let cand = |par: Param, length: f64, family: Family| Cand {
+        s: par.s,
+        par,
+        length,
+        dtheta: dt,
+        dpsi: dp,
+        up,
+        turns,
+        family,
+        winding,
+    };
+    if turns == 0 {
+        if dp == 0.0 || up != (dp > 0.0) {
+            return None;
+        }
+        let (par, l) = solve_monotone(b, st.psi_p, psi_t, adt, guess.map(|g| g.0))?;
+        let fam = if adt == 0.0 {
+            Family::Meridian
+        } else {
+            Family::Monotone
+        };
+        return Some((cand(par, l, fam), (par.s, f64::NAN)));
+    }
+    if adt == 0.0 || st.psi_p.abs() >= FRAC_PI_2 || psi_t.abs() >= FRAC_PI_2 {
+        return None;
+    }
+    let e = BoundEnd::new(st, psi_t);
+    let at_end = b.dtheta_length(
+        e.end,
+        Band::combine_bound(e.parts.0, e.parts.1, e.parts.2, turns, up),
+    );
+    if at_end.0 - adt > FOLD_SLACK * adt.max(1.0) {
+        return None;
+    }
+    let (par, l, v, slope) =
+        solve_bound(b, st.psi_p, e.psi_t, adt, (turns, up), guess, Some(at_end))?;
+    Some((cand(par, l, Family::Bound { turns, up }), (v, slope)))
 }
