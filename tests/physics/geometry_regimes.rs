@@ -336,3 +336,27 @@ fn cut_locus_arc_ends_are_conjugate_points_of_the_tie() {
     }
     assert!((lo - x_e).abs() < 1e-9, "bisected {lo}, reported {x_e}");
 }
+
+#[test]
+fn distance_is_lipschitz_just_past_a_reflected_arc_end() {
+    // Past the end of the reflected-parallel arc the minimal geodesic is the monotone arc that
+    // meets the one-turn bound paths at their common end. Solved at a target phi rounded off the
+    // reflected parallel (3e-16 here), the monotone arc ended 2e-8 (relative) away from them, and
+    // for 2.5e-8 rad past the end neither reached the target: the distance jumped from 4.05 to
+    // 6.28. dist is Lipschitz in the target: |d(x) - d(x_e)| <= sqrt(a_max) |x - x_e|.
+    let i = Inertia::new(0.3, 0.2, 1.5, 5.0).unwrap();
+    let p = Config::new(0.4, 0.3);
+    let x_e = cut_locus::reflected_arc_half_width(&i, p).unwrap();
+    let phi_r = cut_locus::reflected_parallel(&i, p).unwrap();
+    let d = |x: f64| minimal::distance(&i, p, Config::new(p.theta + PI + x, phi_r)).unwrap();
+    let d_e = d(x_e);
+    for k in 1..=40 {
+        let dx = k as f64 * 1e-9;
+        let dd = (d(x_e + dx) - d_e).abs();
+        assert!(
+            dd <= i.a_max().sqrt() * dx + 1e-12,
+            "{dx}: {} vs {d_e}",
+            d(x_e + dx)
+        );
+    }
+}

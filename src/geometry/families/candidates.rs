@@ -188,7 +188,8 @@ pub(crate) fn candidates_hinted(st: &Setup, mut hints: Option<&mut Hints>) -> (V
         let seed = hints.as_deref().and_then(|h| h.get(hkey)).map(|g| g.0);
         if dp != 0.0
             && let Some((s, l, _, _)) = cached((adt.to_bits(), dp_key.to_bits(), 0, 2), &|| {
-                solve_monotone(b, st.psi_p, psi_t, adt, seed).map(|(p, l)| (p, l, p.s, f64::NAN))
+                solve_monotone(b, st.psi_p, snap_twin(st, psi_t), adt, seed)
+                    .map(|(p, l)| (p, l, p.s, f64::NAN))
             })
         {
             if let Some(h) = hints.as_deref_mut() {
@@ -323,11 +324,24 @@ struct BoundEnd {
     parts: (Pair, Pair, Pair),
 }
 
+/// psi_t, or exactly -psi_p on the reflected parallel (see [`BoundEnd`]'s `twin`). The monotone
+/// arc to the reflected parallel meets the one-turn bound paths at their common end (an end at
+/// the turning point), where the integrals change like the square root of the offset: solved at
+/// the unsnapped psi_t it would end ~2e-8 (relative, in dtheta) away from them, and just past an
+/// arc end neither would reach the target (a 55 % wrong distance was seen there).
+fn snap_twin(st: &Setup, psi_t: f64) -> f64 {
+    if (psi_t + st.psi_p).abs() <= 4.0 * f64::EPSILON {
+        -st.psi_p
+    } else {
+        psi_t
+    }
+}
+
 impl BoundEnd {
     fn new(st: &Setup, psi_t: f64) -> Self {
         let b = &st.band;
         let twin = (psi_t + st.psi_p).abs() <= 4.0 * f64::EPSILON;
-        let psi_t = if twin { -st.psi_p } else { psi_t };
+        let psi_t = snap_twin(st, psi_t);
         let sin2 = st.psi_p.sin().powi(2).max(psi_t.sin().powi(2));
         let cos2 = st.psi_p.cos().powi(2).min(psi_t.cos().powi(2));
         let end = Param::bound(b, sin2, cos2, 0.0);
@@ -372,7 +386,7 @@ pub(crate) fn solve_family(
         if dp == 0.0 || up != (dp > 0.0) {
             return None;
         }
-        let (par, l) = solve_monotone(b, st.psi_p, psi_t, adt, guess.map(|g| g.0))?;
+        let (par, l) = solve_monotone(b, st.psi_p, snap_twin(st, psi_t), adt, guess.map(|g| g.0))?;
         let fam = if adt == 0.0 {
             Family::Meridian
         } else {
