@@ -260,7 +260,14 @@ impl Follow {
         if self.tied.is_empty() {
             return None;
         }
-        let moved = (inertia.a_max() * step[0] * step[0] + inertia.jy() * step[1] * step[1]).sqrt();
+        // the metric length of the straight step: a(phi) is constant along a step within a
+        // parallel (the rings' and the arc's), else at most a_max
+        let a = if step[1] == 0.0 {
+            inertia.a(x.phi)
+        } else {
+            inertia.a_max()
+        };
+        let moved = (a * step[0] * step[0] + inertia.jy() * step[1] * step[1]).sqrt();
         self.competitor -= moved;
         let st = Setup::new(inertia, p, x);
         let mut found: Vec<Geodesic> = Vec::with_capacity(self.tied.len());
@@ -284,11 +291,14 @@ impl Follow {
             } else {
                 dp
             };
+            // (twin bound paths, to the reflected parallel psi_t = -psi_p, are swapped by an
+            // isometry: one solve for both directions, as in the full search)
+            let twin = (2.0 * st.psi_p + dp).abs() <= 4.0 * f64::EPSILON;
             let key = (
                 dt.abs().to_bits(),
                 dp_key.to_bits(),
                 t.turns,
-                t.up || t.turns == 0,
+                t.up || t.turns == 0 || twin,
             );
             let (c, root) = match solved.iter().find(|(k, _)| *k == key) {
                 Some(&(_, (c, root))) => {
