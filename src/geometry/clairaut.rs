@@ -261,19 +261,23 @@ impl Band {
     /// not grow with ln(1/eps), and eps may be far below the smallest double.
     pub(crate) fn edge(&self, cp: Param, edge: Edge, u0: f64, u1: f64) -> Triple {
         let lr = self.edge_r(cp, edge);
-        self.edge_inner(cp, edge, lr, u0, u1, None)
+        self.edge_inner::<false>(cp, edge, lr, u0, u1, None)
     }
 
     /// [`Band::edge`] between the points t0 < t1 (tan y or tan sigma), the substitution's
     /// constants computed once and the closed-form part taken at the given t.
     #[inline]
-    pub(crate) fn edge_t(&self, cp: Param, edge: Edge, t0: f64, t1: f64) -> Triple {
+    pub(crate) fn edge_t<const D: bool>(&self, cp: Param, edge: Edge, t0: f64, t1: f64) -> Triple {
         let lr = self.edge_r(cp, edge);
         let (u0, u1) = (u_of(t0, lr.0, lr.1), u_of(t1, lr.0, lr.1));
-        self.edge_inner(cp, edge, lr, u0, u1, Some((t0, t1)))
+        self.edge_inner::<D>(cp, edge, lr, u0, u1, Some((t0, t1)))
     }
 
-    fn edge_inner(
+    /// See [`Band::edge`]; with `D` the bound edge's third integral is the v-derivative of
+    /// its I1 at fixed t ends (v the root variable of [`Param::bound`], r^2 = k'^2 = cos2 e^-v,
+    /// s = a_min + delta r^2): d/dv (g / q) = (g / q) X, X = r^2 / (2 q^2) + delta r^2 g^2 / 2,
+    /// so in u the integrand is g X (below t_flat: g0 (t / q / 2 + delta r^2 g0^2 u / 2)).
+    fn edge_inner<const D: bool>(
         &self,
         cp: Param,
         edge: Edge,
@@ -317,7 +321,12 @@ impl Band {
                 Edge::Bound => {
                     let g0 = 1.0 / cp.s.sqrt();
                     let st2 = 0.5 * ((tb * qb - ta * qa) - r2 * du);
-                    (g0 * du, delta * cp.k2 * g0 * st2, 0.0)
+                    let d = if D {
+                        0.5 * g0 * ((ratio(tb, qb) - ratio(ta, qa)) + delta * r2 * g0 * g0 * du)
+                    } else {
+                        0.0
+                    };
+                    (g0 * du, delta * cp.k2 * g0 * st2, d)
                 }
             };
         }
@@ -342,7 +351,12 @@ impl Band {
                         let t = 0.5 * (eu - r2 * emu);
                         let t2 = t * t;
                         let g = 1.0 / (s + a_max * t2).sqrt();
-                        (g, dk2 * t2 * g / (1.0 + t2), 0.0)
+                        let d = if D {
+                            0.5 * g * r2 * (1.0 / (t2 + r2) + delta * g * g)
+                        } else {
+                            0.0
+                        };
+                        (g, dk2 * t2 * g / (1.0 + t2), d)
                     })
                 }
             };
@@ -403,60 +417,120 @@ impl Band {
 
     /// The bound-regime part of [`Band::half`] for x in (0, pi/2]; `core_c` caches the tau core
     /// up to tau_c (the same for every x past the separatrix split at fixed s).
-    fn half_bound(&self, cp: Param, x: f64, core_c: &Cell<Option<Pair>>) -> Pair {
+    fn half_bound(&self, cp: Param, x: f64, core_c: &Cell<Option<Triple>>) -> Pair {
+        let r = self.half_bound_impl::<false>(cp, x, core_c);
+        (r.0, r.1)
+    }
+
+    /// [`Band::half_bound`] and, with `D`, d I1 / dv at fixed x (v the root variable of
+    /// [`Param::bound`]: dk^2/dv = k'^2) as the third value, differentiated under the integral in
+    /// the same substitutions. In the tau core (integrand m = 1 / (sqrt(delta) sqrt((1 - k^2
+    /// sin^2 tau) a(psi)))): int dm/dk^2 = int m sin^2 tau (1 / (1 - k^2 sin^2 tau) + delta /
+    /// a(psi)) / 2, plus the moving end tau = asin(S / k) (S = sin x, or sin(pi/3) at the
+    /// separatrix split), dtau/dk^2 = -S / (2 k^2 sqrt(k^2 - S^2)); in the edge (t = tan sigma)
+    /// the integrand's derivative ([`Band::edge_inner`]) and its moving ends t_c = sqrt(k^2 -
+    /// 3/4) / sin(pi/3) and t_x = sqrt(cos^2 x - k'^2) / sin x. (The two terms at the split,
+    /// each ~ 1 / sqrt(k^2 - 3/4), cancel: it is a fixed psi = pi/3.) At the turning point
+    /// (x at psi_t) the derivative is infinite: v = 0 of a family whose end is there.
+    fn half_bound_impl<const D: bool>(
+        &self,
+        cp: Param,
+        x: f64,
+        core_c: &Cell<Option<Triple>>,
+    ) -> Triple {
         let (a_max, delta) = (self.a_max, self.delta);
-        {
-            // bound regime: k^2 = top / delta <= 1
-            let k2 = cp.k2.max(0.0);
-            let k = k2.sqrt();
-            let sx = x.sin();
-            let tau_x = if sx * sx >= k2 {
-                FRAC_PI_2
-            } else {
-                (sx / k).asin().min(FRAC_PI_2)
-            };
-            let sd = self.sqrt_delta;
-            let core = |tau_hi: f64| {
-                // one panel (tau_hi <= pi/2 < HMAX_TAU); integrand
-                // (1, delta k^2 cos^2 tau) / (sqrt(delta) sqrt((1 - k^2 sin^2 tau) a(psi)))
-                debug_assert!(tau_hi <= HMAX_TAU);
-                let tab = (tau_hi == FRAC_PI_2).then(|| &tables().tau);
-                let dk2 = delta * k2;
-                let r = panel_sin2_from0(tau_hi, tab, |st2| {
-                    let sp2 = k2 * st2;
-                    let m = 1.0 / (sd * ((1.0 - sp2) * (a_max - delta * sp2)).sqrt());
-                    (m, m * dk2 * (1.0 - st2), 0.0)
-                });
-                (r.0, r.1)
-            };
-            if k <= SIN_PSI_C {
-                return core(tau_x);
+        // bound regime: k^2 = top / delta <= 1
+        let k2 = cp.k2.max(0.0);
+        let k = k2.sqrt();
+        let (kp2, sd) = (cp.kp2.max(0.0), self.sqrt_delta);
+        let sx = x.sin();
+        // k^2 - sin^2 x = cos^2 x - k'^2, both terms accurate near the separatrix
+        let rem = || {
+            let cx = if x >= FRAC_PI_2 { 0.0 } else { x.cos() };
+            (cx * cx - kp2).max(0.0)
+        };
+        let tau_x = if sx * sx >= k2 {
+            FRAC_PI_2
+        } else {
+            (sx / k).asin().min(FRAC_PI_2)
+        };
+        // d I1/dv of the core's moving end tau = asin(sin_end / k), k^2 - sin_end^2 = gap
+        let end_term = |sin_end: f64, gap: f64| {
+            if !D || gap <= 0.0 {
+                return 0.0;
             }
-            let mut r = if sx > SIN_PSI_C {
-                // tau_x > tau_c: the shared core up to tau_c
-                match core_c.get() {
-                    Some(c) => c,
-                    None => {
-                        let c = core((SIN_PSI_C / k).asin());
-                        core_c.set(Some(c));
-                        c
-                    }
-                }
+            let s2 = sin_end * sin_end;
+            let m = 1.0 / (sd * ((1.0 - s2) * (a_max - delta * s2)).sqrt());
+            -kp2 * m * sin_end / (2.0 * k2 * gap.sqrt())
+        };
+        let core = |tau_hi: f64| {
+            // one panel (tau_hi <= pi/2 < HMAX_TAU); integrand
+            // (1, delta k^2 cos^2 tau) / (sqrt(delta) sqrt((1 - k^2 sin^2 tau) a(psi)))
+            debug_assert!(tau_hi <= HMAX_TAU);
+            let tab = (tau_hi == FRAC_PI_2).then(|| &tables().tau);
+            let dk2 = delta * k2;
+            let r = panel_sin2_from0(tau_hi, tab, |st2| {
+                let sp2 = k2 * st2;
+                let (w, ap) = (1.0 - sp2, a_max - delta * sp2);
+                let m = 1.0 / (sd * (w * ap).sqrt());
+                let d = if D {
+                    0.5 * m * st2 * (1.0 / w + delta / ap)
+                } else {
+                    0.0
+                };
+                (m, m * dk2 * (1.0 - st2), d)
+            });
+            (r.0, r.1, kp2 * r.2)
+        };
+        if k <= SIN_PSI_C {
+            let r = core(tau_x);
+            return if D && tau_x < FRAC_PI_2 {
+                // (far from the separatrix: k^2 - sin^2 x directly)
+                (r.0, r.1, r.2 + end_term(sx, k2 - sx * sx))
             } else {
-                // tau_x <= tau_c
-                core(tau_x.min((SIN_PSI_C / k).asin()))
+                r
             };
-            if sx > SIN_PSI_C {
-                // k^2 - sin^2 x = cos^2 x - k'^2, both terms accurate near the separatrix
-                let cx = if x >= FRAC_PI_2 { 0.0 } else { x.cos() };
-                let rem = (cx * cx - cp.kp2).max(0.0);
-                let t_x = rem.sqrt() / sx;
-                let t_c = (k2 - 0.75).max(0.0).sqrt() / SIN_PSI_C;
-                let e = self.edge_t(cp, Edge::Bound, t_x, t_c);
-                r = add(r, (e.0, e.1));
-            }
-            r
         }
+        let gap_c = (k2 - 0.75).max(0.0);
+        let mut r = if sx > SIN_PSI_C {
+            // tau_x > tau_c: the shared core up to tau_c
+            match core_c.get() {
+                Some(c) => c,
+                None => {
+                    let c = core((SIN_PSI_C / k).asin());
+                    let c = (c.0, c.1, c.2 + end_term(SIN_PSI_C, gap_c));
+                    core_c.set(Some(c));
+                    c
+                }
+            }
+        } else {
+            // tau_x <= tau_c
+            let c = core(tau_x.min((SIN_PSI_C / k).asin()));
+            if D {
+                (c.0, c.1, c.2 + end_term(sx, rem()))
+            } else {
+                c
+            }
+        };
+        if sx > SIN_PSI_C {
+            let rem = rem();
+            let t_x = rem.sqrt() / sx;
+            let t_c = gap_c.sqrt() / SIN_PSI_C;
+            let e = self.edge_t::<D>(cp, Edge::Bound, t_x, t_c);
+            let mut d = e.2;
+            if D {
+                // the edge's moving ends: (g / q)(t) dt/dv / sqrt(delta), dt/dv = k'^2 / (2 S^2 t)
+                let gq = |t: f64| 1.0 / ((cp.s + a_max * t * t) * (t * t + kp2)).sqrt();
+                if gap_c > 0.0 {
+                    d += gq(t_c) * kp2 / (2.0 * SIN_PSI_C * gap_c.sqrt()) / sd;
+                }
+                if rem > 0.0 {
+                    d -= gq(t_x) * kp2 / (2.0 * sx * rem.sqrt()) / sd;
+                }
+            }
+            r = (r.0 + e.0, r.1 + e.1, r.2 + d);
+        }
+        r
     }
 
     /// Crossing regime (eps > 0) only: int_0^x of (I1, I2, K) with K = eps J,
@@ -516,7 +590,7 @@ impl Band {
                 let (sx, cx) = x.sin_cos();
                 cx / sx
             };
-            let e = self.edge_t(cp, Edge::Crossing, t_lo, COT_PSI_C);
+            let e = self.edge_t::<true>(cp, Edge::Crossing, t_lo, COT_PSI_C);
             r = (r.0 + e.0, r.1 + e.1, if WITH_J { r.2 + e.2 } else { 0.0 });
         }
         r
@@ -641,6 +715,30 @@ impl Band {
         )
     }
 
+    /// theta advance, length and d dtheta / dv of the bound path of [`Band::bound`] in cell 0
+    /// (|psi_p|, |psi_t| <= pi/2, bound regime), v the root variable of [`Param::bound`] (ds/dv =
+    /// -delta k'^2): d dtheta/dv = sqrt(jy) (I1 ds/dv / (2 c) + c dI1/dv).
+    pub fn bound_dv(&self, s: Param, psi_p: f64, psi_t: f64, turns: u32, up: bool) -> Triple {
+        let core_c = Cell::new(None);
+        let h = |psi: f64| {
+            let x = psi.abs().min(FRAC_PI_2);
+            if x == 0.0 {
+                (0.0, 0.0, 0.0)
+            } else {
+                let r = self.half_bound_impl::<true>(s, x, &core_c);
+                let sg = psi.signum();
+                (sg * r.0, sg * r.1, sg * r.2)
+            }
+        };
+        let (q, ht, hp) = (h(FRAC_PI_2), h(psi_t), h(psi_p));
+        let i = Self::combine_bound((q.0, q.1), (ht.0, ht.1), (hp.0, hp.1), turns, up);
+        let d = Self::combine_bound((q.2, 0.0), (ht.2, 0.0), (hp.2, 0.0), turns, up).0;
+        let c = s.s.sqrt();
+        let (dtheta, len) = self.dtheta_length(s, i);
+        let ds = -self.delta * s.kp2;
+        (dtheta, len, self.sqrt_jy * (i.0 * ds / (2.0 * c) + c * d))
+    }
+
     /// The bound-path integrals from Q, H(psi_t), H(psi_p) (see [`Band::bound`]).
     #[inline]
     pub fn combine_bound(q: Pair, ht: Pair, hp: Pair, turns: u32, up: bool) -> Pair {
@@ -761,6 +859,35 @@ mod tests {
                     let dn = b.monotone(Param::from_s(&b, s - h), p0, p1).0;
                     let fd = (up - dn) / (2.0 * h);
                     assert!((j - fd).abs() < 1e-6 * fd.abs().max(1.0), "{j} {fd}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn bound_derivative_matches_central_difference() {
+        for b in bands() {
+            for &(pp, pt) in &[(0.3, -0.5), (1.2, 0.4), (-0.2, 1.45), (0.7, -0.7)] {
+                let sin2 = f64::max(f64::sin(pp).powi(2), f64::sin(pt).powi(2));
+                let cos2 = f64::min(f64::cos(pp).powi(2), f64::cos(pt).powi(2));
+                for &v in &[0.05, 0.4, 1.5, 4.0, 12.0, 40.0] {
+                    for (turns, up) in [(1, true), (1, false), (2, true), (3, false)] {
+                        let at = |v: f64| Param::bound(&b, sin2, cos2, v);
+                        let (d, l, dd) = b.bound_dv(at(v), pp, pt, turns, up);
+                        let plain = b.dtheta_length(at(v), b.bound(at(v), pp, pt, turns, up));
+                        assert!((d - plain.0).abs() <= 1e-14 * d.abs().max(1.0));
+                        assert!((l - plain.1).abs() <= 1e-14 * l.abs().max(1.0));
+                        // fourth-order central difference
+                        let h = 1e-3 * v.min(1.0);
+                        let f =
+                            |x: f64| b.dtheta_length(at(x), b.bound(at(x), pp, pt, turns, up)).0;
+                        let fd = (8.0 * (f(v + h) - f(v - h)) - (f(v + 2.0 * h) - f(v - 2.0 * h)))
+                            / (12.0 * h);
+                        assert!(
+                            (dd - fd).abs() <= 1e-7 * fd.abs().max(1.0),
+                            "{b:?} {pp} {pt} v {v} {turns} {up}: {dd} vs {fd}"
+                        );
+                    }
                 }
             }
         }

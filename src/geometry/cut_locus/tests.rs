@@ -129,7 +129,10 @@ fn grid_search_finds_no_branch_beyond_the_known_ones_for_figure10() {
 }
 
 /// The branch points certified by following their tied geodesics ([`Follow`]) are what a full
-/// search at each point returns: the same minimal geodesics (count, lengths, directions).
+/// search at each point returns: the same minimal geodesics (count, lengths to 1e-12, directions
+/// to 1e-6: where p lies next to a bound path's turning point the direction's phi component
+/// goes like sqrt(v) in the family's root v, so two solves of the same family to the same
+/// dtheta tolerance, seeded differently, give directions up to ~2e-7 apart there).
 #[test]
 fn followed_branch_points_match_a_full_search() {
     let n = if cfg!(debug_assertions) { 12 } else { 64 };
@@ -148,8 +151,8 @@ fn followed_branch_points_match_a_full_search() {
                         let tol = 1e-12 * l.max(1.0);
                         assert!(
                             m.geodesics.iter().any(|g| (g.length - l).abs() <= tol
-                                && (g.initial_velocity[0] - d[0]).abs() <= 1e-9
-                                && (g.initial_velocity[1] - d[1]).abs() <= 1e-9),
+                                && (g.initial_velocity[0] - d[0]).abs() <= 1e-6
+                                && (g.initial_velocity[1] - d[1]).abs() <= 1e-6),
                             "{name} {p:?} {pt:?} {m:?}"
                         );
                     }

@@ -106,17 +106,6 @@ impl Recent {
             .find(|e| e.0 == x)
             .map(|e| (e.1, e.2))
     }
-    /// d dtheta / dx from the two evaluations nearest x (NaN if there are not two).
-    pub(super) fn slope_near(&self, x: f64) -> f64 {
-        let mut a = self.entries.get();
-        a.sort_by(|p, q| (p.0 - x).abs().total_cmp(&(q.0 - x).abs()));
-        let (p, q) = (a[0], a[1]);
-        if p.0.is_finite() && q.0.is_finite() && p.0 != q.0 {
-            (p.1 - q.1) / (p.0 - q.0)
-        } else {
-            f64::NAN
-        }
-    }
 }
 
 /// Unit initial and final velocities of a candidate.
