@@ -8,7 +8,7 @@ use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
 use gimbald::analysis::{AnalysisOptions, EquilibriumKind, controller_equilibria};
 use gimbald::control::{Pointing, RefSample};
-use gimbald::geometry::{cut_locus, log, minimal};
+use gimbald::geometry::{cut_locus, injectivity, log, minimal};
 use gimbald::model::{FreeMotion, Inertia, State, classify};
 use gimbald::sim::{Input, Method, Simulation};
 use gimbald::torus::Config;
@@ -359,4 +359,18 @@ fn distance_is_lipschitz_just_past_a_reflected_arc_end() {
             d(x_e + dx)
         );
     }
+}
+
+#[test]
+fn injectivity_radius_with_roots_next_to_a_turning_point() {
+    // Schemathesis found POST /v1/geometry/injectivity-radius failing ("did not converge") for
+    // this inertia: along the distance minimization the bound families' roots fall to v ~ 1e-17,
+    // where the slope is lost to the rounding of k^2, and a warm Newton step from there jumped
+    // past the search range. Klingenberg: l / 2 >= inj >= min(pi / sqrt(K_max), l / 2), and here
+    // l / 2 is the smaller, so inj = l / 2 (l the shortest closed geodesic).
+    let i = Inertia::new(2.0, 1.0, 4.0, 0.01).unwrap();
+    let r = injectivity::injectivity_radius(&i).unwrap();
+    let half = 0.5 * r.shortest_closed_geodesic_length;
+    assert!(r.conjugate_radius_bound.unwrap() > half);
+    assert!((r.injectivity_radius - half).abs() <= 1e-9 * half, "{r:?}");
 }

@@ -59,7 +59,7 @@ pub(crate) fn solve_bound(
     // solve or else v = 1: in w = sqrt(v) (df/dw = 2 w df/dv) below v = 1, where dtheta grows like
     // sqrt(v) (an end approaches the turning point: linear in w), in v above, where dtheta turns
     // linear (towards the separatrix). The bracket is kept in w. A step that leaves the bracket [lo, hi] built so far (f(lo) <= 0 < f(hi)) bisects it,
-    // or doubles w while no upper end is known.
+    // or multiplies w by 16 while no upper end is known.
     let fd = |v: f64| {
         let (d, l, dd) = b.bound_dv(pv(v), psi_p, psi_t, turns, up);
         recent.note(v, d, l);
@@ -82,12 +82,17 @@ pub(crate) fn solve_bound(
             hi = w
         }
         // (in w below v = 1, where dtheta ~ sqrt(v); in v above, where it turns linear)
+        if fx <= 0.0 && v > V_MAX {
+            return None;
+        }
         let newton = if v < 1.0 {
             w - fx / (2.0 * w * df)
         } else {
             (v - fx / df).max(0.0).sqrt()
         };
-        let inside = newton > lo && newton < hi && newton.is_finite();
+        // (while no upper end is known a step grows w at most 16-fold: next to v = 0 the slope is
+        // lost to the rounding of k^2 once v < ~1e-16 and the step would be arbitrary)
+        let inside = newton > lo && newton < hi.min(16.0 * w) && newton.is_finite();
         if inside && fx.abs() <= ONE_STEP_FTOL * adt {
             // a last Newton step without evaluating (the length to O(f^2) as in `finish`)
             let (d, l) = recent.get(v).unwrap_or_else(|| eval(pv(v)));
@@ -100,14 +105,15 @@ pub(crate) fn solve_bound(
         } else if hi.is_finite() {
             0.5 * (lo + hi)
         } else {
-            2.0 * w
+            16.0 * w
         };
         let vn = wn * wn;
-        if (vn - v).abs() <= v_tol + 4.0 * f64::EPSILON * v || (hi * hi - lo * lo) <= v_tol {
+        // resolved to the rounding of v: a Newton step below the tolerance, or a bracket that
+        // narrow (a doubling step says nothing: next to v = 0 it is tiny however far the root)
+        if (inside && (vn - v).abs() <= v_tol + 4.0 * f64::EPSILON * v)
+            || (hi * hi - lo * lo) <= v_tol
+        {
             return Some(finish_at(v, df));
-        }
-        if vn > V_MAX {
-            return None;
         }
         w = wn;
     }
