@@ -87,25 +87,20 @@ pub struct CutLocus {
 
 /// Certify `x` as a cut point of `p`: Some when >= 2 minimal geodesics with distinct directions.
 pub fn certify(inertia: &Inertia, p: Config, x: Config) -> Result<Option<CutPoint>> {
-    certify_hinted(inertia, p, x, None)
-}
-
-/// [`certify`] with warm-started family solves (see [`minimal_geodesics_hinted`]).
-fn certify_hinted(
-    inertia: &Inertia,
-    p: Config,
-    x: Config,
-    hints: Option<&mut Hints>,
-) -> Result<Option<CutPoint>> {
-    let m = minimal_geodesics_hinted(inertia, p, x, hints)?;
+    let m = minimal_geodesics_hinted(inertia, p, x, None)?;
     if !m.on_cut_locus {
         return Ok(None);
     }
-    Ok(Some(CutPoint {
+    Ok(Some(cut_point(x, &m.geodesics)))
+}
+
+/// The cut point x with its minimal geodesics.
+fn cut_point(x: Config, geodesics: &[Geodesic]) -> CutPoint {
+    CutPoint {
         point: x.wrapped(),
-        lengths: m.geodesics.iter().map(|g| g.length).collect(),
-        directions: m.geodesics.iter().map(|g| g.initial_velocity).collect(),
-    }))
+        lengths: geodesics.iter().map(|g| g.length).collect(),
+        directions: geodesics.iter().map(|g| g.initial_velocity).collect(),
+    }
 }
 
 /// A continuation along a branch that follows the branch's tied minimal geodesics instead of
@@ -242,11 +237,7 @@ impl Follow {
                 })
                 .collect();
         }
-        Ok(Some(CutPoint {
-            point: x.wrapped(),
-            lengths: m.geodesics.iter().map(|g| g.length).collect(),
-            directions: m.geodesics.iter().map(|g| g.initial_velocity).collect(),
-        }))
+        Ok(Some(cut_point(x, &m.geodesics)))
     }
 
     /// The followed families at x, when they certify it (see the type's docs).
@@ -336,11 +327,7 @@ impl Follow {
             return None;
         }
         self.tied = next;
-        Some(CutPoint {
-            point: x.wrapped(),
-            lengths: found.iter().map(|g| g.length).collect(),
-            directions: found.iter().map(|g| g.initial_velocity).collect(),
-        })
+        Some(cut_point(x, &found))
     }
 }
 

@@ -168,17 +168,13 @@ pub(crate) fn candidates_hinted(st: &Setup, mut hints: Option<&mut Hints>) -> (V
                     up: bool,
                     turns: u32,
                     family: Family| {
-            out.push(Cand {
-                s: par.s,
+            out.push(Cand::on_lift(
                 par,
                 length,
-                dtheta: dt,
-                dpsi: dp,
-                up,
-                turns,
+                (dt, dp, winding),
+                (turns, up),
                 family,
-                winding,
-            });
+            ));
             if length < *best {
                 *best = length;
             }
@@ -371,16 +367,8 @@ pub(crate) fn solve_family(
     let dp = st.dpsi0 + TAU * winding[1] as f64;
     let adt = dt.abs();
     let psi_t = st.psi_p + dp;
-    let cand = |par: Param, length: f64, family: Family| Cand {
-        s: par.s,
-        par,
-        length,
-        dtheta: dt,
-        dpsi: dp,
-        up,
-        turns,
-        family,
-        winding,
+    let cand = |par: Param, length: f64, family: Family| {
+        Cand::on_lift(par, length, (dt, dp, winding), (turns, up), family)
     };
     if turns == 0 {
         if dp == 0.0 || up != (dp > 0.0) {

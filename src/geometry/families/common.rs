@@ -36,6 +36,30 @@ pub(crate) struct Cand {
     pub winding: [i64; 2],
 }
 
+impl Cand {
+    /// The candidate of `family` solved to `par` with `length` on the lift (dtheta, dpsi,
+    /// winding), with (turns, up).
+    pub(crate) fn on_lift(
+        par: Param,
+        length: f64,
+        (dtheta, dpsi, winding): (f64, f64, [i64; 2]),
+        (turns, up): (u32, bool),
+        family: Family,
+    ) -> Self {
+        Self {
+            s: par.s,
+            par,
+            length,
+            dtheta,
+            dpsi,
+            up,
+            turns,
+            family,
+            winding,
+        }
+    }
+}
+
 /// Start point and target expressed in the band coordinate psi = phi - phi* (shifted by a
 /// multiple of pi, an isometry, so that psi_p is in [-pi/2, pi/2]).
 #[derive(Debug, Clone, Copy)]
