@@ -58,8 +58,9 @@ pub(crate) fn solve_bound(
     // Safeguarded Newton with the analytic slope ([`Band::bound_dv`]) from the guess of a nearby
     // solve or else v = 1: in w = sqrt(v) (df/dw = 2 w df/dv) below v = 1, where dtheta grows like
     // sqrt(v) (an end approaches the turning point: linear in w), in v above, where dtheta turns
-    // linear (towards the separatrix). The bracket is kept in w. A step that leaves the bracket [lo, hi] built so far (f(lo) <= 0 < f(hi)) bisects it,
-    // or multiplies w by 16 while no upper end is known.
+    // linear (towards the separatrix). The bracket is kept in w. A step that leaves the bracket
+    // [lo, hi] built so far (f(lo) <= 0 < f(hi)) bisects it, or multiplies w by 16 while no upper
+    // end is known.
     let fd = |v: f64| {
         let (d, l, dd) = b.bound_dv(pv(v), psi_p, psi_t, turns, up);
         recent.note(v, d, l);
