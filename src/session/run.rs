@@ -13,8 +13,8 @@ use std::time::{Duration, Instant};
 pub const RUN_TICK: Duration = Duration::from_millis(10);
 /// Output intervals per blocking chunk (max rate or catch-up).
 pub const CHUNK_STEPS: u64 = 20_000;
-/// A runner batch on the async worker that takes longer than this sends the session's later
-/// batches to the blocking pool.
+/// A runner batch whose predicted computing time (the session's recent time per interval
+/// times the intervals due) exceeds this runs on the blocking pool, else on the async worker.
 pub const INLINE_BUDGET: Duration = Duration::from_millis(1);
 /// A runner batch stops after this much wall time and commits what it did (the next tick goes
 /// on), so a slow controller cannot hold a thread, a pause or a delete for long.

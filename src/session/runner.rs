@@ -13,7 +13,33 @@ use std::time::Instant;
 use super::error::{RequestError, SessionError};
 use super::journal::{CHECKPOINT_INTERVAL, Op};
 use super::run::{CHUNK_STEPS, INLINE_BUDGET, MAX_RATE, MIN_RATE, RUN_TICK, RunInfo, RunRate};
-use super::session::{Log, Session};
+use super::session::{BatchCost, Log, Session};
+
+/// A runner's estimate of its session's computing time per interval, s: a moving average over
+/// its batches (the weight of the newest, [`Cost::WEIGHT`], smooths a batch interrupted by the
+/// scheduler). Unknown before the first batch: predicted as free, so a first small batch runs
+/// inline (a large one goes to the blocking pool by its size anyway).
+#[derive(Debug, Default, Clone, Copy)]
+struct Cost(Option<f64>);
+
+impl Cost {
+    const WEIGHT: f64 = 0.25;
+
+    fn predict(&self, n: u64) -> f64 {
+        self.0.unwrap_or(0.0) * n as f64
+    }
+
+    fn note(&mut self, batch: BatchCost) {
+        if batch.intervals == 0 {
+            return;
+        }
+        let c = batch.busy.as_secs_f64() / batch.intervals as f64;
+        self.0 = Some(match self.0 {
+            None => c,
+            Some(p) => p + Self::WEIGHT * (c - p),
+        });
+    }
+}
 
 async fn signalled(rx: &mut tokio::sync::watch::Receiver<bool>) {
     if rx.wait_for(|v| *v).await.is_err() {
@@ -183,9 +209,12 @@ impl Session {
         let deleted = signalled(&mut closed);
         let stopping = signalled(&mut shutdown);
         tokio::pin!(deleted, stopping);
-        // Batches run inline on the async worker while they are cheap; once one takes longer
-        // than INLINE_BUDGET the runner moves to the blocking pool for good.
-        let mut inline = true;
+        // A batch runs inline on the async worker when its predicted computing time is within
+        // INLINE_BUDGET, else on the blocking pool; the prediction is the session's recent
+        // computing time per interval, measured inside its batches (a wall-clock measure around
+        // the await would count the wait for a busy worker, and on a loaded machine would send
+        // cheap sessions to the blocking pool, which costs a thread hand-off per tick).
+        let mut per_interval = Cost::default();
         let mut checkpointed = Instant::now();
         loop {
             tokio::select! {
@@ -220,15 +249,15 @@ impl Session {
             if n > 0 {
                 // Catch-up is bounded per tick so one session cannot hog the runtime.
                 let n = n.min(4 * CHUNK_STEPS);
-                let started = Instant::now();
-                let result = self.advance(n, inline, generation, goal).await;
-                if started.elapsed() > INLINE_BUDGET {
-                    inline = false;
-                }
-                if let Err(e) = result {
-                    self.stop_with(generation, format!("simulation failed: {e}"))
-                        .await;
-                    return;
+                let inline = per_interval.predict(n) <= INLINE_BUDGET.as_secs_f64();
+                match self.advance(n, inline, generation, goal).await {
+                    Ok(Some(cost)) => per_interval.note(cost),
+                    Ok(None) => {}
+                    Err(e) => {
+                        self.stop_with(generation, format!("simulation failed: {e}"))
+                            .await;
+                        return;
+                    }
                 }
             }
             let t_now = self.time_dt().0;
@@ -263,5 +292,54 @@ impl Session {
                 self.publish_now();
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::Duration;
+
+    fn batch(intervals: u64, busy_us: u64) -> BatchCost {
+        BatchCost {
+            intervals,
+            busy: Duration::from_micros(busy_us),
+        }
+    }
+
+    /// A runner's placement follows what its batches cost to compute, per interval: a cheap
+    /// session stays on the async worker through one batch the scheduler interrupted, a
+    /// session whose controller is slow moves to the blocking pool, and either comes back
+    /// when its cost changes (the decision is per batch, not for good).
+    #[test]
+    fn placement_follows_the_computing_time_per_interval() {
+        let budget = INLINE_BUDGET.as_secs_f64();
+        let ticks = 10; // intervals per RUN_TICK at dt = 1 ms
+        let mut c = Cost::default();
+        assert!(
+            c.predict(ticks) <= budget,
+            "unknown cost: the first batch runs inline"
+        );
+        for _ in 0..20 {
+            c.note(batch(ticks, 3)); // 0.3 us per interval
+        }
+        assert!(c.predict(ticks) <= budget);
+        // One batch preempted for 3 ms: still inline.
+        c.note(batch(ticks, 3_000));
+        assert!(c.predict(ticks) <= budget);
+        // A slow controller (300 us per interval): 3 ms per tick goes to the blocking pool.
+        for _ in 0..20 {
+            c.note(batch(ticks, 3_000));
+        }
+        assert!(c.predict(ticks) > budget);
+        // Cheap again (the controller was replaced): back inline.
+        for _ in 0..20 {
+            c.note(batch(ticks, 3));
+        }
+        assert!(c.predict(ticks) <= budget);
+        // A batch that advanced nothing tells nothing.
+        let before = c.predict(ticks);
+        c.note(batch(0, 50_000));
+        assert_eq!(c.predict(ticks), before);
     }
 }

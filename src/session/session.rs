@@ -175,6 +175,14 @@ enum Budget {
     Refuse(u64),
 }
 
+/// What a runner batch did and what it cost: the intervals advanced and the time spent computing
+/// them (measured inside the batch, so the wait for a thread or a lock does not count).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct BatchCost {
+    pub(super) intervals: u64,
+    pub(super) busy: std::time::Duration,
+}
+
 /// Why a batch of intervals stopped: the simulation failed ([`SessionError::Sim`]) or the
 /// session's per-interval checks refused.
 struct Stepping(SessionError);
@@ -594,7 +602,7 @@ impl Session {
         inline: bool,
         generation: u64,
         goal: f64,
-    ) -> Result<(), SessionError> {
+    ) -> Result<Option<BatchCost>, SessionError> {
         let blocking = !inline || n > INLINE_LIMIT;
         let this = self.clone();
         let that = self.clone();
@@ -605,15 +613,21 @@ impl Session {
                 if this.run_control().generation != generation || *this.shutdown.borrow() {
                     return Ok(None);
                 }
+                let (t0, dt) = (d.sim.time(), d.sim.method().dt());
                 let started = std::time::Instant::now();
                 let deadline = started + BATCH_BUDGET;
                 let r = d.advance(n, Some((deadline, Budget::Partial)), None);
-                super::load::record(started.elapsed());
-                r.map(|_| Some(d.sim.time()))
+                let busy = started.elapsed();
+                super::load::record(busy);
+                r.map(|_| {
+                    let t = d.sim.time();
+                    let intervals = ((t - t0) / dt).round().max(0.0) as u64;
+                    Some((t, BatchCost { intervals, busy }))
+                })
             },
             // The lag is set in the same commit, so the batch is one publication.
-            move |t: &Option<f64>| {
-                if let Some(t) = *t {
+            move |r: &Option<(f64, BatchCost)>| {
+                if let Some((t, _)) = *r {
                     let mut rc = that.run_control();
                     if rc.generation == generation {
                         rc.info.lag = if goal.is_finite() {
@@ -626,7 +640,7 @@ impl Session {
             },
         )
         .await
-        .map(|_| ())
+        .map(|(r, _)| r.map(|(_, cost)| cost))
     }
 
     /// Replace the controller or reference of a live session; stamped as an event. `echo` is
