@@ -1,16 +1,20 @@
-//! Run admission: beyond what the machine can simulate in real time, new runs are refused
-//! (503 `overloaded`, `Retry-After`) instead of every running session falling behind.
+//! Run admission: beyond what the machine can simulate and stream in real time, new runs are
+//! refused (503 `overloaded`, `Retry-After`) instead of every running session falling behind.
 //!
 //! A sampler looks every [`SAMPLE_PERIOD`] at the runners' computing time (the session layer's
-//! [`load`](crate::session::load) counter) and at the running sessions' `lag`. A new run (of a
-//! session not already running) is refused while, over the last period, either the runners
-//! used more than `threshold` of the machine's cores, or more than [`LAGGING_SHARE`] of the
-//! running sessions (at least one) trailed real time by more than [`LAG_LIMIT`] simulated
-//! seconds while the runners used at least [`LAGGING_LOAD`] x `threshold` (a session asking
-//! for more than one core can do lags on an idle machine too), or the streams skipped more than
-//! [`DROPPED_SHARE`] of their due frames while the runners or the whole process used more than
-//! `threshold` of the cores. Runs already going are never stopped; they report their lag. The
-//! figures are in `/healthz` and the metrics (`gimbald_runner_load`,
+//! [`load`](crate::session::load) counter), the process's and the machine's CPU time, the
+//! streams' sent and skipped frames, and the running sessions' `lag`. A new run (of a session
+//! not already running) is refused while, over the last period, either the runners used more
+//! than `threshold` of the machine's cores, or more than [`LAGGING_SHARE`] of the running
+//! sessions (at least one) trailed real time by more than [`LAG_LIMIT`] simulated seconds while
+//! the runners used at least [`LAGGING_LOAD`] x `threshold` (a session asking for more than one
+//! core lags on an idle machine too), or the streams skipped more than [`DROPPED_SHARE`] of
+//! their due frames while the runners, the process or the machine (other processes count: a
+//! client on the same cores) were busier than `threshold`, or the runs admitted since the
+//! sample, each at the sample's cost per running session, would take the process past
+//! `threshold` (a burst within one period cannot overshoot). Runs already going are never
+//! stopped; they report their lag. The figures are in `/healthz` and the metrics
+//! (`gimbald_runner_load`, `gimbald_process_load`, `gimbald_machine_load`,
 //! `gimbald_runner_admission_load`, `gimbald_runs_lagging`, `gimbald_stream_dropped_share`,
 //! `gimbald_rejections_total{reason="runners"}`).
 
@@ -49,6 +53,9 @@ pub struct RunAdmission {
     frames_due: AtomicU64,
     dropped_share: AtomicU64,
     process_load: AtomicU64,
+    machine_load: AtomicU64,
+    /// Runs admitted since the last sample (which cannot have seen their cost yet).
+    pending: AtomicUsize,
 }
 
 /// One sample.
@@ -67,6 +74,9 @@ pub struct Sample {
     /// Share of the cores the whole process used over the last period (runners, streams,
     /// requests); 0 where the platform does not tell.
     pub process_load: f64,
+    /// Share of the machine's cores busy over the last period, every process counted (a
+    /// client on the same machine, a build); 0 where the platform does not tell.
+    pub machine_load: f64,
 }
 
 impl RunAdmission {
@@ -82,6 +92,8 @@ impl RunAdmission {
             frames_due: AtomicU64::new(0),
             dropped_share: AtomicU64::new(0f64.to_bits()),
             process_load: AtomicU64::new(0f64.to_bits()),
+            machine_load: AtomicU64::new(0f64.to_bits()),
+            pending: AtomicUsize::new(0),
         }
     }
 
@@ -94,6 +106,7 @@ impl RunAdmission {
             frames_due: self.frames_due.load(Relaxed),
             dropped_share: f64::from_bits(self.dropped_share.load(Relaxed)),
             process_load: f64::from_bits(self.process_load.load(Relaxed)),
+            machine_load: f64::from_bits(self.machine_load.load(Relaxed)),
         }
     }
 
@@ -103,6 +116,23 @@ impl RunAdmission {
             return None;
         }
         let s = self.sample();
+        // Runs admitted since the sample are counted at the sample's mean cost per running
+        // session, so a burst of run requests within one period cannot overshoot (unknown,
+        // and so not counted, while nothing runs).
+        let pending = self.pending.load(Relaxed);
+        if pending > 0 && s.running > 0 {
+            let per_run = s.load.max(s.process_load) / s.running as f64;
+            let projected = s.load.max(s.process_load) + per_run * (pending + 1) as f64;
+            if projected > self.threshold {
+                return Some(format!(
+                    "with the {pending} runs admitted since the last load sample, the server \
+                     would use {:.0}% of the {} cores (admission closes above {:.0}%)",
+                    100.0 * projected,
+                    self.cores,
+                    100.0 * self.threshold
+                ));
+            }
+        }
         if s.load > self.threshold {
             return Some(format!(
                 "the runners use {:.0}% of the {} cores (admission closes above {:.0}%)",
@@ -129,16 +159,22 @@ impl RunAdmission {
         // Streams skipping frames count on a busy process only (the runners, or the whole
         // process, above the threshold): one client that reads slowly skips frames on an idle
         // machine.
+        let busy = s.load.max(s.process_load).max(s.machine_load);
         if s.frames_due >= MIN_FRAMES_DUE
             && s.dropped_share > DROPPED_SHARE
-            && s.load.max(s.process_load) >= self.threshold
+            && busy >= self.threshold
         {
+            let who = if s.machine_load > s.load.max(s.process_load) {
+                "the machine"
+            } else {
+                "the server"
+            };
             return Some(format!(
-                "the streams skipped {:.0}% of their frames over the last {} s, with the server \
+                "the streams skipped {:.0}% of their frames over the last {} s, with {who} \
                  using {:.0}% of the {} cores",
                 100.0 * s.dropped_share,
                 SAMPLE_PERIOD.as_secs_f64(),
-                100.0 * s.load.max(s.process_load),
+                100.0 * busy,
                 self.cores
             ));
         }
@@ -150,8 +186,17 @@ impl RunAdmission {
         if session.run_info().running {
             return Ok(());
         }
+        self.admit_new()
+    }
+
+    /// Refuse a new run while saturated; an admitted one counts as pending until the next
+    /// sample.
+    fn admit_new(&self) -> Result<(), ApiError> {
         match self.saturated() {
-            None => Ok(()),
+            None => {
+                self.pending.fetch_add(1, Relaxed);
+                Ok(())
+            }
             Some(why) => {
                 super::gate::rejected("runners");
                 Err(ApiError::new(
@@ -169,8 +214,12 @@ impl RunAdmission {
         self.frames_due.store(s.frames_due, Relaxed);
         self.dropped_share.store(s.dropped_share.to_bits(), Relaxed);
         self.process_load.store(s.process_load.to_bits(), Relaxed);
+        self.machine_load.store(s.machine_load.to_bits(), Relaxed);
+        self.pending.store(0, Relaxed);
         metrics::gauge!("gimbald_stream_dropped_share").set(s.dropped_share);
         metrics::gauge!("gimbald_runner_load").set(s.load);
+        metrics::gauge!("gimbald_process_load").set(s.process_load);
+        metrics::gauge!("gimbald_machine_load").set(s.machine_load);
         metrics::gauge!("gimbald_runs_lagging").set(s.lagging as f64);
     }
 }
@@ -187,6 +236,22 @@ fn process_cpu_seconds() -> Option<f64> {
     Some((u + s) / 100.0)
 }
 
+/// The machine's busy and total CPU time (every core, every process), in USER_HZ ticks, from
+/// the first line of `/proc/stat` (Linux: user nice system idle iowait irq softirq steal ...;
+/// idle and iowait are not busy); `None` elsewhere.
+fn machine_cpu_ticks() -> Option<(u64, u64)> {
+    let stat = std::fs::read_to_string("/proc/stat").ok()?;
+    let line = stat.lines().next()?.strip_prefix("cpu ")?;
+    let v: Vec<u64> = line
+        .split_whitespace()
+        .take(8)
+        .map(|f| f.parse().ok())
+        .collect::<Option<_>>()?;
+    let total: u64 = v.iter().sum();
+    let idle = v.get(3)? + v.get(4).copied().unwrap_or(0);
+    Some((total - idle, total))
+}
+
 /// Sample every [`SAMPLE_PERIOD`] until the server stops.
 pub fn spawn_sampler(admission: Arc<RunAdmission>, registry: Arc<Registry>) {
     let mut stop = registry.shutdown_signal();
@@ -197,6 +262,7 @@ pub fn spawn_sampler(admission: Arc<RunAdmission>, registry: Arc<Registry>) {
         let (mut at, mut busy) = (Instant::now(), crate::session::load::busy_seconds());
         let mut frames = super::stream::conn::frame_counts();
         let mut cpu = process_cpu_seconds();
+        let mut machine = machine_cpu_ticks();
         loop {
             tokio::select! {
                 _ = tick.tick() => {}
@@ -216,6 +282,14 @@ pub fn spawn_sampler(admission: Arc<RunAdmission>, registry: Arc<Registry>) {
                 _ => 0.0,
             };
             cpu = c;
+            let m = machine_cpu_ticks();
+            let machine_load = match (m, machine) {
+                (Some((b1, t1)), Some((b0, t0))) if t1 > t0 => {
+                    b1.saturating_sub(b0) as f64 / (t1 - t0) as f64
+                }
+                _ => 0.0,
+            };
+            machine = m;
             let (mut running, mut lagging) = (0, 0);
             for s in registry.list() {
                 let info = s.run_info();
@@ -231,6 +305,7 @@ pub fn spawn_sampler(admission: Arc<RunAdmission>, registry: Arc<Registry>) {
                 frames_due,
                 dropped_share: dropped as f64 / frames_due.max(1) as f64,
                 process_load,
+                machine_load,
             });
         }
     });
@@ -251,6 +326,7 @@ mod tests {
                 frames_due: 0,
                 dropped_share: 0.0,
                 process_load: 0.0,
+                machine_load: 0.0,
             });
             a.saturated().is_some()
         };
@@ -276,6 +352,7 @@ mod tests {
             frames_due: 10_000,
             dropped_share: 0.9,
             process_load: 1.0,
+            machine_load: 1.0,
         });
         assert!(
             off.saturated().is_none(),
@@ -294,6 +371,7 @@ mod tests {
                 frames_due,
                 dropped_share,
                 process_load,
+                machine_load: 0.0,
             });
             a.saturated()
         };
@@ -315,5 +393,63 @@ mod tests {
             process_cpu_seconds().is_some_and(|s| s >= 0.0),
             "Linux: the process's CPU time"
         );
+        // A client on the same machine takes the cores the server would need: the server's
+        // own share stays under the threshold, the machine's does not.
+        a.store(Sample {
+            load: 0.3,
+            running: 100,
+            lagging: 0,
+            frames_due: 30_000,
+            dropped_share: 0.5,
+            process_load: 0.7,
+            machine_load: 0.99,
+        });
+        let why = a
+            .saturated()
+            .expect("frames skipped on a saturated machine");
+        assert!(why.contains("the machine using 99%"), "{why}");
+        assert!(
+            machine_cpu_ticks().is_some_and(|(busy, total)| busy <= total && total > 0),
+            "Linux: the machine's CPU time"
+        );
+    }
+
+    #[test]
+    fn runs_admitted_since_the_last_sample_count_at_its_cost_per_run() {
+        let a = RunAdmission::new(0.8, 2);
+        // 100 running sessions use 40% of the cores: 0.4% each, so 100 more fit (40% + 0.4% x
+        // 100 = 80%, not above the threshold) and the 101st does not.
+        a.store(Sample {
+            load: 0.1,
+            running: 100,
+            lagging: 0,
+            frames_due: 30_000,
+            dropped_share: 0.0,
+            process_load: 0.4,
+            machine_load: 0.5,
+        });
+        for i in 0..100 {
+            assert!(a.admit_new().is_ok(), "run {i}");
+        }
+        let refused = a.admit_new().expect_err("the burst would overshoot");
+        assert!(
+            refused.detail().contains("100 runs admitted"),
+            "{}",
+            refused.detail()
+        );
+        // The next sample has seen them: the count starts again from what it measured.
+        a.store(Sample {
+            load: 0.1,
+            running: 200,
+            lagging: 0,
+            frames_due: 30_000,
+            dropped_share: 0.0,
+            process_load: 0.6,
+            machine_load: 0.7,
+        });
+        assert!(a.admit_new().is_ok());
+        // Nothing running: no cost per run to count with.
+        let idle = RunAdmission::new(0.8, 2);
+        assert!((0..1000).all(|_| idle.admit_new().is_ok()));
     }
 }

@@ -74,6 +74,14 @@ fn describe() {
         "gimbald_stream_dropped_share",
         "Share of the streams' due state frames skipped over the last admission period"
     );
+    describe_gauge!(
+        "gimbald_process_load",
+        "Share of the cores the server process used over the last admission period"
+    );
+    describe_gauge!(
+        "gimbald_machine_load",
+        "Share of the machine's cores busy (every process) over the last admission period"
+    );
     describe_histogram!(
         "gimbald_store_commit_seconds",
         metrics::Unit::Seconds,

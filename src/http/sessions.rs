@@ -456,6 +456,9 @@ pub async fn healthz(AxState(state): AxState<AppState>) -> ApiJson<Health> {
             let s = state.admission.sample();
             RunnersView {
                 load: s.load,
+                process_load: s.process_load,
+                machine_load: s.machine_load,
+                stream_dropped_share: s.dropped_share,
                 admission_load: state.admission.threshold,
                 running: s.running,
                 lagging: s.lagging,

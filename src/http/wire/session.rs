@@ -615,6 +615,12 @@ pub struct Health {
 pub struct RunnersView {
     /// Share of the cores the runners used over the last half second.
     pub load: f64,
+    /// Share of the cores the whole server process used (runners, streams, requests).
+    pub process_load: f64,
+    /// Share of the machine's cores busy, every process counted (0 where not known).
+    pub machine_load: f64,
+    /// Share of their due frames the streams skipped.
+    pub stream_dropped_share: f64,
     /// Above this share new runs are refused (503 `overloaded`).
     pub admission_load: f64,
     /// Running sessions.
