@@ -38,6 +38,9 @@ pub const LAGGING_LOAD: f64 = 0.5;
 pub const DROPPED_SHARE: f64 = 0.1;
 /// Frames the streams must have had due over a period for their skipped share to count.
 pub const MIN_FRAMES_DUE: u64 = 600;
+/// Running sessions from which the process's load per running session is taken as the cost of
+/// one more run (with fewer, the mean is mostly the process's other work: requests, geometry).
+pub const MIN_RUNNING_FOR_COST: usize = 50;
 /// Default share of the cores the runners may use before new runs are refused.
 pub const DEFAULT_THRESHOLD: f64 = 0.8;
 
@@ -117,10 +120,10 @@ impl RunAdmission {
         }
         let s = self.sample();
         // Runs admitted since the sample are counted at the sample's mean cost per running
-        // session, so a burst of run requests within one period cannot overshoot (unknown,
-        // and so not counted, while nothing runs).
+        // session, so a burst of run requests within one period cannot overshoot (not counted
+        // while fewer than MIN_RUNNING_FOR_COST run: the mean is then mostly other work).
         let pending = self.pending.load(Relaxed);
-        if pending > 0 && s.running > 0 {
+        if pending > 0 && s.running >= MIN_RUNNING_FOR_COST {
             let per_run = s.load.max(s.process_load) / s.running as f64;
             let projected = s.load.max(s.process_load) + per_run * (pending + 1) as f64;
             if projected > self.threshold {
@@ -448,8 +451,20 @@ mod tests {
             machine_load: 0.7,
         });
         assert!(a.admit_new().is_ok());
-        // Nothing running: no cost per run to count with.
+        // Nothing running, or too few runs to tell their cost from the process's other work:
+        // no cost per run to count with.
         let idle = RunAdmission::new(0.8, 2);
         assert!((0..1000).all(|_| idle.admit_new().is_ok()));
+        let few = RunAdmission::new(0.8, 2);
+        few.store(Sample {
+            load: 0.05,
+            running: MIN_RUNNING_FOR_COST - 1,
+            lagging: 0,
+            frames_due: 3_000,
+            dropped_share: 0.0,
+            process_load: 0.7,
+            machine_load: 0.7,
+        });
+        assert!((0..100).all(|_| few.admit_new().is_ok()));
     }
 }
