@@ -136,14 +136,14 @@ struct Tracked {
     displacement: [f64; 2],
     turns: u32,
     up: bool,
-    /// (root, slope) of the last three points, newest first; `known` of them are set.
+    /// The roots of the last three points, newest first; `known` of them are set.
     roots: [Root; 3],
     known: usize,
 }
 
 impl Tracked {
     /// The seed of the next solve: the last three roots extrapolated quadratically (two:
-    /// linearly), kept within a factor 2 of the last root; the slope linearly.
+    /// linearly), kept within a factor 2 of the last root.
     fn guess(&self) -> Option<Root> {
         let [r1, r2, r3] = self.roots;
         match self.known {
@@ -151,16 +151,12 @@ impl Tracked {
             1 => Some(r1),
             2 => Some(extrapolate(r1, r2)),
             _ => {
-                let (x, slope) = extrapolate(r1, r2);
-                let q = 3.0 * r1.0 - 3.0 * r2.0 + r3.0;
-                Some((
-                    if q > 0.5 * r1.0 && q < 2.0 * r1.0 {
-                        q
-                    } else {
-                        x
-                    },
-                    slope,
-                ))
+                let q = 3.0 * r1 - 3.0 * r2 + r3;
+                Some(if q > 0.5 * r1 && q < 2.0 * r1 {
+                    q
+                } else {
+                    extrapolate(r1, r2)
+                })
             }
         }
     }
@@ -224,7 +220,7 @@ impl Follow {
                         displacement: g.displacement,
                         turns,
                         up,
-                        roots: [(f64::NAN, f64::NAN); 3],
+                        roots: [f64::NAN; 3],
                         known: 0,
                     };
                     if let Some((root, before)) = self.hints.last(g.winding, turns, up) {

@@ -20,9 +20,9 @@ pub(crate) fn solve_bound(
     psi_t: f64,
     adt: f64,
     (turns, up): (u32, bool),
-    guess: Option<(f64, f64)>,
+    guess: Option<f64>,
     at_end: Option<(f64, f64)>,
-) -> Option<(Param, f64, f64, f64)> {
+) -> Option<(Param, f64, f64)> {
     if adt == 0.0 || psi_p.abs() >= FRAC_PI_2 || psi_t.abs() >= FRAC_PI_2 {
         return None;
     }
@@ -39,7 +39,7 @@ pub(crate) fn solve_bound(
     let (d0, l0) = at_end.unwrap_or_else(|| eval(pv(0.0)));
     let f0 = d0 - adt;
     if f0 > 0.0 {
-        return (f0 < FOLD_SLACK * adt.max(1.0)).then_some((pv(0.0), l0, 0.0, f64::NAN));
+        return (f0 < FOLD_SLACK * adt.max(1.0)).then_some((pv(0.0), l0, 0.0));
     }
     // Tolerance on v: where an end is near the turning point (v -> 0) dtheta can only be
     // resolved to the rounding of the turning-point offset k^2 - sin^2 psi = cos2 (1 - e^-v),
@@ -48,12 +48,12 @@ pub(crate) fn solve_bound(
     // it the iteration bisects through rounding noise down to 4 eps v.
     let v_tol = V_TOL * (sin2 / cos2).min(1.0);
     let ftol = CORRECTED_FTOL * adt;
-    let finish_at = |v: f64, slope: f64| {
+    let finish_at = |v: f64| {
         let cp = pv(v);
         let (d, l) = recent.get(v).unwrap_or_else(|| eval(cp));
         // Where v is resolved only to the rounding noise (above), remove the residual to first
         // order: along the family dL = c d(dtheta) (first variation, both phi ends fixed).
-        (cp, l - cp.s.sqrt() * (d - adt), v, slope)
+        (cp, l - cp.s.sqrt() * (d - adt), v)
     };
     // Safeguarded Newton with the analytic slope ([`Band::bound_dv`]) from the guess of a nearby
     // solve or else v = 1: in w = sqrt(v) (df/dw = 2 w df/dv) below v = 1, where dtheta grows like
@@ -68,14 +68,14 @@ pub(crate) fn solve_bound(
     };
     let (mut lo, mut hi) = (0.0, f64::INFINITY);
     let mut w = match guess {
-        Some((g, _)) if g > 0.0 && g < V_MAX => g.sqrt(),
+        Some(g) if g > 0.0 && g < V_MAX => g.sqrt(),
         _ => 1.0,
     };
     for _ in 0..200 {
         let v = w * w;
         let (fx, df) = fd(v);
         if fx.abs() <= ftol {
-            return Some(finish_at(v, df));
+            return Some(finish_at(v));
         }
         if fx <= 0.0 {
             lo = w
@@ -99,7 +99,7 @@ pub(crate) fn solve_bound(
             let (d, l) = recent.get(v).unwrap_or_else(|| eval(pv(v)));
             let len = l - pv(v).s.sqrt() * (d - adt);
             let vn = newton * newton;
-            return Some((pv(vn), len, vn, df));
+            return Some((pv(vn), len, vn));
         }
         let wn = if inside {
             newton
@@ -114,7 +114,7 @@ pub(crate) fn solve_bound(
         if (inside && (vn - v).abs() <= v_tol + 4.0 * f64::EPSILON * v)
             || (hi * hi - lo * lo) <= v_tol
         {
-            return Some(finish_at(v, df));
+            return Some(finish_at(v));
         }
         w = wn;
     }

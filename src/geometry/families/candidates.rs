@@ -18,22 +18,22 @@ const FAMILY_PRUNE_SLACK: f64 = 0.05;
 
 /// Warm starts for a continuation of nearby targets (e.g. the points of a cut-locus branch):
 /// the roots found by the previous [`candidates_hinted`] call, by (winding, turns, up):
-/// s for monotone arcs (turns = 0), v and d dtheta / dv for bound families. They only seed the solves: each root
+/// s for monotone arcs (turns = 0), v for bound families. They only seed the solves: each root
 /// is still solved to the same tolerance.
 #[derive(Debug, Default, Clone)]
 pub(crate) struct Hints {
-    prev: Vec<(HintKey, (f64, f64))>,
+    prev: Vec<(HintKey, Root)>,
     /// The roots of the call before `prev` (kept only for [`Hints::uniform`]).
-    before: Vec<(HintKey, (f64, f64))>,
-    next: Vec<(HintKey, (f64, f64))>,
+    before: Vec<(HintKey, Root)>,
+    next: Vec<(HintKey, Root)>,
     /// Targets equally spaced along a smooth curve: extrapolate the root linearly from the last
     /// two calls (an error O(h^2) instead of O(h)).
     uniform: bool,
 }
 
 type HintKey = (i64, i64, u32, bool);
-/// A family solve's (root, d dtheta / d root or NaN).
-pub(crate) type Root = (f64, f64);
+/// A family solve's root: s (monotone arcs) or v (bound families).
+pub(crate) type Root = f64;
 
 impl Hints {
     /// Hints for a continuation over equally spaced targets (see the field `uniform`).
@@ -57,19 +57,18 @@ impl Hints {
         up: bool,
     ) -> Option<(Root, Option<Root>)> {
         let k = (winding[0], winding[1], turns, up || turns == 0);
-        let find = |v: &[(HintKey, (f64, f64))]| v.iter().find(|(kk, _)| *kk == k).map(|x| x.1);
+        let find = |v: &[(HintKey, Root)]| v.iter().find(|(kk, _)| *kk == k).map(|x| x.1);
         Some((find(&self.prev)?, find(&self.before)))
     }
-    /// (root, d dtheta / d root or NaN)
-    fn get(&self, k: HintKey) -> Option<(f64, f64)> {
-        let find = |v: &[(HintKey, (f64, f64))]| v.iter().find(|(kk, _)| *kk == k).map(|x| x.1);
+    fn get(&self, k: HintKey) -> Option<Root> {
+        let find = |v: &[(HintKey, Root)]| v.iter().find(|(kk, _)| *kk == k).map(|x| x.1);
         let last = find(&self.prev)?;
         Some(match self.uniform.then(|| find(&self.before)).flatten() {
             Some(b) => extrapolate(last, b),
             None => last,
         })
     }
-    fn put(&mut self, k: HintKey, v: (f64, f64)) {
+    fn put(&mut self, k: HintKey, v: Root) {
         self.next.push((k, v));
     }
     fn advance(&mut self) {
@@ -81,19 +80,14 @@ impl Hints {
     }
 }
 
-/// The (root, slope) hint of the next of three equally spaced targets from those of the last
-/// two: linear extrapolation of both (the slope changes by percents per step along a branch),
-/// each kept where the roots live (v > 0, s > 0) and within a factor 2 of the last value.
-pub(crate) fn extrapolate(last: (f64, f64), before: (f64, f64)) -> (f64, f64) {
-    let x = 2.0 * last.0 - before.0;
-    if !(x > 0.5 * last.0 && x < 2.0 * last.0) {
-        return last;
-    }
-    let slope = 2.0 * last.1 - before.1;
-    if slope > 0.5 * last.1 && slope < 2.0 * last.1 {
-        (x, slope)
+/// The root hint of the next of three equally spaced targets from those of the last two: linear
+/// extrapolation, kept where the roots live (v > 0, s > 0) and within a factor 2 of the last.
+pub(crate) fn extrapolate(last: Root, before: Root) -> Root {
+    let x = 2.0 * last - before;
+    if x > 0.5 * last && x < 2.0 * last {
+        x
     } else {
-        (x, last.1)
+        last
     }
 }
 
@@ -140,7 +134,7 @@ pub(crate) fn candidates_hinted(st: &Setup, mut hints: Option<&mut Hints>) -> (V
     // over a psi-interval of length exactly pi gives the same integrals up or down (a has
     // period pi): mirror-image lifts (cut points on the two rings) reuse one solve.
     type Key = (u64, u64, u32, u8);
-    type Solved = Option<(Param, f64, f64, f64)>;
+    type Solved = Option<(Param, f64, f64)>;
     let mut memo: Vec<(Key, Solved)> = Vec::with_capacity(8);
     let mut cached = |key: Key, solve: &dyn Fn() -> Solved| {
         if let Some((_, v)) = memo.iter().find(|(k, _)| *k == key) {
@@ -181,15 +175,15 @@ pub(crate) fn candidates_hinted(st: &Setup, mut hints: Option<&mut Hints>) -> (V
         };
         let dp_key = if dp.abs() == PI { PI } else { dp };
         let hkey = (kt, kp, 0, true);
-        let seed = hints.as_deref().and_then(|h| h.get(hkey)).map(|g| g.0);
+        let seed = hints.as_deref().and_then(|h| h.get(hkey));
         if dp != 0.0
-            && let Some((s, l, _, _)) = cached((adt.to_bits(), dp_key.to_bits(), 0, 2), &|| {
+            && let Some((s, l, _)) = cached((adt.to_bits(), dp_key.to_bits(), 0, 2), &|| {
                 solve_monotone(b, st.psi_p, snap_twin(st, psi_t), adt, seed)
-                    .map(|(p, l)| (p, l, p.s, f64::NAN))
+                    .map(|(p, l)| (p, l, p.s))
             })
         {
             if let Some(h) = hints.as_deref_mut() {
-                h.put(hkey, (s.s, f64::NAN));
+                h.put(hkey, s.s);
             }
             let fam = if adt == 0.0 {
                 Family::Meridian
@@ -278,11 +272,11 @@ pub(crate) fn candidates_hinted(st: &Setup, mut hints: Option<&mut Hints>) -> (V
                     );
                     let hkey = (kt, kp, n, up);
                     let guess = hints.as_deref().and_then(|h| h.get(hkey));
-                    if let Some((s, l, v, slope)) = cached(key, &|| {
+                    if let Some((s, l, v)) = cached(key, &|| {
                         solve_bound(b, st.psi_p, psi_t, adt, (n, up), guess, Some(at_end))
                     }) {
                         if let Some(h) = hints.as_deref_mut() {
-                            h.put(hkey, (v, slope));
+                            h.put(hkey, v);
                         }
                         push(
                             &mut out,
@@ -352,15 +346,15 @@ impl BoundEnd {
 
 /// One family on one lift, solved alone (a continuation that follows known geodesics): the
 /// monotone arc (`turns` = 0) or the bound path with `turns` turning points leaving `up`, on the
-/// lift with `winding`, seeded by `guess` = (root, d dtheta / d root) as in [`Hints`]. Returns
-/// the candidate and its (root, slope) for the next call; None when the family has no geodesic
+/// lift with `winding`, seeded by the root `guess` as in [`Hints`]. Returns the candidate and
+/// its root for the next call; None when the family has no geodesic
 /// to this lift (or is not one of these two kinds).
 pub(crate) fn solve_family(
     st: &Setup,
     winding: [i64; 2],
     turns: u32,
     up: bool,
-    guess: Option<(f64, f64)>,
+    guess: Option<Root>,
 ) -> Option<(Cand, Root)> {
     let b = &st.band;
     let dt = st.dtheta0 + TAU * winding[0] as f64;
@@ -374,13 +368,13 @@ pub(crate) fn solve_family(
         if dp == 0.0 || up != (dp > 0.0) {
             return None;
         }
-        let (par, l) = solve_monotone(b, st.psi_p, snap_twin(st, psi_t), adt, guess.map(|g| g.0))?;
+        let (par, l) = solve_monotone(b, st.psi_p, snap_twin(st, psi_t), adt, guess)?;
         let fam = if adt == 0.0 {
             Family::Meridian
         } else {
             Family::Monotone
         };
-        return Some((cand(par, l, fam), (par.s, f64::NAN)));
+        return Some((cand(par, l, fam), par.s));
     }
     if adt == 0.0 || st.psi_p.abs() >= FRAC_PI_2 || psi_t.abs() >= FRAC_PI_2 {
         return None;
@@ -393,7 +387,6 @@ pub(crate) fn solve_family(
     if at_end.0 - adt > FOLD_SLACK * adt.max(1.0) {
         return None;
     }
-    let (par, l, v, slope) =
-        solve_bound(b, st.psi_p, e.psi_t, adt, (turns, up), guess, Some(at_end))?;
-    Some((cand(par, l, Family::Bound { turns, up }), (v, slope)))
+    let (par, l, v) = solve_bound(b, st.psi_p, e.psi_t, adt, (turns, up), guess, Some(at_end))?;
+    Some((cand(par, l, Family::Bound { turns, up }), v))
 }
