@@ -159,9 +159,9 @@ impl RunAdmission {
                 self.cores
             ));
         }
-        // Streams skipping frames count on a busy process only (the runners, or the whole
-        // process, above the threshold): one client that reads slowly skips frames on an idle
-        // machine.
+        // Streams skipping frames count on a busy machine only (the runners, the whole process,
+        // or every process together above the threshold: a client on the same cores takes what
+        // the server would need): one client that reads slowly skips frames on an idle machine.
         let busy = s.load.max(s.process_load).max(s.machine_load);
         if s.frames_due >= MIN_FRAMES_DUE
             && s.dropped_share > DROPPED_SHARE
