@@ -347,8 +347,8 @@ impl BoundEnd {
 /// One family on one lift, solved alone (a continuation that follows known geodesics): the
 /// monotone arc (`turns` = 0) or the bound path with `turns` turning points leaving `up`, on the
 /// lift with `winding`, seeded by the root `guess` as in [`Hints`]. Returns the candidate and
-/// its root for the next call; None when the family has no geodesic
-/// to this lift (or is not one of these two kinds).
+/// its root for the next call; None when the family has no geodesic to this lift (or is not one
+/// of these two kinds).
 pub(crate) fn solve_family(
     st: &Setup,
     winding: [i64; 2],
