@@ -293,6 +293,19 @@ fn free_motion_started_on_the_unstable_parallel_stays_parallel() {
     assert!(matches!(classify(&i, &off), FreeMotion::Bound { .. }));
 }
 
+/// The anisotropic set's reflected-parallel arc of p = (0.4, 0.3) (issue 14, fault 4): the
+/// inertia, p, the arc's half-width x_e and the point of the arc at theta offset x from p's
+/// antipodal meridian (x = x_e is the arc's end).
+fn reflected_arc_end() -> (Inertia, Config, f64, impl Fn(f64) -> Config) {
+    let i = Inertia::new(0.3, 0.2, 1.5, 5.0).unwrap();
+    let p = Config::new(0.4, 0.3);
+    let x_e = cut_locus::reflected_arc_half_width(&i, p).unwrap();
+    let phi_r = cut_locus::reflected_parallel(&i, p).unwrap();
+    (i, p, x_e, move |x: f64| {
+        Config::new(p.theta + PI + x, phi_r)
+    })
+}
+
 #[test]
 fn cut_locus_arc_ends_are_conjugate_points_of_the_tie() {
     // Issue 14, fault 4 (p = (0.4, 0.3) on the anisotropic set): the end of the reflected
@@ -300,13 +313,10 @@ fn cut_locus_arc_ends_are_conjugate_points_of_the_tie() {
     // distinct and equally long; their initial directions close like sqrt(distance to the end)
     // (a fold), so the angle between them squared is linear in theta and extrapolates to 0 at
     // the reported end.
-    let i = Inertia::new(0.3, 0.2, 1.5, 5.0).unwrap();
-    let p = Config::new(0.4, 0.3);
-    let x_e = cut_locus::reflected_arc_half_width(&i, p).unwrap();
-    let phi_r = cut_locus::reflected_parallel(&i, p).unwrap();
+    let (i, p, x_e, target) = reflected_arc_end();
     assert!(x_e > 0.0 && x_e < PI);
     let angle2 = |x: f64| {
-        let m = minimal::minimal_geodesics(&i, p, Config::new(p.theta + PI + x, phi_r)).unwrap();
+        let m = minimal::minimal_geodesics(&i, p, target(x)).unwrap();
         assert!(m.on_cut_locus, "{x}: {m:?}");
         let a: Vec<f64> = m
             .geodesics
@@ -325,7 +335,7 @@ fn cut_locus_arc_ends_are_conjugate_points_of_the_tie() {
     // and the bisection-resolved end of the predicate (a tie with distinct directions) agrees
     let (mut lo, mut hi) = (x_e - 1e-3, x_e + 1e-3);
     let cut = |x: f64| {
-        minimal::minimal_geodesics(&i, p, Config::new(p.theta + PI + x, phi_r))
+        minimal::minimal_geodesics(&i, p, target(x))
             .unwrap()
             .on_cut_locus
     };
@@ -344,11 +354,8 @@ fn distance_is_lipschitz_just_past_a_reflected_arc_end() {
     // reflected parallel (3e-16 here), the monotone arc ended 2e-8 (relative) away from them, and
     // for 2.5e-8 rad past the end neither reached the target: the distance jumped from 4.05 to
     // 6.28. dist is Lipschitz in the target: |d(x) - d(x_e)| <= sqrt(a_max) |x - x_e|.
-    let i = Inertia::new(0.3, 0.2, 1.5, 5.0).unwrap();
-    let p = Config::new(0.4, 0.3);
-    let x_e = cut_locus::reflected_arc_half_width(&i, p).unwrap();
-    let phi_r = cut_locus::reflected_parallel(&i, p).unwrap();
-    let d = |x: f64| minimal::distance(&i, p, Config::new(p.theta + PI + x, phi_r)).unwrap();
+    let (i, p, x_e, target) = reflected_arc_end();
+    let d = |x: f64| minimal::distance(&i, p, target(x)).unwrap();
     let d_e = d(x_e);
     for k in 1..=40 {
         let dx = k as f64 * 1e-9;
