@@ -15,7 +15,7 @@ use super::law::{
     ControlContext, ControlError, Controller, Potential, RefSample, check_inputs, check_nonneg,
     check_nonneg2, q_qdot, wrapped_error,
 };
-use crate::model::christoffel;
+use crate::model::christoffel_with_cos;
 
 /// The augmented PD tracker.
 #[derive(Debug, Clone, PartialEq)]
@@ -41,19 +41,31 @@ impl AugmentedPd {
     }
 }
 
-impl Controller for AugmentedPd {
+impl AugmentedPd {
+    /// [`Controller::torque`] given (sin phi, cos phi) of the measured phi (the same bits).
     #[inline(always)]
-    fn torque(&self, ctx: &ControlContext) -> Result<[f64; 2], ControlError> {
+    pub fn torque_at(
+        &self,
+        ctx: &ControlContext,
+        (_, cos_phi): (f64, f64),
+    ) -> Result<[f64; 2], ControlError> {
         check_inputs(NAME, ctx)?;
         let (q, qdot) = q_qdot(ctx.measured);
         let r = ctx.reference;
         let e = wrapped_error(q, r.q);
-        let gamma = christoffel(ctx.inertia, q[1]).contract(qdot, r.qdot);
-        let m = [ctx.inertia.a(q[1]), ctx.inertia.jy()];
+        let gamma = christoffel_with_cos(ctx.inertia, q[1], cos_phi).contract(qdot, r.qdot);
+        let m = [ctx.inertia.a_of_cos(cos_phi), ctx.inertia.jy()];
         Ok(std::array::from_fn(|i| {
             -self.k * e[i].sin() - self.kd[i] * (qdot[i] - r.qdot[i])
                 + m[i] * (r.qddot[i] + gamma[i])
         }))
+    }
+}
+
+impl Controller for AugmentedPd {
+    #[inline(always)]
+    fn torque(&self, ctx: &ControlContext) -> Result<[f64; 2], ControlError> {
+        self.torque_at(ctx, ctx.measured.phi.sin_cos())
     }
 
     fn potential(&self, q: [f64; 2], r: &RefSample) -> Option<Potential> {

@@ -9,7 +9,7 @@
 use super::law::{
     ControlContext, ControlError, Controller, check_inputs, check_nonneg2, q_qdot, wrapped_error,
 };
-use crate::model::inverse_dynamics;
+use crate::model::inverse_dynamics_with_cos;
 
 /// Computed-torque tracker with per-axis kp (1/s^2) and kd (1/s), both finite and >= 0.
 #[derive(Debug, Clone, PartialEq)]
@@ -34,9 +34,14 @@ impl ComputedTorque {
     }
 }
 
-impl Controller for ComputedTorque {
+impl ComputedTorque {
+    /// [`Controller::torque`] given (sin phi, cos phi) of the measured phi (the same bits).
     #[inline(always)]
-    fn torque(&self, ctx: &ControlContext) -> Result<[f64; 2], ControlError> {
+    pub fn torque_at(
+        &self,
+        ctx: &ControlContext,
+        (_, cos_phi): (f64, f64),
+    ) -> Result<[f64; 2], ControlError> {
         check_inputs(NAME, ctx)?;
         let (q, qdot) = q_qdot(ctx.measured);
         let r = ctx.reference;
@@ -44,7 +49,19 @@ impl Controller for ComputedTorque {
         let acc: [f64; 2] = std::array::from_fn(|i| {
             r.qddot[i] - self.kp[i] * e[i] - self.kd[i] * (qdot[i] - r.qdot[i])
         });
-        Ok(inverse_dynamics(ctx.inertia, ctx.measured, acc))
+        Ok(inverse_dynamics_with_cos(
+            ctx.inertia,
+            ctx.measured,
+            acc,
+            cos_phi,
+        ))
+    }
+}
+
+impl Controller for ComputedTorque {
+    #[inline(always)]
+    fn torque(&self, ctx: &ControlContext) -> Result<[f64; 2], ControlError> {
+        self.torque_at(ctx, ctx.measured.phi.sin_cos())
     }
     fn name(&self) -> &'static str {
         NAME

@@ -17,7 +17,7 @@ use super::geometric_pd_flat::GeometricPdFlat;
 use super::law::{ControlContext, ControlError, Controller, Scratch};
 use super::none::NoControl;
 use super::pid::Pid;
-use super::pointing::Pointing;
+use super::pointing::{Pointing, TargetTrig};
 
 /// One stage's evaluation of a law: the torque and the rate of its integral states, in one go.
 /// Gives exactly the bits of [`Controller::torque_with`] and [`Controller::integral_rate`].
@@ -25,56 +25,92 @@ pub trait StageLaw {
     /// Whether the law reads or writes its [`Scratch`] (warm starts); a simulator may skip
     /// carrying the scratch of a law that does not.
     const USES_SCRATCH: bool = false;
+    /// What the law computes from the reference alone, kept by the caller from one stage to
+    /// the next so that stages seeing the same reference (every stage, for a setpoint) reuse
+    /// it. Keyed by the reference's bits, so it is never stale and needs no roll-back; `()`
+    /// for a law with nothing worth keeping.
+    type Memo: Copy + Default;
+    /// The evaluation at `ctx`; `sin_cos_phi` is (sin phi, cos phi) of the measured phi, which
+    /// the caller computes anyway for the dynamics (a law reading a(phi) or the line of sight
+    /// takes them from here rather than evaluating them again).
     fn stage(
         &self,
         ctx: &ControlContext,
+        sin_cos_phi: (f64, f64),
         scratch: &mut Scratch,
+        memo: &mut Self::Memo,
     ) -> Result<([f64; 2], [f64; 2]), ControlError>;
 }
 
-/// A law without integral states or scratch: the torque, and a zero rate (none of these
-/// overrides `torque_with`, so `torque` gives its bits).
+/// A law without integral states, scratch or memo: the torque, and a zero rate (none of these
+/// overrides `torque_with`, so `torque` gives its bits). `plain` laws read no trigonometry of
+/// phi; `at` laws take (sin phi, cos phi) through their `torque_at`.
 macro_rules! stateless {
-    ($($t:ty),*) => {$(
+    (@torque plain, $law:ident, $ctx:ident, $trig:ident) => {
+        $law.torque($ctx)
+    };
+    (@torque at, $law:ident, $ctx:ident, $trig:ident) => {
+        $law.torque_at($ctx, $trig)
+    };
+    ($kind:ident: $($t:ty),*) => {$(
         impl StageLaw for $t {
+            type Memo = ();
             #[inline(always)]
             fn stage(
                 &self,
                 ctx: &ControlContext,
+                sin_cos_phi: (f64, f64),
                 _scratch: &mut Scratch,
+                _memo: &mut (),
             ) -> Result<([f64; 2], [f64; 2]), ControlError> {
-                Ok((self.torque(ctx)?, [0.0; 2]))
+                let _ = sin_cos_phi; // a `plain` law does not read it
+                Ok((stateless!(@torque $kind, self, ctx, sin_cos_phi)?, [0.0; 2]))
             }
         }
     )*};
 }
-stateless!(
-    NoControl,
-    ConstantTorque,
-    ComputedTorque,
-    Pointing,
-    AugmentedPd,
-    GeometricPdFlat
-);
+stateless!(plain: NoControl, ConstantTorque);
+stateless!(at: ComputedTorque, AugmentedPd, GeometricPdFlat);
 
-impl StageLaw for GeometricPd {
-    const USES_SCRATCH: bool = true;
+impl StageLaw for Pointing {
+    /// sin and cos of the target elevation.
+    type Memo = TargetTrig;
     #[inline(always)]
     fn stage(
         &self,
         ctx: &ControlContext,
+        sin_cos_phi: (f64, f64),
+        _scratch: &mut Scratch,
+        memo: &mut TargetTrig,
+    ) -> Result<([f64; 2], [f64; 2]), ControlError> {
+        Ok((self.torque_memo(ctx, sin_cos_phi, memo)?, [0.0; 2]))
+    }
+}
+
+impl StageLaw for GeometricPd {
+    const USES_SCRATCH: bool = true;
+    type Memo = ();
+    #[inline(always)]
+    fn stage(
+        &self,
+        ctx: &ControlContext,
+        _sin_cos_phi: (f64, f64),
         scratch: &mut Scratch,
+        _memo: &mut (),
     ) -> Result<([f64; 2], [f64; 2]), ControlError> {
         Ok((self.torque_warm(ctx, scratch)?, [0.0; 2]))
     }
 }
 
 impl StageLaw for Pid {
+    type Memo = ();
     #[inline(always)]
     fn stage(
         &self,
         ctx: &ControlContext,
+        _sin_cos_phi: (f64, f64),
         _scratch: &mut Scratch,
+        _memo: &mut (),
     ) -> Result<([f64; 2], [f64; 2]), ControlError> {
         self.torque_and_rate(ctx)
     }
@@ -82,11 +118,14 @@ impl StageLaw for Pid {
 
 impl StageLaw for dyn Controller {
     const USES_SCRATCH: bool = true;
+    type Memo = ();
     #[inline]
     fn stage(
         &self,
         ctx: &ControlContext,
+        _sin_cos_phi: (f64, f64),
         scratch: &mut Scratch,
+        _memo: &mut (),
     ) -> Result<([f64; 2], [f64; 2]), ControlError> {
         let u = self.torque_with(ctx, scratch)?;
         Ok((u, self.integral_rate(ctx)))
@@ -198,15 +237,27 @@ mod tests {
                 let (mut a, mut b) = (Scratch::default(), Scratch::default());
                 let want = (c.torque_with(&ctx, &mut a).unwrap(), c.integral_rate(&ctx));
                 let got = match &law {
-                    Law::None(l) => l.stage(&ctx, &mut b),
-                    Law::ConstantTorque(l) => l.stage(&ctx, &mut b),
-                    Law::Pid(l) => l.stage(&ctx, &mut b),
-                    Law::ComputedTorque(l) => l.stage(&ctx, &mut b),
-                    Law::Pointing(l) => l.stage(&ctx, &mut b),
-                    Law::AugmentedPd(l) => l.stage(&ctx, &mut b),
-                    Law::GeometricPdFlat(l) => l.stage(&ctx, &mut b),
-                    Law::GeometricPd(l) => l.stage(&ctx, &mut b),
-                    Law::Other(l) => l.as_ref().stage(&ctx, &mut b),
+                    Law::None(l) => l.stage(&ctx, s.phi.sin_cos(), &mut b, &mut Default::default()),
+                    Law::ConstantTorque(l) => {
+                        l.stage(&ctx, s.phi.sin_cos(), &mut b, &mut Default::default())
+                    }
+                    Law::Pid(l) => l.stage(&ctx, s.phi.sin_cos(), &mut b, &mut Default::default()),
+                    Law::ComputedTorque(l) => {
+                        l.stage(&ctx, s.phi.sin_cos(), &mut b, &mut Default::default())
+                    }
+                    Law::Pointing(l) => {
+                        l.stage(&ctx, s.phi.sin_cos(), &mut b, &mut Default::default())
+                    }
+                    Law::AugmentedPd(l) => {
+                        l.stage(&ctx, s.phi.sin_cos(), &mut b, &mut Default::default())
+                    }
+                    Law::GeometricPdFlat(l) => {
+                        l.stage(&ctx, s.phi.sin_cos(), &mut b, &mut Default::default())
+                    }
+                    Law::GeometricPd(l) => {
+                        l.stage(&ctx, s.phi.sin_cos(), &mut b, &mut Default::default())
+                    }
+                    Law::Other(l) => l.as_ref().stage(&ctx, s.phi.sin_cos(), &mut b, &mut ()),
                 }
                 .unwrap();
                 assert_eq!(

@@ -57,6 +57,24 @@ impl GeometricPdFlat {
         })
     }
 
+    /// [`Controller::torque`] given (sin phi, cos phi) of the measured phi (the same bits).
+    #[inline(always)]
+    pub fn torque_at(
+        &self,
+        ctx: &ControlContext,
+        (_, cos_phi): (f64, f64),
+    ) -> Result<[f64; 2], ControlError> {
+        Self::check_inertia(ctx.inertia)?;
+        check_inputs(NAME, ctx)?;
+        let (q, qdot) = q_qdot(ctx.measured);
+        let r = ctx.reference;
+        let e = wrapped_error(q, r.q);
+        let m = [ctx.inertia.a_of_cos(cos_phi), ctx.inertia.jy()];
+        Ok(std::array::from_fn(|i| {
+            m[i] * (r.qddot[i] - self.beta * e[i] - self.alpha * (qdot[i] - r.qdot[i]))
+        }))
+    }
+
     /// Err unless `inertia` is flat. Call at configuration time to reject early.
     #[inline]
     pub fn check_inertia(inertia: &Inertia) -> Result<(), ControlError> {
@@ -75,15 +93,7 @@ impl GeometricPdFlat {
 impl Controller for GeometricPdFlat {
     #[inline(always)]
     fn torque(&self, ctx: &ControlContext) -> Result<[f64; 2], ControlError> {
-        Self::check_inertia(ctx.inertia)?;
-        check_inputs(NAME, ctx)?;
-        let (q, qdot) = q_qdot(ctx.measured);
-        let r = ctx.reference;
-        let e = wrapped_error(q, r.q);
-        let m = [ctx.inertia.a(q[1]), ctx.inertia.jy()];
-        Ok(std::array::from_fn(|i| {
-            m[i] * (r.qddot[i] - self.beta * e[i] - self.alpha * (qdot[i] - r.qdot[i]))
-        }))
+        self.torque_at(ctx, ctx.measured.phi.sin_cos())
     }
 
     fn name(&self) -> &'static str {

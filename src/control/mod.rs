@@ -34,4 +34,4 @@ pub use law::{
 };
 pub use none::NoControl;
 pub use pid::{DerivativeMode, Pid};
-pub use pointing::{Pointing, pointing_error_angle};
+pub use pointing::{Pointing, TargetTrig, pointing_error_angle};

@@ -82,23 +82,69 @@ impl Pointing {
     /// -dV/dq at q for target (alpha, psi): the stiffness part of the torque.
     #[inline]
     fn restoring(&self, q: [f64; 2], target: [f64; 2]) -> [f64; 2] {
-        let (sd, cd) = shortest_diff(target[0], q[0]).sin_cos();
-        let (sp, cp) = q[1].sin_cos();
-        let (ss, cs) = target[1].sin_cos();
+        self.restoring_with(q[0], q[1].sin_cos(), target[0], target[1].sin_cos())
+    }
+
+    /// [`Pointing::restoring`] given (sin phi, cos phi) of q and (sin psi, cos psi) of the
+    /// target elevation.
+    #[inline(always)]
+    fn restoring_with(
+        &self,
+        theta: f64,
+        (sp, cp): (f64, f64),
+        alpha: f64,
+        (ss, cs): (f64, f64),
+    ) -> [f64; 2] {
+        let (sd, cd) = shortest_diff(alpha, theta).sin_cos();
         [self.kp * cs * cp * sd, self.kp * (cp * ss - cd * cs * sp)]
+    }
+
+    /// [`Controller::torque`] given (sin phi, cos phi) of the measured phi, with the target
+    /// elevation's sine and cosine taken from `memo` when it holds them for this elevation
+    /// (and stored there otherwise): the same bits, one `sin_cos` fewer per evaluation while
+    /// the target stays put.
+    #[inline(always)]
+    pub fn torque_memo(
+        &self,
+        ctx: &ControlContext,
+        sin_cos_phi: (f64, f64),
+        memo: &mut TargetTrig,
+    ) -> Result<[f64; 2], ControlError> {
+        check_inputs(NAME, ctx)?;
+        let s = ctx.measured;
+        let [alpha, psi] = self.target(ctx.reference);
+        let f = self.restoring_with(s.theta, sin_cos_phi, alpha, memo.of(psi));
+        Ok([
+            f[0] - self.kd[0] * s.theta_dot,
+            f[1] - self.kd[1] * s.phi_dot,
+        ])
+    }
+}
+
+/// (sin psi, cos psi) of the last target elevation psi, by psi's bits (see
+/// [`Pointing::torque_memo`]).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct TargetTrig {
+    key: Option<u64>,
+    sin_cos: (f64, f64),
+}
+
+impl TargetTrig {
+    /// (sin psi, cos psi), from the memo when it holds this psi.
+    #[inline(always)]
+    pub fn of(&mut self, psi: f64) -> (f64, f64) {
+        if self.key != Some(psi.to_bits()) {
+            self.key = Some(psi.to_bits());
+            self.sin_cos = psi.sin_cos();
+        }
+        self.sin_cos
     }
 }
 
 impl Controller for Pointing {
     #[inline(always)]
     fn torque(&self, ctx: &ControlContext) -> Result<[f64; 2], ControlError> {
-        check_inputs(NAME, ctx)?;
-        let s = ctx.measured;
-        let f = self.restoring([s.theta, s.phi], self.target(ctx.reference));
-        Ok([
-            f[0] - self.kd[0] * s.theta_dot,
-            f[1] - self.kd[1] * s.phi_dot,
-        ])
+        self.torque_memo(ctx, ctx.measured.phi.sin_cos(), &mut TargetTrig::default())
     }
 
     fn potential(&self, q: [f64; 2], r: &RefSample) -> Option<Potential> {
@@ -150,6 +196,38 @@ mod tests {
     use crate::model::{Inertia, State};
     use crate::plant::rng::Xoshiro256StarStar;
     use std::f64::consts::{FRAC_PI_2, PI, TAU};
+
+    #[test]
+    fn a_memo_carried_across_changing_targets_gives_the_formula_bits() {
+        // One memo through targets that change, repeat and come back (as a loop's stages see
+        // them); every torque must be the module's formula evaluated afresh.
+        let c = Pointing::new(1.7, [0.4, 0.9]).unwrap();
+        let inertia = Inertia::figure10();
+        let s = State::new(2.9, -0.7, 0.3, -0.2);
+        let (sp, cp) = s.phi.sin_cos();
+        let mut memo = TargetTrig::default();
+        for psi in [0.4, 0.4, -1.2, 0.4, 0.0, -0.0, 1.5, 1.5] {
+            let r = RefSample {
+                q: [-2.8, psi],
+                ..RefSample::default()
+            };
+            let ctx = ControlContext {
+                t: 0.0,
+                measured: &s,
+                reference: &r,
+                inertia: &inertia,
+                integral: [0.0; 2],
+            };
+            let got = c.torque_memo(&ctx, (sp, cp), &mut memo).unwrap();
+            let (sd, cd) = shortest_diff(-2.8, s.theta).sin_cos();
+            let (ss, cs) = psi.sin_cos();
+            let want = [
+                1.7 * cs * cp * sd - 0.4 * s.theta_dot,
+                1.7 * (cp * ss - cd * cs * sp) - 0.9 * s.phi_dot,
+            ];
+            assert_eq!(got.map(f64::to_bits), want.map(f64::to_bits), "psi {psi}");
+        }
+    }
 
     fn torque_at_rest(c: &Pointing, q: [f64; 2], r: &RefSample) -> [f64; 2] {
         let s = State::new(q[0], q[1], 0.0, 0.0);

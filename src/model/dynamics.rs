@@ -76,7 +76,13 @@ pub fn mass_matrix(inertia: &Inertia, phi: f64) -> [[f64; 2]; 2] {
 /// Christoffel symbols at inner angle `phi` (the metric depends on phi only).
 #[inline]
 pub fn christoffel(inertia: &Inertia, phi: f64) -> Christoffel {
-    let a = inertia.a(phi);
+    christoffel_with_cos(inertia, phi, phi.cos())
+}
+
+/// [`christoffel`] given cos phi (the same bits).
+#[inline]
+pub fn christoffel_with_cos(inertia: &Inertia, phi: f64, cos_phi: f64) -> Christoffel {
+    let a = inertia.a_of_cos(cos_phi);
     let da = inertia.da(phi);
     Christoffel {
         theta_theta_phi: da / (2.0 * a),
@@ -127,7 +133,17 @@ pub fn clairaut_momentum(inertia: &Inertia, s: &State) -> f64 {
 /// thetaddot = (u_theta - a' thetadot phidot) / a, phiddot = (u_phi + a'/2 thetadot^2) / jy.
 #[inline(always)]
 pub fn forward_dynamics(inertia: &Inertia, s: &State, u: [f64; 2]) -> [f64; 2] {
-    let (sp, cp) = s.phi.sin_cos();
+    forward_dynamics_with(inertia, s, u, s.phi.sin_cos())
+}
+
+/// [`forward_dynamics`] given (sin phi, cos phi) of `s.phi`.
+#[inline(always)]
+fn forward_dynamics_with(
+    inertia: &Inertia,
+    s: &State,
+    u: [f64; 2],
+    (sp, cp): (f64, f64),
+) -> [f64; 2] {
     let a = inertia.cap_a() + inertia.cap_d() * cp * cp;
     let da = -2.0 * inertia.cap_d() * sp * cp;
     [
@@ -139,9 +155,20 @@ pub fn forward_dynamics(inertia: &Inertia, s: &State, u: [f64; 2]) -> [f64; 2] {
 /// Inverse dynamics u = M(q) qddot + C(q, qdot) qdot.
 #[inline]
 pub fn inverse_dynamics(inertia: &Inertia, s: &State, qddot: [f64; 2]) -> [f64; 2] {
+    inverse_dynamics_with_cos(inertia, s, qddot, s.phi.cos())
+}
+
+/// [`inverse_dynamics`] given cos phi of `s` (the same bits).
+#[inline]
+pub fn inverse_dynamics_with_cos(
+    inertia: &Inertia,
+    s: &State,
+    qddot: [f64; 2],
+    cos_phi: f64,
+) -> [f64; 2] {
     let c = coriolis(inertia, s);
     [
-        inertia.a(s.phi) * qddot[0] + c[0],
+        inertia.a_of_cos(cos_phi) * qddot[0] + c[0],
         inertia.jy() * qddot[1] + c[1],
     ]
 }
@@ -149,6 +176,19 @@ pub fn inverse_dynamics(inertia: &Inertia, s: &State, qddot: [f64; 2]) -> [f64; 
 /// The state derivative d/dt (theta, phi, thetadot, phidot) under torque `u`.
 #[inline(always)]
 pub fn state_derivative(inertia: &Inertia, s: &State, u: [f64; 2]) -> State {
-    let acc = forward_dynamics(inertia, s, u);
+    state_derivative_with(inertia, s, u, s.phi.sin_cos())
+}
+
+/// [`state_derivative`] given (sin phi, cos phi) of `s.phi`, for a caller that has them already
+/// (the closed loop computes them before its controller, so that a law reading cos phi or
+/// sin phi shares the one evaluation). The same bits.
+#[inline(always)]
+pub fn state_derivative_with(
+    inertia: &Inertia,
+    s: &State,
+    u: [f64; 2],
+    sin_cos_phi: (f64, f64),
+) -> State {
+    let acc = forward_dynamics_with(inertia, s, u, sin_cos_phi);
     State::new(s.theta_dot, s.phi_dot, acc[0], acc[1])
 }

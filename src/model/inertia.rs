@@ -127,7 +127,11 @@ impl Inertia {
     /// a(phi) = A + D cos^2 phi.
     #[inline]
     pub fn a(&self, phi: f64) -> f64 {
-        let c = phi.cos();
+        self.a_of_cos(phi.cos())
+    }
+    /// a(phi) from c = cos phi (for a caller that has it): A + D c^2, the bits of [`Inertia::a`].
+    #[inline]
+    pub fn a_of_cos(&self, c: f64) -> f64 {
         self.cap_a + self.cap_d * c * c
     }
     /// a'(phi) = -D sin 2phi.

@@ -11,9 +11,9 @@ mod free_motion;
 mod inertia;
 
 pub use dynamics::{
-    Christoffel, State, christoffel, clairaut_momentum, coriolis, forward_dynamics,
-    gaussian_curvature, inverse_dynamics, kinetic_energy, line_of_sight, mass_matrix,
-    state_derivative,
+    Christoffel, State, christoffel, christoffel_with_cos, clairaut_momentum, coriolis,
+    forward_dynamics, gaussian_curvature, inverse_dynamics, inverse_dynamics_with_cos,
+    kinetic_energy, line_of_sight, mass_matrix, state_derivative, state_derivative_with,
 };
 pub use free_motion::{CLASSIFICATION_TOLERANCE, FreeMotion, PARALLEL_ENERGY_TOLERANCE, classify};
 pub use inertia::{FLAT_RELATIVE_TOLERANCE, Inertia, InertiaError, InertiaWarning};

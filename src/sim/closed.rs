@@ -40,7 +40,7 @@ use crate::control::{
     ControlContext, ControlError, Controller, Law, RefSample, Scratch, StageLaw, TrackingError,
     pointing_error_angle, tracking_error,
 };
-use crate::model::{Inertia, State, state_derivative};
+use crate::model::{Inertia, State, state_derivative_with};
 use crate::ode::{OdeError, StepStats, rk4_step};
 use crate::plant::{Disturbance, Plant, StickSlip};
 use crate::reference::{Preimage, Reference};
@@ -593,7 +593,7 @@ fn step_with<L: StageLaw + ?Sized>(
         } else {
             let mut probe = *flow.scratch;
             flow.at
-                .eval(t1, &next, integral, &mut probe)
+                .eval(t1, &next, next.phi.sin_cos(), integral, &mut probe)
                 .map(|(u, _, _)| u)
         };
         let u = match u {
@@ -653,11 +653,12 @@ fn here_at_end<L: StageLaw + ?Sized>(
     fsal: bool,
 ) -> Option<Recorded> {
     let (t1, plant, reference) = (i.t1, flow.plant, flow.at.reference);
-    let evaluated = flow.at.eval(t1, next, integral, flow.scratch);
+    let trig = next.phi.sin_cos();
+    let evaluated = flow.at.eval(t1, next, trig, integral, flow.scratch);
     let (u, r) = match evaluated {
         Ok((u, dz, r)) => {
             if fsal {
-                let k = flow.derivative(t1, next, u, dz);
+                let k = flow.derivative(t1, next, trig, u, dz);
                 run.here = Some(Here { u, k });
                 if L::USES_SCRATCH {
                     run.here_scratch = *flow.scratch;
@@ -688,7 +689,7 @@ fn continuous<L: StageLaw + ?Sized, const RK4: bool>(
     i: &Interval,
     state: &mut State,
 ) -> Result<Option<Recorded>, SimError> {
-    continuous_interval::<L, RK4>(law, cfg, run, i, state)
+    continuous_interval::<L, RK4>(law, cfg, run, i, state, &mut L::Memo::default())
 }
 
 /// `count` intervals of [`continuous`] in one loop compiled per controller and sink: the
@@ -711,6 +712,8 @@ where
     E: From<SimError>,
     F: FnMut(f64, &State, Recorded, &StepStats) -> Result<bool, E>,
 {
+    // The law's memo lives across the batch's intervals.
+    let mut memo = L::Memo::default();
     for done in 1..=count {
         let n = *clock.n;
         let i = Interval {
@@ -720,7 +723,7 @@ where
             t1: clock.time(n + 1),
             record: true,
         };
-        let recorded = continuous_interval::<L, RK4>(law, cfg, run, &i, state)?;
+        let recorded = continuous_interval::<L, RK4>(law, cfg, run, &i, state, &mut memo)?;
         *clock.n = n + 1;
         let Some(recorded) = recorded else {
             unreachable!("an interval asked to record returns its record")
@@ -746,7 +749,8 @@ impl Clock<'_> {
     }
 }
 
-/// The body of [`continuous`] (inlined into it and into [`continuous_run`]).
+/// The body of [`continuous`] (inlined into it and into [`continuous_run`]); `memo` is the
+/// law's memo, carried in and out.
 #[inline(always)]
 fn continuous_interval<L: StageLaw + ?Sized, const RK4: bool>(
     law: &L,
@@ -754,6 +758,7 @@ fn continuous_interval<L: StageLaw + ?Sized, const RK4: bool>(
     run: &mut Run,
     i: &Interval,
     state: &mut State,
+    memo: &mut L::Memo,
 ) -> Result<Option<Recorded>, SimError> {
     let (inertia, t, t1) = (i.inertia, i.t, i.t1);
     // Only RK4 (which starts with f at its start) keeps the loop at the current instant.
@@ -762,6 +767,7 @@ fn continuous_interval<L: StageLaw + ?Sized, const RK4: bool>(
     let integral = run.ls.integral;
     let mut flow = LoopFlow::new(law, cfg, inertia, run.ls.stick, &mut scratch);
     flow.first = here.map(|h| h.k);
+    flow.at.memo = *memo;
     let x0 = x6(state, integral);
     let x1 = match &mut run.stepper {
         Stepper::Rk4 { stats } if RK4 => {
@@ -805,9 +811,12 @@ fn continuous_interval<L: StageLaw + ?Sized, const RK4: bool>(
         run.ls.scratch = *flow.scratch;
     }
     if !i.record && !RK4 {
+        *memo = flow.at.memo;
         return Ok(None);
     }
-    Ok(here_at_end(&mut flow, run, i, &next, integral, RK4))
+    let recorded = here_at_end(&mut flow, run, i, &next, integral, RK4);
+    *memo = flow.at.memo;
+    Ok(recorded)
 }
 
 /// The last reference sample of a time-only reference, by time (stages at the same time share
@@ -840,6 +849,8 @@ struct At<'a, L: StageLaw + ?Sized> {
     reference: Option<&'a Reference>,
     inertia: &'a Inertia,
     cache: RefCache,
+    /// The law's memo of reference-only terms (see [`StageLaw::Memo`]).
+    memo: L::Memo,
 }
 
 impl<L: StageLaw + ?Sized> At<'_, L> {
@@ -865,12 +876,14 @@ impl<L: StageLaw + ?Sized> At<'_, L> {
         r
     }
 
-    /// The controller at (t, s, z) with `scratch`: torque, integral rate and reference.
+    /// The controller at (t, s, z) with `scratch`: torque, integral rate and reference;
+    /// `sin_cos_phi` is (sin phi, cos phi) of `s`.
     #[inline(always)]
     fn eval(
         &mut self,
         t: f64,
         s: &State,
+        sin_cos_phi: (f64, f64),
         integral: [f64; 2],
         scratch: &mut Scratch,
     ) -> Result<([f64; 2], [f64; 2], RefSample), ControlError> {
@@ -882,7 +895,7 @@ impl<L: StageLaw + ?Sized> At<'_, L> {
             inertia: self.inertia,
             integral,
         };
-        let (u, dz) = self.law.stage(&ctx, scratch)?;
+        let (u, dz) = self.law.stage(&ctx, sin_cos_phi, scratch, &mut self.memo)?;
         Ok((u, dz, r))
     }
 }
@@ -931,6 +944,7 @@ impl<'a, 's, L: StageLaw + ?Sized> LoopFlow<'a, 's, L> {
                 reference,
                 inertia,
                 cache: RefCache::new(reference),
+                memo: L::Memo::default(),
             },
             plant,
             ideal: plant.torque_limit.is_none()
@@ -946,12 +960,21 @@ impl<'a, 's, L: StageLaw + ?Sized> LoopFlow<'a, 's, L> {
 }
 
 impl<L: StageLaw + ?Sized> LoopFlow<'_, '_, L> {
-    /// The derivative of (q, qdot, z) under controller torque `u_c` and integral rate `dz`.
+    /// The derivative of (q, qdot, z) under controller torque `u_c` and integral rate `dz`;
+    /// `trig` is (sin phi, cos phi) of `s`, computed by the caller once for the controller
+    /// (see [`StageLaw::stage`]) and the dynamics.
     #[inline(always)]
-    fn derivative(&self, t: f64, s: &State, u_c: [f64; 2], dz: [f64; 2]) -> [f64; 6] {
+    fn derivative(
+        &self,
+        t: f64,
+        s: &State,
+        trig: (f64, f64),
+        u_c: [f64; 2],
+        dz: [f64; 2],
+    ) -> [f64; 6] {
         let d = if self.ideal {
             // `applied_torque` adds the zero disturbance; so does this (it turns -0 into +0).
-            state_derivative(self.at.inertia, s, [u_c[0] + 0.0, u_c[1] + 0.0])
+            state_derivative_with(self.at.inertia, s, [u_c[0] + 0.0, u_c[1] + 0.0], trig)
         } else {
             let u = self.plant.applied_torque(t, u_c);
             self.plant.derivative(self.at.inertia, s, u, &self.stick)
@@ -967,9 +990,10 @@ impl<L: StageLaw + ?Sized> Flow<6> for LoopFlow<'_, '_, L> {
             return k;
         }
         let s = State::new(x[0], x[1], x[2], x[3]);
+        let trig = s.phi.sin_cos();
         let (u_c, dz) = match self.held {
             Some(u) => (u, [0.0; 2]),
-            None => match self.at.eval(t, &s, [x[4], x[5]], self.scratch) {
+            None => match self.at.eval(t, &s, trig, [x[4], x[5]], self.scratch) {
                 Ok((u, dz, _)) => (u, dz),
                 Err(e) => {
                     self.failure.get_or_insert(e);
@@ -977,7 +1001,7 @@ impl<L: StageLaw + ?Sized> Flow<6> for LoopFlow<'_, '_, L> {
                 }
             },
         };
-        self.derivative(t, &s, u_c, dz)
+        self.derivative(t, &s, trig, u_c, dz)
     }
 
     #[inline(always)]
