@@ -25,6 +25,9 @@ pub trait StageLaw {
     /// Whether the law reads or writes its [`Scratch`] (warm starts); a simulator may skip
     /// carrying the scratch of a law that does not.
     const USES_SCRATCH: bool = false;
+    /// Whether the law reads the reference; a simulator may leave it unsampled at the stages
+    /// of a law that does not (it still records it), passing a default sample instead.
+    const READS_REFERENCE: bool = true;
     /// What the law computes from the reference alone, kept by the caller from one stage to
     /// the next so that stages seeing the same reference (every stage, for a setpoint) reuse
     /// it. Keyed by the reference's bits, so it is never stale and needs no roll-back; `()`
@@ -52,8 +55,9 @@ macro_rules! stateless {
     (@torque at, $law:ident, $ctx:ident, $trig:ident) => {
         $law.torque_at($ctx, $trig)
     };
-    ($kind:ident: $($t:ty),*) => {$(
+    ($kind:ident, reads_reference: $reads:expr; $($t:ty),*) => {$(
         impl StageLaw for $t {
+            const READS_REFERENCE: bool = $reads;
             type Memo = ();
             #[inline(always)]
             fn stage(
@@ -69,8 +73,9 @@ macro_rules! stateless {
         }
     )*};
 }
-stateless!(plain: NoControl, ConstantTorque);
-stateless!(at: ComputedTorque, AugmentedPd, GeometricPdFlat);
+// The open-loop inputs ignore the reference.
+stateless!(plain, reads_reference: false; NoControl, ConstantTorque);
+stateless!(at, reads_reference: true; ComputedTorque, AugmentedPd, GeometricPdFlat);
 
 impl StageLaw for Pointing {
     /// sin and cos of the target elevation.
@@ -193,6 +198,27 @@ mod tests {
         }
     }
 
+    /// `stage` as the closed loop calls it: a law that does not read the reference gets a
+    /// default sample in its place (so comparing with the trait on the real reference checks
+    /// that it indeed ignores it).
+    fn as_the_loop_calls<L: StageLaw + ?Sized>(
+        law: &L,
+        ctx: &ControlContext,
+        scratch: &mut Scratch,
+    ) -> Result<([f64; 2], [f64; 2]), ControlError> {
+        let none = RefSample::default();
+        let ctx = ControlContext {
+            reference: if L::READS_REFERENCE {
+                ctx.reference
+            } else {
+                &none
+            },
+            ..*ctx
+        };
+        let trig = ctx.measured.phi.sin_cos();
+        law.stage(&ctx, trig, scratch, &mut L::Memo::default())
+    }
+
     #[test]
     fn every_controller_is_recovered_and_stage_matches_the_trait() {
         let pid = Pid::new([4.0; 2], [1.0; 2], [2.0; 2])
@@ -237,27 +263,15 @@ mod tests {
                 let (mut a, mut b) = (Scratch::default(), Scratch::default());
                 let want = (c.torque_with(&ctx, &mut a).unwrap(), c.integral_rate(&ctx));
                 let got = match &law {
-                    Law::None(l) => l.stage(&ctx, s.phi.sin_cos(), &mut b, &mut Default::default()),
-                    Law::ConstantTorque(l) => {
-                        l.stage(&ctx, s.phi.sin_cos(), &mut b, &mut Default::default())
-                    }
-                    Law::Pid(l) => l.stage(&ctx, s.phi.sin_cos(), &mut b, &mut Default::default()),
-                    Law::ComputedTorque(l) => {
-                        l.stage(&ctx, s.phi.sin_cos(), &mut b, &mut Default::default())
-                    }
-                    Law::Pointing(l) => {
-                        l.stage(&ctx, s.phi.sin_cos(), &mut b, &mut Default::default())
-                    }
-                    Law::AugmentedPd(l) => {
-                        l.stage(&ctx, s.phi.sin_cos(), &mut b, &mut Default::default())
-                    }
-                    Law::GeometricPdFlat(l) => {
-                        l.stage(&ctx, s.phi.sin_cos(), &mut b, &mut Default::default())
-                    }
-                    Law::GeometricPd(l) => {
-                        l.stage(&ctx, s.phi.sin_cos(), &mut b, &mut Default::default())
-                    }
-                    Law::Other(l) => l.as_ref().stage(&ctx, s.phi.sin_cos(), &mut b, &mut ()),
+                    Law::None(l) => as_the_loop_calls(l, &ctx, &mut b),
+                    Law::ConstantTorque(l) => as_the_loop_calls(l, &ctx, &mut b),
+                    Law::Pid(l) => as_the_loop_calls(l, &ctx, &mut b),
+                    Law::ComputedTorque(l) => as_the_loop_calls(l, &ctx, &mut b),
+                    Law::Pointing(l) => as_the_loop_calls(l, &ctx, &mut b),
+                    Law::AugmentedPd(l) => as_the_loop_calls(l, &ctx, &mut b),
+                    Law::GeometricPdFlat(l) => as_the_loop_calls(l, &ctx, &mut b),
+                    Law::GeometricPd(l) => as_the_loop_calls(l, &ctx, &mut b),
+                    Law::Other(l) => as_the_loop_calls(l.as_ref(), &ctx, &mut b),
                 }
                 .unwrap();
                 assert_eq!(

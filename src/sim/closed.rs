@@ -664,6 +664,12 @@ fn here_at_end<L: StageLaw + ?Sized>(
                     run.here_scratch = *flow.scratch;
                 }
             }
+            // The sample records the reference even where the law does not read it.
+            let r = if L::READS_REFERENCE {
+                r
+            } else {
+                flow.at.reference_at(t1, [next.theta, next.phi])
+            };
             (u, r)
         }
         // As the report does: a controller that fails here records zero torque (and the next
@@ -876,8 +882,9 @@ impl<L: StageLaw + ?Sized> At<'_, L> {
         r
     }
 
-    /// The controller at (t, s, z) with `scratch`: torque, integral rate and reference;
-    /// `sin_cos_phi` is (sin phi, cos phi) of `s`.
+    /// The controller at (t, s, z) with `scratch`: torque, integral rate and the reference the
+    /// law saw (a default sample for a law that does not read it); `sin_cos_phi` is (sin phi,
+    /// cos phi) of `s`.
     #[inline(always)]
     fn eval(
         &mut self,
@@ -887,7 +894,11 @@ impl<L: StageLaw + ?Sized> At<'_, L> {
         integral: [f64; 2],
         scratch: &mut Scratch,
     ) -> Result<([f64; 2], [f64; 2], RefSample), ControlError> {
-        let r = self.reference_at(t, [s.theta, s.phi]);
+        let r = if L::READS_REFERENCE {
+            self.reference_at(t, [s.theta, s.phi])
+        } else {
+            RefSample::default()
+        };
         let ctx = ControlContext {
             t,
             measured: s,
