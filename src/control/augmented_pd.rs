@@ -12,8 +12,8 @@
 //! `shortest_diff` (sin is 2 pi-periodic, so wrapping changes only rounding).
 
 use super::law::{
-    ControlContext, ControlError, Controller, Potential, RefSample, check_inputs, check_nonneg,
-    check_nonneg2, q_qdot, wrapped_error,
+    Checked, ControlContext, ControlError, Controller, Potential, RefSample, check_nonneg,
+    check_nonneg2, checked_error, wrapped_error,
 };
 use crate::model::christoffel_with_cos;
 
@@ -39,9 +39,7 @@ impl AugmentedPd {
     pub fn kd(&self) -> [f64; 2] {
         self.kd
     }
-}
 
-impl AugmentedPd {
     /// [`Controller::torque`] given (sin phi, cos phi) of the measured phi (the same bits).
     #[inline(always)]
     pub fn torque_at(
@@ -49,10 +47,8 @@ impl AugmentedPd {
         ctx: &ControlContext,
         (_, cos_phi): (f64, f64),
     ) -> Result<[f64; 2], ControlError> {
-        check_inputs(NAME, ctx)?;
-        let (q, qdot) = q_qdot(ctx.measured);
+        let Checked { q, qdot, e } = checked_error(NAME, ctx)?;
         let r = ctx.reference;
-        let e = wrapped_error(q, r.q);
         let gamma = christoffel_with_cos(ctx.inertia, q[1], cos_phi).contract(qdot, r.qdot);
         let m = [ctx.inertia.a_of_cos(cos_phi), ctx.inertia.jy()];
         Ok(std::array::from_fn(|i| {

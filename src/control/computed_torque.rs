@@ -6,9 +6,7 @@
 //! (while |e_i| < pi; the error jumps by 2 pi where it crosses the seam at e_i = pi).
 //! Units: kp 1/s^2, kd 1/s (they are multiplied by M). Uses the model's own inertia (ctx.inertia).
 
-use super::law::{
-    ControlContext, ControlError, Controller, check_inputs, check_nonneg2, q_qdot, wrapped_error,
-};
+use super::law::{Checked, ControlContext, ControlError, Controller, check_nonneg2, checked_error};
 use crate::model::inverse_dynamics_with_cos;
 
 /// Computed-torque tracker with per-axis kp (1/s^2) and kd (1/s), both finite and >= 0.
@@ -32,9 +30,7 @@ impl ComputedTorque {
     pub fn kd(&self) -> [f64; 2] {
         self.kd
     }
-}
 
-impl ComputedTorque {
     /// [`Controller::torque`] given (sin phi, cos phi) of the measured phi (the same bits).
     #[inline(always)]
     pub fn torque_at(
@@ -42,10 +38,8 @@ impl ComputedTorque {
         ctx: &ControlContext,
         (_, cos_phi): (f64, f64),
     ) -> Result<[f64; 2], ControlError> {
-        check_inputs(NAME, ctx)?;
-        let (q, qdot) = q_qdot(ctx.measured);
+        let Checked { qdot, e, .. } = checked_error(NAME, ctx)?;
         let r = ctx.reference;
-        let e = wrapped_error(q, r.q);
         let acc: [f64; 2] = std::array::from_fn(|i| {
             r.qddot[i] - self.kp[i] * e[i] - self.kd[i] * (qdot[i] - r.qdot[i])
         });

@@ -11,8 +11,8 @@
 //! minimal displacement jumps; this implementation then uses e_i = +pi (shortest_diff's convention).
 
 use super::law::{
-    ControlContext, ControlError, Controller, Potential, RefSample, check_inputs, check_nonneg,
-    q_qdot, wrapped_error,
+    Checked, ControlContext, ControlError, Controller, Potential, RefSample, check_nonneg,
+    checked_error, wrapped_error,
 };
 use crate::model::Inertia;
 
@@ -65,10 +65,8 @@ impl GeometricPdFlat {
         (_, cos_phi): (f64, f64),
     ) -> Result<[f64; 2], ControlError> {
         Self::check_inertia(ctx.inertia)?;
-        check_inputs(NAME, ctx)?;
-        let (q, qdot) = q_qdot(ctx.measured);
+        let Checked { qdot, e, .. } = checked_error(NAME, ctx)?;
         let r = ctx.reference;
-        let e = wrapped_error(q, r.q);
         let m = [ctx.inertia.a_of_cos(cos_phi), ctx.inertia.jy()];
         Ok(std::array::from_fn(|i| {
             m[i] * (r.qddot[i] - self.beta * e[i] - self.alpha * (qdot[i] - r.qdot[i]))

@@ -271,6 +271,32 @@ pub fn tracking_error(inertia: &Inertia, s: &State, r: &RefSample) -> TrackingEr
     TrackingError { e, edot, norm }
 }
 
+/// What a law on the wrapped error starts from (see [`checked_error`]).
+pub(crate) struct Checked {
+    /// The measured configuration, rad.
+    pub(crate) q: [f64; 2],
+    /// The measured velocity, rad/s.
+    pub(crate) qdot: [f64; 2],
+    /// e = q - r per coordinate, in (-pi, pi].
+    pub(crate) e: [f64; 2],
+}
+
+/// The inputs checked ([`check_inputs`]), the measured configuration and velocity, and the
+/// wrapped error against the reference.
+#[inline(always)]
+pub(crate) fn checked_error(
+    controller: &'static str,
+    ctx: &ControlContext,
+) -> Result<Checked, ControlError> {
+    check_inputs(controller, ctx)?;
+    let (q, qdot) = q_qdot(ctx.measured);
+    Ok(Checked {
+        q,
+        qdot,
+        e: wrapped_error(q, ctx.reference.q),
+    })
+}
+
 /// The measured configuration and velocity as arrays.
 #[inline]
 pub(crate) fn q_qdot(s: &State) -> ([f64; 2], [f64; 2]) {
