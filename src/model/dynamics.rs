@@ -144,7 +144,7 @@ fn forward_dynamics_with(
     u: [f64; 2],
     (sp, cp): (f64, f64),
 ) -> [f64; 2] {
-    let a = inertia.cap_a() + inertia.cap_d() * cp * cp;
+    let a = inertia.a_of_cos(cp);
     let da = -2.0 * inertia.cap_d() * sp * cp;
     [
         (u[0] - da * s.theta_dot * s.phi_dot) / a,

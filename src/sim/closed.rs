@@ -18,15 +18,17 @@
 //! own, `continuous`, apart from sampled control, friction and the implicit midpoint: no
 //! virtual call per stage, the torque and the integral rate from one evaluation. Per interval it
 //! hoists what the stages share (the plant's options, whether the reference depends on time
-//! alone, so that stages at the same time share one reference sample), and in continuous
-//! control it evaluates the loop once at the new instant: that evaluation gives the sample's
-//! torque and reference and is the next interval's first stage (RK4's k1, the implicit
-//! midpoint's predictor), so nothing is evaluated twice. Nothing is allocated or cloned per
-//! step; a failed step commits nothing. Batches of intervals ([`Closed::run`], behind
-//! `Simulation::steps`) run that common case in one loop compiled per controller and caller,
-//! so no result or sample is returned and copied between intervals.
+//! alone, so that stages at the same time share one reference sample; the law's memo of what
+//! it derives from the reference lives across a batch). Each stage evaluates sin phi and cos
+//! phi once for the law and the dynamics, and samples no reference for a law that ignores it.
+//! In continuous control the loop is evaluated once at the new instant: that evaluation gives
+//! the sample's torque and reference and is the next interval's first stage (RK4's k1, the
+//! implicit midpoint's predictor), so nothing is evaluated twice. Nothing is allocated or
+//! cloned per step; a failed step commits nothing. Batches of intervals ([`Closed::run`],
+//! behind `Simulation::steps`) run that common case in one loop compiled per controller and
+//! caller, so no result or sample is returned and copied between intervals.
 //!
-//! Why one file of some 750 lines: the continuous and sampled modes, the stage evaluation and
+//! Why one file of some 1,000 lines: the continuous and sampled modes, the stage evaluation and
 //! the live changes all work on the private loop state (`LoopState`) whose copy-and-commit
 //! discipline makes a failed step change nothing; split apart, that state and its invariants
 //! would have to become crate-visible.
