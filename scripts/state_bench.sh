@@ -7,12 +7,21 @@
 # Each line gives requests/s and the server's CPU time per request (user + system, from /proc),
 # which a busy machine disturbs less than the rate.
 # Usage: scripts/state_bench.sh [SECONDS] [CONNECTIONS]   (wrk must be installed)
+# GIMBALD_BIN=path runs that gimbald binary instead of building one (for a before/after).
+# PIN=1 runs the servers on CPU 0 and wrk (one thread) on CPU 1 (needs taskset), so the load tool
+# does not take the servers' CPU and the rates compare the servers alone.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SECS=${1:-10}
 CONNS=${2:-64}
 cargo build --release -q --bin gimbald --example baseline
-BIN=target/release/gimbald
+BIN=${GIMBALD_BIN:-target/release/gimbald}
+SERVE=()
+LOAD=(wrk -t2)
+if [ "${PIN:-0}" = 1 ]; then
+    SERVE=(taskset -c 0)
+    LOAD=(taskset -c 1 wrk -t1)
+fi
 BASE=target/release/examples/baseline
 tmp=$(mktemp -d)
 pids=()
@@ -35,11 +44,11 @@ wait_up() {
 AUTH=http://127.0.0.1:18081
 OPEN=http://127.0.0.1:18082
 FLAT=http://127.0.0.1:18083
-"$BIN" --listen 127.0.0.1:18081 --data-dir "$tmp/auth" --quota-rate 100000000 \
+"${SERVE[@]}" "$BIN" --listen 127.0.0.1:18081 --data-dir "$tmp/auth" --quota-rate 100000000 \
     --log-format json >"$tmp/auth.log" 2>&1 &
 pids+=($!)
 PID_AUTH=$!
-"$BIN" --listen 127.0.0.1:18082 --data-dir "$tmp/open" --no-auth \
+"${SERVE[@]}" "$BIN" --listen 127.0.0.1:18082 --data-dir "$tmp/open" --no-auth \
     --log-format json >"$tmp/open.log" 2>&1 &
 pids+=($!)
 PID_OPEN=$!
@@ -61,7 +70,7 @@ new_session() { # URL [TOKEN]
 A_ID=$(new_session "$AUTH" "$TOKEN")
 O_ID=$(new_session "$OPEN")
 curl -fs "$OPEN/v1/sessions/$O_ID/state" >"$tmp/state.json"
-"$BASE" 127.0.0.1:18083 "$tmp/state.json" &
+"${SERVE[@]}" "$BASE" 127.0.0.1:18083 "$tmp/state.json" &
 pids+=($!)
 PID_FLAT=$!
 wait_up_flat() {
@@ -79,7 +88,7 @@ cpu() { awk -v hz="$(getconf CLK_TCK)" '{print ($14 + $15) / hz}' "/proc/$1/stat
 rate() { # NAME PID URL [TOKEN]; prints "req/s cpu-us-per-request"
     local c0 c1 out rps p99 non2xx total us
     c0=$(cpu "$2")
-    out=$(wrk -t2 -c"$CONNS" -d"${SECS}s" --latency ${4:+-H "Authorization: Bearer $4"} "$3")
+    out=$("${LOAD[@]}" -c"$CONNS" -d"${SECS}s" --latency ${4:+-H "Authorization: Bearer $4"} "$3")
     c1=$(cpu "$2")
     rps=$(awk '/Requests\/sec/ {print $2}' <<<"$out")
     p99=$(awk '$1 == "99%" {print $2}' <<<"$out")
@@ -90,7 +99,7 @@ rate() { # NAME PID URL [TOKEN]; prints "req/s cpu-us-per-request"
         "$1" "$rps" "$us" "$p99" "${non2xx:-0}" >&2
     echo "$rps $us"
 }
-echo "GET state, body $(wc -c <"$tmp/state.json") bytes, wrk -t2 -c$CONNS -d${SECS}s:" >&2
+echo "GET state, body $(wc -c <"$tmp/state.json") bytes, ${LOAD[*]} -c$CONNS -d${SECS}s:" >&2
 R_FLAT=$(rate "minimal axum handler" "$PID_FLAT" "$FLAT/v1/sessions/$O_ID/state")
 R_AUTH=$(rate "gimbald, auth + metrics" "$PID_AUTH" "$AUTH/v1/sessions/$A_ID/state" "$TOKEN")
 R_OPEN=$(rate "gimbald --no-auth (metrics on)" "$PID_OPEN" "$OPEN/v1/sessions/$O_ID/state")

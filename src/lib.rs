@@ -6,6 +6,7 @@ pub mod cli;
 pub mod control;
 pub mod geometry;
 pub mod http;
+pub mod log_sink;
 pub mod model;
 pub mod ode;
 pub mod plant;

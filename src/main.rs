@@ -8,6 +8,13 @@ use clap::{Parser, Subcommand};
 use gimbald::server::{Application, Settings, StartError, shutdown_signal};
 use gimbald::store::Location;
 
+// mimalloc instead of glibc's malloc: a response's buffers are often freed on the other worker
+// thread (tokio moves tasks between workers), and glibc then takes the allocating thread's arena
+// lock, which under load cost a futex wake-up per request. mimalloc frees across threads
+// without a lock.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 /// Exit code when the store cannot be used (locked, corrupt, foreign, newer, unreachable).
 const EXIT_STORE: u8 = 2;
 /// Exit code of other start-up and serving failures.
@@ -295,16 +302,10 @@ async fn main() -> ExitCode {
     }
     let filter = tracing_subscriber::EnvFilter::try_from_env("GIMBALD_LOG")
         .unwrap_or_else(|_| "gimbald=info".into());
-    // Lines are written by a background thread, so a request never waits on the terminal or
-    // the log file; nothing is dropped (a full buffer makes the writer wait), and the guard
-    // flushes what is left when main returns. The thread flushes whenever it has caught up, so
-    // under load many lines go out in one write and an idle server's lines go out at once.
-    let (writer, _log_flush) = tracing_appender::non_blocking::NonBlockingBuilder::default()
-        .lossy(false)
-        .finish(std::io::BufWriter::with_capacity(
-            64 * 1024,
-            std::io::stdout(),
-        ));
+    // Lines are written by a background thread, many per write, so a request never waits on
+    // the terminal or the log file and makes no system call for its line (src/log_sink.rs);
+    // nothing is dropped, and the guard writes what is left when main returns.
+    let (writer, _log_flush) = gimbald::log_sink::LogSink::new(std::io::stdout());
     if args.log_format == "json" {
         tracing_subscriber::fmt()
             .json()
