@@ -8,13 +8,6 @@ use clap::{Parser, Subcommand};
 use gimbald::server::{Application, Settings, StartError, shutdown_signal};
 use gimbald::store::Location;
 
-// mimalloc instead of glibc's malloc: a response's buffers are often freed on the other worker
-// thread (tokio moves tasks between workers), and glibc then takes the allocating thread's arena
-// lock, which under load cost a futex wake-up per request. mimalloc frees across threads
-// without a lock.
-#[global_allocator]
-static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
-
 /// Exit code when the store cannot be used (locked, corrupt, foreign, newer, unreachable).
 const EXIT_STORE: u8 = 2;
 /// Exit code of other start-up and serving failures.

@@ -1,6 +1,6 @@
 //! The ceiling for the state-read benchmark: a minimal axum server that answers
 //! `GET /v1/sessions/{id}/state` with a fixed, pre-serialized body (the bytes of a real
-//! gimbald state), on the same runtime, HTTP stack and allocator (mimalloc) as gimbald.
+//! gimbald state), on the same runtime and HTTP stack as gimbald.
 //! `scripts/state_bench.sh` runs it beside gimbald and compares requests/s.
 //!
 //!     cargo run --release --example baseline -- 127.0.0.1:18090 state.json
@@ -9,9 +9,6 @@ use axum::Router;
 use axum::body::Bytes;
 use axum::http::header;
 use axum::routing::get;
-
-#[global_allocator]
-static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 #[tokio::main]
 async fn main() -> std::io::Result<()> {
