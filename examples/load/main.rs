@@ -50,6 +50,9 @@ OPTIONS:
     --pid PID                    server pid for RSS sampling  [default: the process named
                                  `gimbald` (if several, the one listening on the URL's port)]
     --connect-concurrency N      parallel create/run/connect/delete requests [default: 64]
+    --run-retries N              a run refused with 503 and Retry-After is asked again after
+                                 that delay (at most 5 s), up to N times (as a client told to
+                                 retry would); retries are counted in the summary [default: 0]
     --threads N                  tokio worker threads of this tool [default: 2]
     --foxglove N                 also N Foxglove clients (/v1/foxglove), each subscribed to the
                                  state of every session, measured in the same run [default: 0]
@@ -88,6 +91,7 @@ struct Args {
     keep: bool,
     mode: String,
     foxglove: usize,
+    run_retries: u32,
 }
 
 fn parse_args(argv: &[String]) -> Result<Option<Args>, String> {
@@ -103,6 +107,7 @@ fn parse_args(argv: &[String]) -> Result<Option<Args>, String> {
         keep: false,
         mode: "stream".into(),
         foxglove: 0,
+        run_retries: 0,
     };
     let mut it = argv.iter();
     while let Some(arg) = it.next() {
@@ -131,6 +136,7 @@ fn parse_args(argv: &[String]) -> Result<Option<Args>, String> {
             "--connect-concurrency",
             "--threads",
             "--foxglove",
+            "--run-retries",
         ];
         if !known.contains(&key) {
             return Err(format!("unknown argument `{arg}`"));
@@ -186,6 +192,9 @@ fn parse_args(argv: &[String]) -> Result<Option<Args>, String> {
                     .ok_or_else(|| bad("a positive integer"))?
             }
             "--foxglove" => a.foxglove = val.parse().map_err(|_| bad("a number of clients"))?,
+            "--run-retries" => {
+                a.run_retries = val.parse().map_err(|_| bad("a number of retries"))?
+            }
             "--threads" => {
                 a.threads = val
                     .parse()
@@ -237,6 +246,8 @@ struct Shared {
     closed_early: AtomicU64,
     stop: AtomicBool,
     cap_hit: AtomicBool,
+    /// Runs asked again after a 503 with Retry-After (`--run-retries`).
+    run_retries: AtomicU64,
     errors: Mutex<BTreeMap<String, u64>>,
     /// Frames received per open stream (for fairness: min/median/max per stream).
     per_stream: Mutex<Vec<Arc<AtomicU64>>>,
@@ -259,6 +270,7 @@ impl Shared {
             closed_early: AtomicU64::new(0),
             stop: AtomicBool::new(false),
             cap_hit: AtomicBool::new(false),
+            run_retries: AtomicU64::new(0),
             errors: Mutex::new(BTreeMap::new()),
             per_stream: Mutex::new(Vec::new()),
         }
@@ -519,6 +531,7 @@ struct Ctx {
     ws_base: String,
     hz: f64,
     body: Value,
+    run_retries: u32,
     sem: Arc<Semaphore>,
     shared: Arc<Shared>,
 }
@@ -582,15 +595,34 @@ async fn session_task(ctx: Arc<Ctx>, done: mpsc::UnboundedSender<Setup>) {
         }
     };
 
-    // Run at rate 1.
+    // Run at rate 1 (asked again after a 503's Retry-After, up to --run-retries times).
     let url = format!("{}/v1/sessions/{id}/run", ctx.base);
-    match ctx
-        .client
-        .post(&url)
-        .json(&json!({"rate": 1.0}))
-        .send()
-        .await
-    {
+    let mut retries = 0;
+    let run = loop {
+        let r = ctx
+            .client
+            .post(&url)
+            .json(&json!({"rate": 1.0}))
+            .send()
+            .await;
+        let wait = match &r {
+            Ok(r) if r.status() == reqwest::StatusCode::SERVICE_UNAVAILABLE => r
+                .headers()
+                .get(reqwest::header::RETRY_AFTER)
+                .and_then(|v| v.to_str().ok()?.trim().parse::<f64>().ok())
+                .filter(|w| w.is_finite() && *w >= 0.0),
+            _ => None,
+        };
+        match wait {
+            Some(w) if retries < ctx.run_retries && !sh.stop.load(Relaxed) => {
+                retries += 1;
+                sh.run_retries.fetch_add(1, Relaxed);
+                tokio::time::sleep(Duration::from_secs_f64(w.min(5.0))).await;
+            }
+            _ => break r,
+        }
+    };
+    match run {
         Ok(r) if r.status().is_success() => {}
         Ok(r) => {
             sh.error(format!("run: {}", http_status_err(r).await));
@@ -1042,6 +1074,7 @@ async fn run(args: Args) -> Result<(), String> {
         base: base.clone(),
         ws_base,
         hz: args.hz,
+        run_retries: args.run_retries,
         body: json!({
             "inertia": {"iz": 2, "jx": 1, "jy": 4, "jz": 2},
             "integrator": {"method": "rk4", "dt": 0.001},
@@ -1104,8 +1137,9 @@ async fn run(args: Args) -> Result<(), String> {
     let cap_hit = shared.cap_hit.load(Relaxed);
     println!(
         "setup done in {setup_s:.2} s: {} created, {streaming} streaming, {create_failed} create failed, \
-         {partial} run/connect failed, {skipped} skipped",
-        ids.len()
+         {partial} run/connect failed, {skipped} skipped, {} runs asked again after a 503",
+        ids.len(),
+        shared.run_retries.load(Relaxed)
     );
     if cap_hit {
         println!(
@@ -1363,6 +1397,7 @@ async fn run(args: Args) -> Result<(), String> {
         "run_or_connect_failed": partial,
         "skipped_after_cap": skipped,
         "cap_hit": cap_hit,
+        "run_retries": shared.run_retries.load(Relaxed),
         "closed_early": shared.closed_early.load(Relaxed),
         "open_at_end": open_end,
         "frames": total.frames,
@@ -1451,6 +1486,10 @@ mod tests {
         assert!(parse_args(&v("--sessions 0")).is_err());
         assert!(parse_args(&v("--bogus")).is_err());
         assert!(parse_args(&v("--hz")).is_err());
+        assert_eq!(parse_args(&v("")).unwrap().unwrap().run_retries, 0);
+        let a = parse_args(&v("--run-retries 3")).unwrap().unwrap();
+        assert_eq!(a.run_retries, 3);
+        assert!(parse_args(&v("--run-retries -1")).is_err());
         assert_eq!(url_port("http://127.0.0.1:8080"), 8080);
         assert_eq!(url_port("http://[::1]:9000"), 9000);
         assert_eq!(url_port("http://localhost"), 80);
