@@ -15,7 +15,9 @@
 //!
 //! The hot path ([`Closed::step`]) is compiled per controller type ([`Law`], [`StageLaw`]), and
 //! its common case (continuous control without friction on RK4 or DOPRI5) in a function of its
-//! own, `continuous`, apart from sampled control, friction and the implicit midpoint: no
+//! own, `continuous`, apart from sampled control, friction and the implicit midpoint, compiled
+//! once more for a setpoint reference (`SP`: its zero velocity and acceleration are constants in
+//! the law's arithmetic, and its finiteness checks fold away; 4-13% of a step): no
 //! virtual call per stage, the torque and the integral rate from one evaluation. Per interval it
 //! hoists what the stages share (the plant's options, whether the reference depends on time
 //! alone, so that stages at the same time share one reference sample; the law's memo of what
@@ -158,6 +160,14 @@ struct Interval<'a> {
 }
 
 impl Cfg<'_> {
+    /// The reference is a setpoint: the continuous loop is compiled for it (`SP`).
+    fn setpoint(&self) -> bool {
+        matches!(
+            self.control.reference.as_deref(),
+            Some(Reference::Setpoint(_))
+        )
+    }
+
     fn sample_reference(&self, t: f64, q: [f64; 2]) -> (RefSample, Option<Preimage>) {
         match &self.control.reference {
             Some(r) => r.sample_with_preimage(t, q),
@@ -453,10 +463,26 @@ impl Closed {
             record,
         };
         if fast {
-            return if matches!(run.stepper, Stepper::Rk4 { .. }) {
-                by_law!(law, |l| continuous::<_, true>(l, &cfg, run, &i, state))
-            } else {
-                by_law!(law, |l| continuous::<_, false>(l, &cfg, run, &i, state))
+            let rk4 = matches!(run.stepper, Stepper::Rk4 { .. });
+            return match (rk4, cfg.setpoint()) {
+                (true, true) => by_law!(law, |l| continuous::<_, true, true>(
+                    l, &cfg, run, &i, state
+                )),
+                (true, false) => {
+                    by_law!(law, |l| continuous::<_, true, false>(
+                        l, &cfg, run, &i, state
+                    ))
+                }
+                (false, true) => {
+                    by_law!(law, |l| continuous::<_, false, true>(
+                        l, &cfg, run, &i, state
+                    ))
+                }
+                (false, false) => {
+                    by_law!(law, |l| continuous::<_, false, false>(
+                        l, &cfg, run, &i, state
+                    ))
+                }
             };
         }
         by_law!(law, |l| step_with(l, &cfg, run, &i, state))
@@ -486,14 +512,19 @@ impl Closed {
         debug_assert!(self.runs_in_batches());
         let (cfg, law, run) = self.split();
         let work = (count, state);
-        if matches!(run.stepper, Stepper::Rk4 { .. }) {
-            by_law!(law, |l| continuous_run::<_, true, E, F>(
+        match (matches!(run.stepper, Stepper::Rk4 { .. }), cfg.setpoint()) {
+            (true, true) => by_law!(law, |l| continuous_run::<_, true, true, E, F>(
                 l, &cfg, run, inertia, clock, work, sink
-            ))
-        } else {
-            by_law!(law, |l| continuous_run::<_, false, E, F>(
+            )),
+            (true, false) => by_law!(law, |l| continuous_run::<_, true, false, E, F>(
                 l, &cfg, run, inertia, clock, work, sink
-            ))
+            )),
+            (false, true) => by_law!(law, |l| continuous_run::<_, false, true, E, F>(
+                l, &cfg, run, inertia, clock, work, sink
+            )),
+            (false, false) => by_law!(law, |l| continuous_run::<_, false, false, E, F>(
+                l, &cfg, run, inertia, clock, work, sink
+            )),
         }
     }
 
@@ -576,7 +607,7 @@ fn step_with<L: StageLaw + ?Sized>(
     let first = here.filter(|_| fsal).map(|h| h.k);
     let mut scratch = carried_scratch::<L>(run, here.is_some());
     let reference = cfg.control.reference.as_deref();
-    let mut flow = LoopFlow::new(law, cfg, inertia, stick, &mut scratch);
+    let mut flow = LoopFlow::<L, false>::new(law, cfg, inertia, stick, &mut scratch);
     flow.held = sampled.then_some(held);
     flow.first = first;
     // Friction decides after the interval, where the controller may still fail: keep the
@@ -646,8 +677,8 @@ fn step_with<L: StageLaw + ?Sized>(
 /// records and, when the method starts with f at its start (`fsal`), the next interval's
 /// first stage.
 #[inline(always)]
-fn here_at_end<L: StageLaw + ?Sized>(
-    flow: &mut LoopFlow<'_, '_, L>,
+fn here_at_end<L: StageLaw + ?Sized, const SP: bool>(
+    flow: &mut LoopFlow<'_, '_, L, SP>,
     run: &mut Run,
     i: &Interval,
     next: &State,
@@ -690,14 +721,14 @@ fn here_at_end<L: StageLaw + ?Sized>(
 /// the sampled mode and friction's roll-back, and compiled together their spills cost this
 /// path as much as its arithmetic. Same operations in the same order, so the same bits.
 #[inline(never)]
-fn continuous<L: StageLaw + ?Sized, const RK4: bool>(
+fn continuous<L: StageLaw + ?Sized, const RK4: bool, const SP: bool>(
     law: &L,
     cfg: &Cfg,
     run: &mut Run,
     i: &Interval,
     state: &mut State,
 ) -> Result<Option<Recorded>, SimError> {
-    continuous_interval::<L, RK4>(law, cfg, run, i, state, &mut L::Memo::default())
+    continuous_interval::<L, RK4, SP>(law, cfg, run, i, state, &mut L::Memo::default())
 }
 
 /// `count` intervals of [`continuous`] in one loop compiled per controller and sink: the
@@ -706,7 +737,7 @@ fn continuous<L: StageLaw + ?Sized, const RK4: bool>(
 /// before `sink` sees it, with the interval's end time; `sink` returning `false` stops after
 /// that interval.
 #[inline(never)]
-fn continuous_run<L, const RK4: bool, E, F>(
+fn continuous_run<L, const RK4: bool, const SP: bool, E, F>(
     law: &L,
     cfg: &Cfg,
     run: &mut Run,
@@ -731,7 +762,7 @@ where
             t1: clock.time(n + 1),
             record: true,
         };
-        let recorded = continuous_interval::<L, RK4>(law, cfg, run, &i, state, &mut memo)?;
+        let recorded = continuous_interval::<L, RK4, SP>(law, cfg, run, &i, state, &mut memo)?;
         *clock.n = n + 1;
         let Some(recorded) = recorded else {
             unreachable!("an interval asked to record returns its record")
@@ -760,7 +791,7 @@ impl Clock<'_> {
 /// The body of [`continuous`] (inlined into it and into [`continuous_run`]); `memo` is the
 /// law's memo, carried in and out.
 #[inline(always)]
-fn continuous_interval<L: StageLaw + ?Sized, const RK4: bool>(
+fn continuous_interval<L: StageLaw + ?Sized, const RK4: bool, const SP: bool>(
     law: &L,
     cfg: &Cfg,
     run: &mut Run,
@@ -773,7 +804,7 @@ fn continuous_interval<L: StageLaw + ?Sized, const RK4: bool>(
     let here = if RK4 { run.here.as_ref() } else { None };
     let mut scratch = carried_scratch::<L>(run, here.is_some());
     let integral = run.ls.integral;
-    let mut flow = LoopFlow::new(law, cfg, inertia, run.ls.stick, &mut scratch);
+    let mut flow = LoopFlow::<L, SP>::new(law, cfg, inertia, run.ls.stick, &mut scratch);
     flow.first = here.map(|h| h.k);
     flow.at.memo = *memo;
     let x0 = x6(state, integral);
@@ -852,7 +883,9 @@ impl RefCache {
 }
 
 /// The controller side of one evaluation: law, reference and the model inertia.
-struct At<'a, L: StageLaw + ?Sized> {
+/// `SP`: the reference is a setpoint (the caller checked), so the stages see its sample with
+/// the zero velocity and acceleration as constants, folded into the law where it reads them.
+struct At<'a, L: StageLaw + ?Sized, const SP: bool> {
     law: &'a L,
     reference: Option<&'a Reference>,
     inertia: &'a Inertia,
@@ -861,9 +894,15 @@ struct At<'a, L: StageLaw + ?Sized> {
     memo: L::Memo,
 }
 
-impl<L: StageLaw + ?Sized> At<'_, L> {
+impl<L: StageLaw + ?Sized, const SP: bool> At<'_, L, SP> {
     #[inline(always)]
     fn reference_at(&mut self, t: f64, q: [f64; 2]) -> RefSample {
+        if SP {
+            let Some(Reference::Setpoint(sp)) = self.reference else {
+                unreachable!("At::<SP = true> is built for a setpoint reference")
+            };
+            return sp.sample();
+        }
         let Some(reference) = self.reference else {
             return RefSample::default();
         };
@@ -914,8 +953,8 @@ impl<L: StageLaw + ?Sized> At<'_, L> {
 }
 
 /// The closed-loop right-hand side of one interval.
-struct LoopFlow<'a, 's, L: StageLaw + ?Sized> {
-    at: At<'a, L>,
+struct LoopFlow<'a, 's, L: StageLaw + ?Sized, const SP: bool> {
+    at: At<'a, L, SP>,
     plant: &'a Plant,
     /// No saturation, disturbance or friction: the torque goes straight to the dynamics.
     ideal: bool,
@@ -939,7 +978,7 @@ fn carried_scratch<L: StageLaw + ?Sized>(run: &Run, here_known: bool) -> Scratch
     }
 }
 
-impl<'a, 's, L: StageLaw + ?Sized> LoopFlow<'a, 's, L> {
+impl<'a, 's, L: StageLaw + ?Sized, const SP: bool> LoopFlow<'a, 's, L, SP> {
     /// The continuous loop's right-hand side for one interval, in friction mode `stick`
     /// (callers set `held` for sampled control and `first` when f at the start is known).
     #[inline(always)]
@@ -972,7 +1011,7 @@ impl<'a, 's, L: StageLaw + ?Sized> LoopFlow<'a, 's, L> {
     }
 }
 
-impl<L: StageLaw + ?Sized> LoopFlow<'_, '_, L> {
+impl<L: StageLaw + ?Sized, const SP: bool> LoopFlow<'_, '_, L, SP> {
     /// The derivative of (q, qdot, z) under controller torque `u_c` and integral rate `dz`;
     /// `trig` is (sin phi, cos phi) of `s`, computed by the caller once for the controller
     /// (see [`StageLaw::stage`]) and the dynamics.
@@ -996,7 +1035,7 @@ impl<L: StageLaw + ?Sized> LoopFlow<'_, '_, L> {
     }
 }
 
-impl<L: StageLaw + ?Sized> Flow<6> for LoopFlow<'_, '_, L> {
+impl<L: StageLaw + ?Sized, const SP: bool> Flow<6> for LoopFlow<'_, '_, L, SP> {
     #[inline(always)]
     fn rhs(&mut self, t: f64, x: &[f64; 6]) -> [f64; 6] {
         if let Some(k) = self.first.take() {
