@@ -170,15 +170,26 @@ impl<'a> tracing_subscriber::fmt::MakeWriter<'a> for LogSink {
 mod tests {
     use super::*;
 
-    /// A `Write` into a shared Vec, counting the writes (system calls, for a real file).
+    /// A `Write` into a shared Vec, counting the writes (system calls, for a real file); while
+    /// `gate` is closed a write waits, as a slow terminal or disk would.
     #[derive(Clone, Default)]
     struct Capture {
         bytes: Arc<Mutex<Vec<u8>>>,
         writes: Arc<Mutex<usize>>,
+        gate: Arc<(Mutex<bool>, Condvar)>,
+    }
+
+    impl Capture {
+        fn open_gate(&self) {
+            *self.gate.0.lock().unwrap() = true;
+            self.gate.1.notify_all();
+        }
     }
 
     impl Write for Capture {
         fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+            let (open, cv) = &*self.gate;
+            let _open = cv.wait_while(open.lock().unwrap(), |o| !*o).unwrap();
             self.bytes.lock().unwrap().extend_from_slice(buf);
             *self.writes.lock().unwrap() += 1;
             Ok(buf.len())
@@ -192,22 +203,24 @@ mod tests {
     fn lines_from_many_threads_arrive_whole_in_order_and_all_by_the_guards_drop() {
         let cap = Capture::default();
         let (sink, flush) = LogSink::new(cap.clone());
+        // 4 x 5,000 lines of ~40-140 bytes: below MAX_BUFFER_BYTES, so no writer blocks.
         const THREADS: usize = 4;
-        const LINES: usize = 20_000;
+        const LINES: usize = 5_000;
         std::thread::scope(|s| {
             for t in 0..THREADS {
                 let sink = sink.clone();
                 s.spawn(move || {
                     for i in 0..LINES {
-                        let line = format!(
-                            "{{\"thread\":{t},\"line\":{i},\"pad\":\"{}\"}}\n",
-                            "x".repeat(i % 97)
-                        );
+                        let pad = "x".repeat(i % 97);
+                        let line = format!("{{\"thread\":{t},\"line\":{i},\"pad\":\"{pad}\"}}\n");
                         sink.make_writer_line().write_all(line.as_bytes()).unwrap();
                     }
                 });
             }
         });
+        // The output was stuck (at most the first batch is in its write) while every line came
+        // in: the rest must go out in one more write.
+        cap.open_gate();
         drop(flush);
         let text = String::from_utf8(cap.bytes.lock().unwrap().clone()).unwrap();
         let mut next = [0usize; THREADS];
@@ -224,7 +237,7 @@ mod tests {
         assert_eq!(next, [LINES; THREADS], "every line written");
         let writes = *cap.writes.lock().unwrap();
         assert!(
-            writes < THREADS * LINES / 10,
+            writes <= 2,
             "{writes} writes for {} lines: not batched",
             THREADS * LINES
         );
@@ -233,6 +246,7 @@ mod tests {
     #[test]
     fn an_idle_sinks_line_is_written_without_waiting_for_more() {
         let cap = Capture::default();
+        cap.open_gate();
         let (sink, _flush) = LogSink::new(cap.clone());
         sink.make_writer_line().write_all(b"one\n").unwrap();
         let t0 = std::time::Instant::now();
