@@ -9,7 +9,7 @@
 //!
 //! - The thread is woken only when it is waiting and a line arrives, so an idle server's lines go
 //!   out at once.
-//! - After a write of more than [`BUSY_BATCH_BYTES`] it pauses [`BUSY_PAUSE`] instead of
+//! - After a write of at least [`BUSY_BATCH_BYTES`] it pauses [`BUSY_PAUSE`] instead of
 //!   waiting, so under load the lines of that pause go out in one write and the request path
 //!   makes no system call at all.
 //! - Nothing is dropped: a writer that finds [`MAX_BUFFER_BYTES`] waiting blocks until the thread
