@@ -49,9 +49,10 @@ pub trait StageLaw {
 /// overrides `torque_with`, so `torque` gives its bits). `plain` laws read no trigonometry of
 /// phi; `at` laws take (sin phi, cos phi) through their `torque_at`.
 macro_rules! stateless {
-    (@torque plain, $law:ident, $ctx:ident, $trig:ident) => {
+    (@torque plain, $law:ident, $ctx:ident, $trig:ident) => {{
+        let _ = $trig; // a `plain` law does not read it
         $law.torque($ctx)
-    };
+    }};
     (@torque at, $law:ident, $ctx:ident, $trig:ident) => {
         $law.torque_at($ctx, $trig)
     };
@@ -67,7 +68,6 @@ macro_rules! stateless {
                 _scratch: &mut Scratch,
                 _memo: &mut (),
             ) -> Result<([f64; 2], [f64; 2]), ControlError> {
-                let _ = sin_cos_phi; // a `plain` law does not read it
                 Ok((stateless!(@torque $kind, self, ctx, sin_cos_phi)?, [0.0; 2]))
             }
         }
