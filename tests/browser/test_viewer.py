@@ -51,6 +51,11 @@ def open_session(page, server, sid, hz=60):
     page.goto(f"{server}/sessions/{sid}?hz={hz}")
     page.wait_for("document.querySelector('[data-testid=stream-status]').dataset.state === 'open'", what="stream open")
     page.wait_for("(window.gimbaldViewer?.stats().stream?.frames ?? 0) > 0", what="a first frame")
+    # The frame is drawn at the next animation frame: until then the readouts show a dash.
+    page.wait_for(
+        "!isNaN(parseFloat(document.querySelector('[data-testid=sim-time]').textContent))",
+        what="the first frame drawn",
+    )
 
 
 def text(page, testid):
