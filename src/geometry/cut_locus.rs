@@ -25,6 +25,13 @@
 //! families are solved while a lower bound on every other geodesic, from the last full search
 //! and decreased by each step's length, stays above them (see `Follow`).
 //!
+//! The reflection theta -> 2 theta_p - theta is an isometry fixing p: it maps C(p) onto itself,
+//! each minimal geodesic to x onto one to x's image with the same length and the direction
+//! (theta_dot, phi_dot) -> (-theta_dot, phi_dot). So only half of the antipodal parallel, of the
+//! reflected-parallel arc and of the search grid is solved; the other half is the mirror image
+//! of what was found (a certified cut point's image is certified by the same isometry). The
+//! antipodal meridian is fixed pointwise, and its tied pairs already share one solve.
+//!
 //! Every returned point is certified: >= 2 minimal geodesics of equal length (within
 //! [`TIE_TOLERANCE`](super::geodesic::TIE_TOLERANCE)) with distinct initial directions, found by
 //! [`minimal_geodesics`](super::minimal::minimal_geodesics) or by following them with that
@@ -516,6 +523,59 @@ pub fn distance_to_cut_locus(inertia: &Inertia, p: Config) -> Result<(f64, Confi
     distance_to_branches(inertia, p, x_e)
 }
 
+/// The search grid's node (i, j): p + h (i + 1/2, j + 1/2), h = 2 pi / n.
+fn grid_point(p: Config, n: usize, i: usize, j: usize) -> Config {
+    let h = TAU / n as f64;
+    Config::new(p.theta + h * (i as f64 + 0.5), p.phi + h * (j as f64 + 0.5))
+}
+
+/// The frame angle of the (first) minimal geodesic from p to x, the distance and the margin.
+fn grid_node(
+    inertia: &Inertia,
+    p: Config,
+    x: Config,
+    hints: &mut Hints,
+) -> Result<(f64, f64, f64)> {
+    let m = minimal_geodesics_hinted(inertia, p, x, Some(hints))?;
+    Ok((
+        frame_angle(inertia, p.phi, m.geodesics[0].initial_velocity),
+        m.distance,
+        m.margin,
+    ))
+}
+
+/// [`grid_node`] at every node of the `n` x `n` search grid (n even), indexed i * n + j.
+///
+/// The nodes are a continuation: along each column of the grid (equally spaced in phi,
+/// extrapolated hints), columns in alternate directions so that a column starts next to where
+/// the last one ended. Only the columns 0..n/2 are solved: the reflection
+/// theta -> 2 theta_p - theta is an isometry fixing p that maps column i onto column n - 1 - i,
+/// so a mirrored node has the same distance and margin, and its minimal geodesic leaves p
+/// mirrored, (theta_dot, phi_dot) -> (-theta_dot, phi_dot): frame angle pi - angle.
+fn grid_nodes(inertia: &Inertia, p: Config, n: usize) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
+    let mut ang = vec![0.0; n * n];
+    let mut dist = vec![0.0; n * n];
+    let mut margin = vec![0.0; n * n];
+    let mut hints = Hints::uniform();
+    for i in 0..n / 2 {
+        hints.restart_line();
+        for jj in 0..n {
+            let j = if i % 2 == 0 { jj } else { n - 1 - jj };
+            (ang[i * n + j], dist[i * n + j], margin[i * n + j]) =
+                grid_node(inertia, p, grid_point(p, n, i, j), &mut hints)?;
+        }
+    }
+    for i in n / 2..n {
+        let src = n - 1 - i;
+        for j in 0..n {
+            ang[i * n + j] = wrap_2pi(PI - ang[src * n + j]);
+            dist[i * n + j] = dist[src * n + j];
+            margin[i * n + j] = margin[src * n + j];
+        }
+    }
+    Ok((ang, dist, margin))
+}
+
 /// Grid search for cut points off the known branches (`grid` x `grid` targets).
 pub fn search_extra_branches(
     inertia: &Inertia,
@@ -525,32 +585,9 @@ pub fn search_extra_branches(
 ) -> Result<Vec<CutPoint>> {
     let n = grid.max(4) & !1;
     let h = TAU / n as f64;
-    let node = |i: usize, j: usize| {
-        Config::new(p.theta + h * (i as f64 + 0.5), p.phi + h * (j as f64 + 0.5))
-    };
-    let dir_dist = |x: Config, hints: &mut Hints| -> Result<(f64, f64, f64)> {
-        let m = minimal_geodesics_hinted(inertia, p, x, Some(hints))?;
-        Ok((
-            frame_angle(inertia, p.phi, m.geodesics[0].initial_velocity),
-            m.distance,
-            m.margin,
-        ))
-    };
-    let mut ang = vec![0.0; n * n];
-    let mut dist = vec![0.0; n * n];
-    let mut margin = vec![0.0; n * n];
-    // The nodes as a continuation: along each column of the grid (equally spaced in phi,
-    // extrapolated hints), columns in alternate directions so that a column starts next to
-    // where the last one ended.
-    let mut hints = Hints::uniform();
-    for i in 0..n {
-        hints.restart_line();
-        for jj in 0..n {
-            let j = if i % 2 == 0 { jj } else { n - 1 - jj };
-            (ang[i * n + j], dist[i * n + j], margin[i * n + j]) =
-                dir_dist(node(i, j), &mut hints)?;
-        }
-    }
+    let node = |i: usize, j: usize| grid_point(p, n, i, j);
+    let dir_dist = |x: Config, hints: &mut Hints| grid_node(inertia, p, x, hints);
+    let (ang, dist, margin) = grid_nodes(inertia, p, n)?;
     // the bisections: each a continuation of its own (seeded from the last one)
     let mut hints = Hints::default();
     let mut dir = |x: Config| dir_dist(x, &mut hints).map(|r| (r.0, r.2));
@@ -582,77 +619,94 @@ pub fn search_extra_branches(
         }
         false
     };
+    // The edges, up to the same reflection: the edges of columns 0..n/2 (and those from them to
+    // the next column), whose cut points are pushed with their mirror images, and the edges
+    // from column n - 1 to 0 (across p's meridian, each its own mirror image). The edge from
+    // column n/2 - 1 to n/2 (also its own image) crosses the antipodal meridian: a known branch.
     let mut out = Vec::new();
-    for i in 0..n {
-        for j in 0..n {
-            for (i2, j2) in [((i + 1) % n, j), (i, (j + 1) % n)] {
-                let (a, b) = (node(i, j), node(i2, j2));
-                let (a, b) = (
-                    a,
-                    Config::new(
-                        a.theta + shortest_diff(b.theta, a.theta),
-                        a.phi + shortest_diff(b.phi, a.phi),
-                    ),
-                );
-                let jump = wrap_pi(ang[i * n + j] - ang[i2 * n + j2]).abs();
-                // Margins: a target's minimal geodesic stays the unique one while the target
-                // moves less than half its margin (each length moves at most as far as the end
-                // point: see [`Follow`]), so a stretch of the edge whose ends' half margins
-                // together exceed its length bound holds no tie.
-                let covered = |m0: f64, m1: f64, frac: f64| 0.5 * (m0 + m1) > frac * edge_upper;
-                let (ma, mb) = (margin[i * n + j], margin[i2 * n + j2]);
-                if jump < 0.5
-                    || near_known(a, b)
-                    || dist[i * n + j] + edge_upper < cut_lb
-                    || covered(ma, mb, 1.0)
-                {
-                    continue;
-                }
-                let (mut lo, mut hi) = (0.0, 1.0);
-                let (da, db) = (ang[i * n + j], ang[i2 * n + j2]);
-                let (mut alo, mut ahi) = (da, db);
-                let (mut mlo, mut mhi) = (ma, mb);
-                let mut continuous = false;
-                let at = |t: f64| {
-                    Config::new(
-                        a.theta + t * (b.theta - a.theta),
-                        a.phi + t * (b.phi - a.phi),
-                    )
-                };
-                for _ in 0..28 {
-                    let mid = 0.5 * (lo + hi);
-                    let (dm, mm) = dir(at(mid))?;
-                    let (cov_lo, cov_hi) = (covered(mlo, mm, mid - lo), covered(mm, mhi, hi - mid));
-                    if cov_lo && cov_hi {
-                        continuous = true;
-                        break;
-                    }
-                    // into the half that may hold a tie; when both may, where the direction jumps
-                    let upper = if cov_lo != cov_hi {
-                        cov_lo
-                    } else {
-                        wrap_pi(dm - da).abs() < 0.25
-                    };
-                    if upper {
-                        (lo, alo, mlo) = (mid, dm, mm)
-                    } else {
-                        (hi, ahi, mhi) = (mid, dm, mm)
-                    }
-                    if wrap_pi(ahi - alo).abs() < CONTINUOUS_JUMP {
-                        continuous = true;
-                        break;
-                    }
-                }
-                if continuous {
-                    continue;
-                }
-                if let Some(cp) = certify(inertia, p, at(0.5 * (lo + hi)))? {
-                    out.push(cp);
-                }
+    let edges = (0..n / 2)
+        .flat_map(|i| (0..n).flat_map(move |j| [(i, j, (i + 1) % n, j), (i, j, i, (j + 1) % n)]))
+        .chain((0..n).map(|j| (n - 1, j, 0, j)));
+    for (i, j, i2, j2) in edges {
+        let own_image = (i == n - 1 && i2 == 0) || (i == n / 2 - 1 && i2 == n / 2);
+        let (a, b) = (node(i, j), node(i2, j2));
+        let (a, b) = (
+            a,
+            Config::new(
+                a.theta + shortest_diff(b.theta, a.theta),
+                a.phi + shortest_diff(b.phi, a.phi),
+            ),
+        );
+        let jump = wrap_pi(ang[i * n + j] - ang[i2 * n + j2]).abs();
+        // Margins: a target's minimal geodesic stays the unique one while the target
+        // moves less than half its margin (each length moves at most as far as the end
+        // point: see [`Follow`]), so a stretch of the edge whose ends' half margins
+        // together exceed its length bound holds no tie.
+        let covered = |m0: f64, m1: f64, frac: f64| 0.5 * (m0 + m1) > frac * edge_upper;
+        let (ma, mb) = (margin[i * n + j], margin[i2 * n + j2]);
+        if jump < 0.5
+            || near_known(a, b)
+            || dist[i * n + j] + edge_upper < cut_lb
+            || covered(ma, mb, 1.0)
+        {
+            continue;
+        }
+        let (mut lo, mut hi) = (0.0, 1.0);
+        let (da, db) = (ang[i * n + j], ang[i2 * n + j2]);
+        let (mut alo, mut ahi) = (da, db);
+        let (mut mlo, mut mhi) = (ma, mb);
+        let mut continuous = false;
+        let at = |t: f64| {
+            Config::new(
+                a.theta + t * (b.theta - a.theta),
+                a.phi + t * (b.phi - a.phi),
+            )
+        };
+        for _ in 0..28 {
+            let mid = 0.5 * (lo + hi);
+            let (dm, mm) = dir(at(mid))?;
+            let (cov_lo, cov_hi) = (covered(mlo, mm, mid - lo), covered(mm, mhi, hi - mid));
+            if cov_lo && cov_hi {
+                continuous = true;
+                break;
             }
+            // into the half that may hold a tie; when both may, where the direction jumps
+            let upper = if cov_lo != cov_hi {
+                cov_lo
+            } else {
+                wrap_pi(dm - da).abs() < 0.25
+            };
+            if upper {
+                (lo, alo, mlo) = (mid, dm, mm)
+            } else {
+                (hi, ahi, mhi) = (mid, dm, mm)
+            }
+            if wrap_pi(ahi - alo).abs() < CONTINUOUS_JUMP {
+                continuous = true;
+                break;
+            }
+        }
+        if continuous {
+            continue;
+        }
+        if let Some(cp) = certify(inertia, p, at(0.5 * (lo + hi)))? {
+            if !own_image {
+                out.push(mirror(p, &cp));
+            }
+            out.push(cp);
         }
     }
     Ok(out)
+}
+
+/// The image of a cut point of p under the isometry theta -> 2 theta_p - theta, which fixes p:
+/// again a cut point of p, with the same lengths and mirrored directions.
+fn mirror(p: Config, c: &CutPoint) -> CutPoint {
+    CutPoint {
+        point: Config::new(2.0 * p.theta - c.point.theta, c.point.phi).wrapped(),
+        lengths: c.lengths.clone(),
+        directions: c.directions.iter().map(|d| [-d[0], d[1]]).collect(),
+    }
 }
 
 /// A bracketed direction jump that has shrunk below this (radians) while bisecting is a fast but
@@ -680,27 +734,43 @@ pub fn cut_locus_with_search(
     let n = points_per_branch.max(2);
     let mut uncertified = 0;
     let mut branches = Vec::new();
-    let mut push = |kind, pts: Vec<Config>, uncertified: &mut usize| -> Result<()> {
-        let mut points = Vec::with_capacity(pts.len());
+    // `mirror(k)`: the earlier point whose image under the reflection theta -> 2 theta_p - theta
+    // (an isometry fixing p) is point k, when there is one; such points are not solved but
+    // mirrored ([`mirror`]).
+    let mut push = |kind,
+                    pts: Vec<Config>,
+                    mirror_of: &dyn Fn(usize) -> Option<usize>,
+                    uncertified: &mut usize|
+     -> Result<()> {
+        let mut points: Vec<Option<CutPoint>> = Vec::with_capacity(pts.len());
         // consecutive points of a branch are a continuation: follow its tied geodesics
         let mut follow = Follow::new();
-        for x in pts {
-            match follow.certify(inertia, p, x)? {
-                Some(c) => points.push(c),
-                None => *uncertified += 1,
+        for (k, x) in pts.into_iter().enumerate() {
+            let c = match mirror_of(k) {
+                Some(src) => points[src].as_ref().map(|c| mirror(p, c)),
+                None => follow.certify(inertia, p, x)?,
+            };
+            if c.is_none() {
+                *uncertified += 1;
             }
+            points.push(c);
         }
+        let points = points.into_iter().flatten().collect();
         branches.push(CutBranch { kind, points });
         Ok(())
     };
+    // every point of the antipodal meridian is its own image
     push(
         BranchKind::AntipodalMeridian,
         ring_points(p, n, true),
+        &|_| None,
         &mut uncertified,
     )?;
+    // the antipodal parallel's point k (theta_p + pi + 2 pi k / n) is the image of n - k
     push(
         BranchKind::AntipodalParallel,
         ring_points(p, n, false),
+        &|k| (2 * k > n).then(|| n - k),
         &mut uncertified,
     )?;
     let x_e = reflected_arc_half_width(inertia, p)?;
@@ -711,7 +781,13 @@ pub fn cut_locus_with_search(
         let pts = (0..n)
             .map(|k| Config::new(p.theta + PI - w + 2.0 * w * k as f64 / (n - 1) as f64, fr))
             .collect();
-        push(BranchKind::ReflectedParallelArc, pts, &mut uncertified)?;
+        // (symmetric about the antipodal meridian: point k is the image of n - 1 - k)
+        push(
+            BranchKind::ReflectedParallelArc,
+            pts,
+            &|k| (2 * k > n - 1).then(|| n - 1 - k),
+            &mut uncertified,
+        )?;
     }
     if grid > 0 && !inertia.is_flat() {
         let extra = search_extra_branches(inertia, p, grid, x_e)?;

@@ -163,3 +163,36 @@ fn followed_branch_points_match_a_full_search() {
     }
     assert!(checked > 0);
 }
+
+/// The search grid solves half its columns and mirrors the others (theta -> 2 theta_p - theta
+/// fixes p): every mirrored node agrees with a full search at that node (distance and margin to
+/// 1e-12 relative; the frame angle of its minimal geodesic to 1e-6, where the margin makes that
+/// geodesic the only one).
+#[test]
+fn mirrored_grid_nodes_match_a_full_search() {
+    let n = if cfg!(debug_assertions) { 6 } else { 16 };
+    let mut checked = 0;
+    for (name, i) in test_inertias() {
+        let mut rng = Rng(19);
+        for _ in 0..if cfg!(debug_assertions) { 1 } else { 3 } {
+            let p = Config::new(rng.uniform(0.0, TAU), rng.uniform(0.0, TAU));
+            let (ang, dist, margin) = grid_nodes(&i, p, n).unwrap();
+            for ci in n / 2..n {
+                for j in 0..n {
+                    let x = grid_point(p, n, ci, j);
+                    let m = minimal_geodesics(&i, p, x).unwrap();
+                    let k = ci * n + j;
+                    let tol = 1e-12 * m.distance.max(1.0);
+                    assert!((dist[k] - m.distance).abs() <= tol, "{name} {p:?} {x:?}");
+                    assert!((margin[k] - m.margin).abs() <= 1e-9, "{name} {p:?} {x:?}");
+                    if m.margin > 1e-6 {
+                        let a = frame_angle(&i, p.phi, m.geodesics[0].initial_velocity);
+                        assert!(wrap_pi(ang[k] - a).abs() <= 1e-6, "{name} {p:?} {x:?}");
+                        checked += 1;
+                    }
+                }
+            }
+        }
+    }
+    assert!(checked > 0);
+}
