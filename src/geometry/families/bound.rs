@@ -35,11 +35,26 @@ pub(crate) fn solve_bound(
     let pv = |v: f64| Param::bound(b, sin2, cos2, v);
     let recent = Recent::new();
     // (dtheta, L) at v = 0, where the parameter is the same for every (turns, up): the caller
-    // may have it already
-    let (d0, l0) = at_end.unwrap_or_else(|| eval(pv(0.0)));
-    let f0 = d0 - adt;
-    if f0 > 0.0 {
-        return (f0 < FOLD_SLACK * adt.max(1.0)).then_some((pv(0.0), l0, 0.0));
+    // may have it already. Given, it decides first (the full search's rule): dtheta above adt
+    // there is no root, or the fold just above. Without it from the caller (a continuation
+    // that follows a known root) the end is evaluated only when the iteration needs it: while
+    // no iterate has reached dtheta <= adt after two, and before an exit that does not check
+    // the residual; an iterate that meets the residual tolerance is a root without it. The two
+    // differ only where dtheta is not monotone in v (paths that end near a turning point can
+    // dip below their value at v = 0): there the rule rejects the family, and the lazy solve
+    // finds the root next to its guess.
+    let end = std::cell::Cell::new(at_end);
+    // Some(answer) when the end decides the solve (no root, or the fold)
+    let end_decides = || {
+        let (d0, l0) = end.get().unwrap_or_else(|| eval(pv(0.0)));
+        end.set(Some((d0, l0)));
+        let f0 = d0 - adt;
+        (f0 > 0.0).then(|| (f0 < FOLD_SLACK * adt.max(1.0)).then_some((pv(0.0), l0, 0.0)))
+    };
+    if at_end.is_some()
+        && let Some(r) = end_decides()
+    {
+        return r;
     }
     // Tolerance on v: where an end is near the turning point (v -> 0) dtheta can only be
     // resolved to the rounding of the turning-point offset k^2 - sin^2 psi = cos2 (1 - e^-v),
@@ -71,6 +86,7 @@ pub(crate) fn solve_bound(
         Some(g) if g > 0.0 && g < V_MAX => g.sqrt(),
         _ => 1.0,
     };
+    let mut above = 0;
     for _ in 0..200 {
         let v = w * w;
         let (fx, df) = fd(v);
@@ -80,7 +96,15 @@ pub(crate) fn solve_bound(
         if fx <= 0.0 {
             lo = w
         } else {
-            hi = w
+            hi = w;
+            above += 1;
+        }
+        if lo == 0.0
+            && above >= 2
+            && end.get().is_none()
+            && let Some(r) = end_decides()
+        {
+            return r;
         }
         // (in w below v = 1, where dtheta ~ sqrt(v); in v above, where it turns linear)
         if fx <= 0.0 && v > V_MAX {
@@ -114,9 +138,71 @@ pub(crate) fn solve_bound(
         if (inside && (vn - v).abs() <= v_tol + 4.0 * f64::EPSILON * v)
             || (hi * hi - lo * lo) <= v_tol
         {
+            if end.get().is_none()
+                && let Some(r) = end_decides()
+            {
+                return r;
+            }
             return Some(finish_at(v));
         }
         w = wn;
     }
     None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::testutil::{Rng, test_inertias};
+
+    /// Without the family's end from the caller the solve evaluates it only when needed. Where
+    /// the end decides (no root, or the fold) and where the family has its root, the answer is
+    /// the one with the end given, to the bit; where dtheta dips below its value at v = 0 (the
+    /// end rule rejects the family) the lazy solve may find a root instead: a true one,
+    /// checked here against the integrals.
+    #[test]
+    fn lazy_end_gives_the_answer_of_the_end_given_or_a_true_root() {
+        let (mut same_root, mut same_none, mut more) = (0, 0, 0);
+        for (name, i) in test_inertias() {
+            let b = Band::new(&i);
+            let mut rng = Rng(3);
+            for _ in 0..400 {
+                let psi_p = rng.uniform(-1.4, 1.4);
+                let psi_t = rng.uniform(-1.4, 1.4);
+                let adt = rng.uniform(0.01, 12.0);
+                let turns = 1 + (rng.uniform(0.0, 3.0) as u32);
+                let up = rng.uniform(0.0, 1.0) < 0.5;
+                let sin2 = psi_p.sin().powi(2).max(psi_t.sin().powi(2));
+                let cos2 = psi_p.cos().powi(2).min(psi_t.cos().powi(2));
+                let end = Param::bound(&b, sin2, cos2, 0.0);
+                let at_end = b.dtheta_length(end, b.bound(end, psi_p, psi_t, turns, up));
+                let guess = (rng.uniform(0.0, 1.0) < 0.5).then(|| rng.uniform(0.01, 5.0));
+                let given = solve_bound(&b, psi_p, psi_t, adt, (turns, up), guess, Some(at_end));
+                let lazy = solve_bound(&b, psi_p, psi_t, adt, (turns, up), guess, None);
+                let bits = |r: Option<(Param, f64, f64)>| {
+                    r.map(|(c, l, v)| (c.s.to_bits(), l.to_bits(), v.to_bits()))
+                };
+                let case = format!("{name} {psi_p} {psi_t} {adt} {turns} {up}");
+                match (given, lazy) {
+                    (Some(_), _) => {
+                        assert_eq!(bits(given), bits(lazy), "{case}");
+                        same_root += 1;
+                    }
+                    (None, None) => same_none += 1,
+                    (None, Some((c, l, _))) => {
+                        assert!(at_end.0 > adt, "{case}");
+                        let (d, len) = b.dtheta_length(c, b.bound(c, psi_p, psi_t, turns, up));
+                        assert!((d - adt).abs() <= 1e-8 * adt, "{case}: {d}");
+                        assert!((len - l).abs() <= 1e-8 * l, "{case}: {len} {l}");
+                        more += 1;
+                    }
+                }
+            }
+        }
+        // the outcomes are all exercised
+        assert!(
+            same_root > 100 && same_none > 100,
+            "{same_root} {same_none} {more}"
+        );
+    }
 }

@@ -379,14 +379,8 @@ pub(crate) fn solve_family(
     if adt == 0.0 || st.psi_p.abs() >= FRAC_PI_2 || psi_t.abs() >= FRAC_PI_2 {
         return None;
     }
-    let e = BoundEnd::new(st, psi_t);
-    let at_end = b.dtheta_length(
-        e.end,
-        Band::combine_bound(e.parts.0, e.parts.1, e.parts.2, turns, up),
-    );
-    if at_end.0 - adt > FOLD_SLACK * adt.max(1.0) {
-        return None;
-    }
-    let (par, l, v) = solve_bound(b, st.psi_p, e.psi_t, adt, (turns, up), guess, Some(at_end))?;
+    // (the family's end v = 0 evaluated only if the solve needs it)
+    let psi_t = snap_twin(st, psi_t);
+    let (par, l, v) = solve_bound(b, st.psi_p, psi_t, adt, (turns, up), guess, None)?;
     Some((cand(par, l, Family::Bound { turns, up }), v))
 }
