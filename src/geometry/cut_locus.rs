@@ -46,9 +46,9 @@ use super::log::frame_angle;
 #[cfg(test)]
 use super::minimal::minimal_geodesics;
 use super::minimal::{
-    distance, distinct, geodesic_of, minimal_geodesics_competing, minimal_geodesics_hinted,
+    distance, distinct, geodesic_of, minimal_geodesics_hinted, minimal_geodesics_ranked,
 };
-use super::roots::sampled_min;
+use super::roots::{refine_min, sampled_min};
 use crate::model::Inertia;
 use crate::torus::{Config, shortest_diff, wrap_2pi, wrap_pi};
 use std::f64::consts::{PI, TAU};
@@ -113,19 +113,25 @@ fn cut_point(x: Config, geodesics: &[Geodesic]) -> CutPoint {
 /// A continuation along a branch that follows the branch's tied minimal geodesics instead of
 /// searching all families at every point.
 ///
-/// A full search ([`minimal_geodesics_competing`]) at a point x0 gives the tied set T and a
-/// lower bound C0 on the length of every other geodesic to x0 (the shortest other candidate or
-/// the smallest pruning bound). Along the continuation every geodesic from p moves with its end
-/// point (the family solves hand a geodesic on from one family to the next at their common end
-/// v = 0, where an end is a turning point; within a family the root is unique), and its length
-/// changes by at most the metric length of the end point's path (first variation, unit speed),
-/// which is at most the flat upper bound sqrt(a_max dtheta^2 + jy dphi^2) of each straight
-/// step. So after steps of total bound S every geodesic outside T is at least C0 - S long. At the
-/// next point only the families of T are solved (warm-started from their last two roots); the
-/// point is certified when they are still tied (within the tie tolerance), their directions
-/// distinct, and C0 - S exceeds their length by more than the tie tolerance: then they are the
-/// minimal geodesics the full search would return. Otherwise (the bound used up, a family gone,
-/// the tie broken) the point gets a full search, which restarts the bound.
+/// A full search ([`minimal_geodesics_ranked`]) at a point x0 gives the tied set T, the other
+/// candidates, shortest first, and the smallest pruning bound. The nearest few candidates (the
+/// set N, often empty) are followed beside T when the gap above the tie would otherwise give
+/// out within a step or two (see the constants below); C0 is a lower bound on the length of
+/// every geodesic to x0 outside T and N (the next candidate or the pruning bound).
+///
+/// Along the continuation every geodesic from p moves with its end point (the family solves
+/// hand a geodesic on from one family to the next at their common end v = 0, where an end is a
+/// turning point; within a family a solve seeded by the last roots finds the root next to
+/// them), and its length changes by at most the metric length of the end point's path (first
+/// variation, unit speed), which is at most the flat upper bound sqrt(a_max dtheta^2 + jy
+/// dphi^2) of each straight step. So after steps of total bound S every geodesic outside T and
+/// N is at least C0 - S long. At the next point only the families of T and N are solved; the
+/// point is certified when T's are still tied (within the tie tolerance), their directions
+/// distinct, and every length of N and C0 - S exceed theirs by more than the tie tolerance:
+/// then they are the minimal geodesics the full search would return. A member of N that has
+/// moved well above the tie is dropped, its length joining the bound C0. Otherwise (the bound
+/// used up, a family gone, the tie broken) the point gets a full search, which restarts the
+/// bound.
 struct Follow {
     /// Hints of the full searches.
     hints: Hints,
@@ -136,10 +142,16 @@ struct Follow {
     /// The previous target and whether it was certified by following.
     last: Option<Config>,
     followed_last: bool,
+    /// The bound on the metric length of the last step.
+    step_length: f64,
 }
 
 #[derive(Clone, Copy)]
 struct Tracked {
+    /// One of the tied minimal geodesics, or else a competitor followed beside them.
+    tied: bool,
+    /// The length at the last point.
+    length: f64,
     displacement: [f64; 2],
     turns: u32,
     up: bool,
@@ -181,6 +193,7 @@ impl Follow {
             competitor: f64::NEG_INFINITY,
             last: None,
             followed_last: false,
+            step_length: 0.0,
         }
     }
 
@@ -191,6 +204,7 @@ impl Follow {
             [shortest_diff(x.theta, l.theta), shortest_diff(x.phi, l.phi)]
         });
         self.last = Some(x);
+        self.step_length = step_length(inertia, x, step);
         if let Some(cp) = self.follow(inertia, p, x, step) {
             self.followed_last = true;
             return Ok(Some(cp));
@@ -200,30 +214,59 @@ impl Follow {
             self.hints.restart_line();
             self.followed_last = false;
         }
-        let (m, competitor) = minimal_geodesics_competing(inertia, p, x, Some(&mut self.hints))?;
+        let (m, others, pruned) = minimal_geodesics_ranked(inertia, p, x, Some(&mut self.hints))?;
         self.tied.clear();
         if !m.on_cut_locus {
             return Ok(None);
         }
-        let followable = m.geodesics.iter().all(|g| {
+        let followable = |g: &Geodesic| {
             matches!(
                 g.family,
                 Family::Monotone | Family::Meridian | Family::Bound { .. }
             )
-        });
-        if followable && !inertia.is_flat() {
-            self.competitor = competitor;
+        };
+        if m.geodesics.iter().all(followable) && !inertia.is_flat() {
+            // The nearest competitors may be followed too (their lengths then known exactly at
+            // each point, not bounded), so that the bound on the rest lasts longer: k of them
+            // (at most MAX_FOLLOWED_COMPETITORS) when that is cheapest per point. Following
+            // costs a family solve per competitor and point; the bound on the rest, with a gap
+            // g above the tie, lasts about g / (2 s) steps of length s (each step may lengthen
+            // the tie and shorten the others by s), after which a full search costs about
+            // FULL_SEARCH_SOLVES solves. None at a branch's first point (s unknown).
+            let gap = |k: usize| {
+                let rest = others.get(k).map_or(pruned, |g| g.length.min(pruned));
+                rest - m.distance
+            };
+            let cost = |k: usize| {
+                let steps = (0.5 * gap(k) / self.step_length).max(1.0);
+                k as f64 + FULL_SEARCH_SOLVES / steps
+            };
+            let mut k = 0;
+            if self.step_length > 0.0 {
+                for j in 1..=MAX_FOLLOWED_COMPETITORS.min(others.len()) {
+                    if !followable(&others[j - 1]) {
+                        break;
+                    }
+                    if cost(j) < cost(k) {
+                        k = j;
+                    }
+                }
+            }
+            self.competitor = others.get(k).map_or(pruned, |g| g.length.min(pruned));
             // seeded by the roots the full search recorded in its hints
-            self.tied = m
-                .geodesics
-                .iter()
-                .map(|g| {
+            let tied = m.geodesics.iter().map(|g| (g, true));
+            let rivals = others[..k].iter().map(|g| (g, false));
+            self.tied = tied
+                .chain(rivals)
+                .map(|(g, is_tied)| {
                     let turns = g.family.turning_points();
                     let up = match g.family {
                         Family::Bound { up, .. } => up,
                         _ => g.displacement[1] > 0.0,
                     };
                     let mut t = Tracked {
+                        tied: is_tied,
+                        length: g.length,
                         displacement: g.displacement,
                         turns,
                         up,
@@ -254,17 +297,10 @@ impl Follow {
         if self.tied.is_empty() {
             return None;
         }
-        // the metric length of the straight step: a(phi) is constant along a step within a
-        // parallel (the rings' and the arc's), else at most a_max
-        let a = if step[1] == 0.0 {
-            inertia.a(x.phi)
-        } else {
-            inertia.a_max()
-        };
-        let moved = (a * step[0] * step[0] + inertia.jy() * step[1] * step[1]).sqrt();
-        self.competitor -= moved;
+        self.competitor -= self.step_length;
         let st = Setup::new(inertia, p, x);
         let mut found: Vec<Geodesic> = Vec::with_capacity(self.tied.len());
+        let mut rival = f64::INFINITY;
         let mut next = self.tied.clone();
         // mirror images (the two sides of a ring: same |dtheta| and dphi) share one solve
         type Key = (u64, u64, u32, bool);
@@ -312,14 +348,20 @@ impl Follow {
             };
             let g = geodesic_of(&st, &c);
             t.displacement = g.displacement;
+            t.length = g.length;
             t.record(root);
-            found.push(g);
+            if t.tied {
+                found.push(g);
+            } else {
+                rival = rival.min(g.length);
+            }
         }
         found.sort_by(|a, b| a.length.total_cmp(&b.length));
         let d = found[0].length;
         let tol = TIE_TOLERANCE * d.max(1.0);
         let tied = found.last().is_some_and(|g| g.length <= d + tol);
-        let alone = d + tol < self.competitor;
+        // every other geodesic: the followed competitors exactly, the rest by the bound
+        let alone = d + tol < self.competitor.min(rival);
         let apart = found.iter().enumerate().all(|(k, g)| {
             found[..k]
                 .iter()
@@ -329,9 +371,37 @@ impl Follow {
             self.tied.clear();
             return None;
         }
+        // a competitor that has moved far enough above the tie is dropped, its length joining
+        // the bound on the rest
+        let far = d + DROP_STEPS * self.step_length;
+        for t in next.iter().filter(|t| !t.tied && t.length > far) {
+            self.competitor = self.competitor.min(t.length);
+        }
+        next.retain(|t| t.tied || t.length <= far);
         self.tied = next;
         Some(cut_point(x, &found))
     }
+}
+
+/// Competitors followed beside the tied geodesics along a branch, at most (see [`Follow`]).
+const MAX_FOLLOWED_COMPETITORS: usize = 2;
+
+/// A followed competitor is dropped once it is longer than the tie by this many step lengths.
+const DROP_STEPS: f64 = 8.0;
+
+/// What a full search costs, in family solves (about what the anisotropic set's full searches
+/// along the reflected-parallel arc average), for choosing which competitors to follow.
+const FULL_SEARCH_SOLVES: f64 = 5.0;
+
+/// The metric length of the straight step `step` ending at x, bounded: a(phi) is constant along
+/// a step within a parallel (the rings' and the arc's), else at most a_max.
+fn step_length(inertia: &Inertia, x: Config, step: [f64; 2]) -> f64 {
+    let a = if step[1] == 0.0 {
+        inertia.a(x.phi)
+    } else {
+        inertia.a_max()
+    };
+    (a * step[0] * step[0] + inertia.jy() * step[1] * step[1]).sqrt()
 }
 
 /// phi of the reflected parallel 2 phi* - phi_p, or None (flat, or it coincides with the
@@ -384,9 +454,11 @@ pub fn reflected_arc_half_width(inertia: &Inertia, p: Config) -> Result<f64> {
     const N: usize = 32;
     let (mut lo, mut hi) = (1e-6, PI);
     let mut all = true;
+    // the scan's targets are equally spaced: a continuation following the tied pair
+    let mut follow = Follow::new();
     for j in 1..=N {
         let x = PI * j as f64 / N as f64;
-        if !is_cut(x)? {
+        if follow.certify(inertia, p, target(x))?.is_none() {
             hi = x;
             all = false;
             break;
@@ -508,6 +580,94 @@ fn distance_to_branches(inertia: &Inertia, p: Config, x_e: f64) -> Result<(f64, 
         );
         if da < best.0 {
             best = (da, Config::new(p.theta + PI + xa, phi_r));
+        }
+    }
+    if let Some(e) = err {
+        return Err(e);
+    }
+    Ok((best.0, best.1.wrapped()))
+}
+
+/// [`distance_to_branches`] from the branches just sampled (`n` points each): each branch's
+/// least sample (its length is the distance there) is refined between its neighbours, instead
+/// of sampling the branch again; a branch without samples is minimized as there.
+fn distance_from_samples(
+    inertia: &Inertia,
+    p: Config,
+    x_e: f64,
+    branches: &[CutBranch],
+    n: usize,
+) -> Result<(f64, Config)> {
+    let phi_r = reflected_parallel(inertia, p);
+    let mut err = None;
+    let mut hints = Hints::default();
+    let mut best = (f64::INFINITY, p);
+    for b in branches {
+        let Some(least) = b
+            .points
+            .iter()
+            .min_by(|u, v| u.lengths[0].total_cmp(&v.lengths[0]))
+        else {
+            if b.kind == BranchKind::Other {
+                continue;
+            }
+            return distance_to_branches(inertia, p, x_e);
+        };
+        let x = least.point;
+        // The branch's parameter t at its least sample, the point at t, the samples' spacing
+        // in t and the range of t searched (the parallel and the arc are symmetric under the
+        // reflection that fixes p: half of each; the meridian is periodic: the least sample's
+        // neighbours).
+        type At<'a> = &'a dyn Fn(f64) -> Config;
+        let (t, at, h, range): (f64, At, f64, (f64, f64)) = match b.kind {
+            BranchKind::AntipodalMeridian => {
+                let (t, h) = (p.phi + shortest_diff(x.phi, p.phi), TAU / n as f64);
+                (t, &|t| Config::new(p.theta + PI, t), h, (t - h, t + h))
+            }
+            BranchKind::AntipodalParallel => (
+                shortest_diff(x.theta, p.theta).abs(),
+                &|t| Config::new(p.theta + t, p.phi + PI),
+                TAU / n as f64,
+                (0.0, PI),
+            ),
+            BranchKind::ReflectedParallelArc => {
+                let Some(fr) = phi_r else { continue };
+                (
+                    shortest_diff(x.theta, p.theta + PI).abs(),
+                    &move |t| Config::new(p.theta + PI + t, fr),
+                    2.0 * x_e / (n - 1) as f64,
+                    (0.0, x_e),
+                )
+            }
+            BranchKind::Other => continue,
+        };
+        // a sample on an end of the range (a symmetry line) is on it exactly
+        let t = if (t - range.0).abs() < 1e-12 {
+            range.0
+        } else if (t - range.1).abs() < 1e-12 {
+            range.1
+        } else {
+            t
+        };
+        let mut d = |t: f64| match minimal_geodesics_hinted(inertia, p, at(t), Some(&mut hints)) {
+            Ok(m) => m.distance,
+            Err(e) => {
+                err = Some(e);
+                f64::INFINITY
+            }
+        };
+        let mut least = (t, least.lengths[0]);
+        // (the arc's samples stop just inside its ends, at conjugate points, where the distance
+        // along it is often least)
+        if b.kind == BranchKind::ReflectedParallelArc && range.1 - t <= h {
+            let at_end = d(range.1);
+            if at_end <= least.1 {
+                least = (range.1, at_end);
+            }
+        }
+        let (tm, dm) = refine_min(d, range, least, h, 1e-8);
+        if dm < best.0 {
+            best = (dm, at(tm));
         }
     }
     if let Some(e) = err {
@@ -798,7 +958,11 @@ pub fn cut_locus_with_search(
             });
         }
     }
-    let (d, c) = distance_to_branches(inertia, p, x_e)?;
+    let (d, c) = if inertia.is_flat() {
+        distance_to_branches(inertia, p, x_e)?
+    } else {
+        distance_from_samples(inertia, p, x_e, &branches, n)?
+    };
     Ok(CutLocus {
         branches,
         distance_to_cut_locus: d,

@@ -75,6 +75,22 @@ pub(crate) fn minimal_geodesics_competing(
     r: Config,
     hints: Option<&mut Hints>,
 ) -> Result<(MinimalGeodesics, f64)> {
+    minimal_geodesics_ranked(inertia, p, r, hints).map(|(m, others, pruned)| {
+        let next = others.first().map_or(f64::INFINITY, |g| g.length);
+        (m, next.min(pruned))
+    })
+}
+
+/// [`minimal_geodesics_hinted`], the other candidates found (leaving p in directions distinct
+/// from every minimal geodesic's), shortest first, and the smallest pruning bound: a lower bound
+/// on the length of every geodesic from `p` to `r` that is neither minimal nor in the list
+/// (infinity when there is none).
+pub(crate) fn minimal_geodesics_ranked(
+    inertia: &Inertia,
+    p: Config,
+    r: Config,
+    hints: Option<&mut Hints>,
+) -> Result<(MinimalGeodesics, Vec<Geodesic>, f64)> {
     check_finite(&[p.theta, p.phi, r.theta, r.phi], "point")?;
     let (dt0, dp0) = (shortest_diff(r.theta, p.theta), shortest_diff(r.phi, p.phi));
     if dt0 == 0.0 && dp0 == 0.0 {
@@ -94,6 +110,7 @@ pub(crate) fn minimal_geodesics_competing(
                 on_cut_locus: false,
                 margin: f64::INFINITY,
             },
+            Vec::new(),
             f64::INFINITY,
         ));
     }
@@ -156,6 +173,7 @@ pub(crate) fn minimal_geodesics_competing(
                     on_cut_locus: false,
                     margin: f64::INFINITY,
                 },
+                Vec::new(),
                 f64::INFINITY,
             ));
         }
@@ -169,7 +187,7 @@ pub(crate) fn minimal_geodesics_competing(
     let dist = all[0].length;
     let tol = TIE_TOLERANCE * dist.max(1.0);
     let mut mins: Vec<Geodesic> = Vec::new();
-    let mut competitor = pruned;
+    let mut others: Vec<Geodesic> = Vec::new();
     for g in all {
         let new = mins
             .iter()
@@ -179,10 +197,11 @@ pub(crate) fn minimal_geodesics_competing(
         }
         if g.length <= dist + tol {
             mins.push(g);
-        } else if g.length < competitor {
-            competitor = g.length;
+        } else if g.length < pruned {
+            others.push(g);
         }
     }
+    let competitor = others.first().map_or(pruned, |g| g.length.min(pruned));
     let on_cut = mins.len() >= 2;
     let margin = if on_cut { 0.0 } else { competitor - dist };
     Ok((
@@ -192,7 +211,8 @@ pub(crate) fn minimal_geodesics_competing(
             on_cut_locus: on_cut,
             margin,
         },
-        competitor,
+        others,
+        pruned,
     ))
 }
 

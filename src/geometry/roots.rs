@@ -178,6 +178,18 @@ pub fn sampled_min(
             best = (x, fx);
         }
     }
+    refine_min(f, (a, b), best, h, tol)
+}
+
+/// Refine `best`, the least of samples of f spaced `h` apart over [a, b], with [`brent_min`]
+/// between its neighbours (as [`sampled_min`] does).
+pub fn refine_min(
+    mut f: impl FnMut(f64) -> f64,
+    (a, b): (f64, f64),
+    best: (f64, f64),
+    h: f64,
+    tol: f64,
+) -> (f64, f64) {
     // A minimum at an end of the range (common: minima on symmetry lines) is accepted when
     // f increases into the range (one-sided probe), instead of a slow Brent search.
     let probe = 1e-7 * (b - a);

@@ -133,14 +133,28 @@ fn grid_search_finds_no_branch_beyond_the_known_ones_for_figure10() {
 /// to 1e-6: where p lies next to a bound path's turning point the direction's phi component
 /// goes like sqrt(v) in the family's root v, so two solves of the same family to the same
 /// dtheta tolerance, seeded differently, give directions up to ~2e-7 apart there).
+///
+/// Also at the benchmark's 256 points per branch for the anisotropic set at (0.3, 0.7), where
+/// the tie along the reflected-parallel arc has a competitor a few steps above it, followed
+/// beside the tie.
 #[test]
 fn followed_branch_points_match_a_full_search() {
     let n = if cfg!(debug_assertions) { 12 } else { 64 };
     let mut checked = 0;
+    let mut cases: Vec<(&str, Inertia, Config, usize)> = Vec::new();
     for (name, i) in test_inertias() {
         let mut rng = Rng(7);
         for _ in 0..if cfg!(debug_assertions) { 1 } else { 4 } {
             let p = Config::new(rng.uniform(0.0, TAU), rng.uniform(0.0, TAU));
+            cases.push((name, i, p, n));
+        }
+    }
+    if !cfg!(debug_assertions) {
+        let i = Inertia::new(0.3, 0.2, 1.5, 5.0).unwrap();
+        cases.push(("anisotropic, 256", i, Config::new(0.3, 0.7), 256));
+    }
+    for (name, i, p, n) in cases {
+        {
             let c = cut_locus_with_search(&i, p, n, 0).unwrap();
             for b in &c.branches {
                 for pt in &b.points {
@@ -195,4 +209,27 @@ fn mirrored_grid_nodes_match_a_full_search() {
         }
     }
     assert!(checked > 0);
+}
+
+/// The cut locus's dist(p, C(p)), refined from its branch samples, is the standalone
+/// minimization's (which samples each branch afresh), to 1e-12 relative.
+#[test]
+fn distance_from_branch_samples_matches_the_standalone_minimization() {
+    let n = if cfg!(debug_assertions) { 12 } else { 64 };
+    for (name, i) in test_inertias() {
+        let mut rng = Rng(23);
+        for _ in 0..if cfg!(debug_assertions) { 2 } else { 8 } {
+            let p = Config::new(rng.uniform(0.0, TAU), rng.uniform(0.0, TAU));
+            let c = cut_locus_with_search(&i, p, n, 0).unwrap();
+            let (d, _) = distance_to_cut_locus(&i, p).unwrap();
+            let rel = (c.distance_to_cut_locus - d).abs() / d;
+            assert!(
+                rel <= 1e-12,
+                "{name} {p:?}: {} against {d}",
+                c.distance_to_cut_locus
+            );
+            let at = minimal_geodesics(&i, p, c.closest_point).unwrap();
+            assert!((at.distance - d).abs() <= 1e-12 * d, "{name} {p:?}");
+        }
+    }
 }
