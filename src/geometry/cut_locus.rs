@@ -389,8 +389,10 @@ const MAX_FOLLOWED_COMPETITORS: usize = 2;
 /// A followed competitor is dropped once it is longer than the tie by this many step lengths.
 const DROP_STEPS: f64 = 8.0;
 
-/// What a full search costs, in family solves (about what the anisotropic set's full searches
-/// along the reflected-parallel arc average), for choosing which competitors to follow.
+/// What a full search costs, in followed family solves, for choosing which competitors to
+/// follow. Counted in quadratures per full search over those per followed solve, it is about 3
+/// along the rings and 6-8 along the anisotropic set's reflected-parallel arc. This value gave
+/// the fewest quadratures over the three benchmark sets.
 const FULL_SEARCH_SOLVES: f64 = 5.0;
 
 /// The metric length of the straight step `step` ending at x, bounded: a(phi) is constant along
