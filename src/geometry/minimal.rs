@@ -63,22 +63,7 @@ pub(crate) fn minimal_geodesics_hinted(
     r: Config,
     hints: Option<&mut Hints>,
 ) -> Result<MinimalGeodesics> {
-    minimal_geodesics_competing(inertia, p, r, hints).map(|m| m.0)
-}
-
-/// [`minimal_geodesics_hinted`] and a lower bound on the length of every other geodesic from
-/// `p` to `r` (the shortest non-minimal candidate or the smallest pruning bound; infinity when
-/// there is none), also on the cut locus (where `margin` is 0).
-pub(crate) fn minimal_geodesics_competing(
-    inertia: &Inertia,
-    p: Config,
-    r: Config,
-    hints: Option<&mut Hints>,
-) -> Result<(MinimalGeodesics, f64)> {
-    minimal_geodesics_ranked(inertia, p, r, hints).map(|(m, others, pruned)| {
-        let next = others.first().map_or(f64::INFINITY, |g| g.length);
-        (m, next.min(pruned))
-    })
+    minimal_geodesics_ranked(inertia, p, r, hints).map(|m| m.0)
 }
 
 /// [`minimal_geodesics_hinted`], the other candidates found (leaving p in directions distinct
