@@ -236,8 +236,13 @@ pub(crate) fn candidates_hinted(st: &Setup, mut hints: Option<&mut Hints>) -> (V
             !h
         } {
             let nmax = 1 + (adt / theta_half_min).floor() as u32;
-            // dtheta is smallest at the family's end v = 0 (an end is the turning point), where
-            // the parameter is the same for every (n, up): reject hopeless families at once.
+            // At the family's end v = 0 (an end is the turning point) the parameter is the same
+            // for every (n, up): a family whose dtheta there exceeds adt is rejected at once.
+            // For the families that can hold a minimal geodesic (one turn, not past the
+            // reflected parallel psi = -psi_p after it) dtheta is smallest there. The others
+            // can dip below that value just above v = 0, so this skips roots of theirs; those
+            // paths are never minimal: past the reflected parallel each has a twin of the same
+            // length (theory.md 10.2a).
             let BoundEnd {
                 psi_t,
                 twin,
