@@ -154,24 +154,22 @@ fn followed_branch_points_match_a_full_search() {
         cases.push(("anisotropic, 256", i, Config::new(0.3, 0.7), 256));
     }
     for (name, i, p, n) in cases {
-        {
-            let c = cut_locus_with_search(&i, p, n, 0).unwrap();
-            for b in &c.branches {
-                for pt in &b.points {
-                    let m = minimal_geodesics(&i, p, pt.point).unwrap();
-                    assert!(m.on_cut_locus, "{name} {p:?} {:?}", pt.point);
-                    assert_eq!(m.geodesics.len(), pt.lengths.len(), "{name} {p:?} {pt:?}");
-                    for (l, d) in pt.lengths.iter().zip(&pt.directions) {
-                        let tol = 1e-12 * l.max(1.0);
-                        assert!(
-                            m.geodesics.iter().any(|g| (g.length - l).abs() <= tol
-                                && (g.initial_velocity[0] - d[0]).abs() <= 1e-6
-                                && (g.initial_velocity[1] - d[1]).abs() <= 1e-6),
-                            "{name} {p:?} {pt:?} {m:?}"
-                        );
-                    }
-                    checked += 1;
+        let c = cut_locus_with_search(&i, p, n, 0).unwrap();
+        for b in &c.branches {
+            for pt in &b.points {
+                let m = minimal_geodesics(&i, p, pt.point).unwrap();
+                assert!(m.on_cut_locus, "{name} {p:?} {:?}", pt.point);
+                assert_eq!(m.geodesics.len(), pt.lengths.len(), "{name} {p:?} {pt:?}");
+                for (l, d) in pt.lengths.iter().zip(&pt.directions) {
+                    let tol = 1e-12 * l.max(1.0);
+                    assert!(
+                        m.geodesics.iter().any(|g| (g.length - l).abs() <= tol
+                            && (g.initial_velocity[0] - d[0]).abs() <= 1e-6
+                            && (g.initial_velocity[1] - d[1]).abs() <= 1e-6),
+                        "{name} {p:?} {pt:?} {m:?}"
+                    );
                 }
+                checked += 1;
             }
         }
     }
