@@ -40,7 +40,7 @@
 use super::error::{Result, check_finite};
 use super::families::candidates::Hints;
 use super::families::candidates::{Root, extrapolate, solve_family};
-use super::families::common::{Cand, Setup};
+use super::families::common::{Cand, Setup, reflected_side};
 use super::geodesic::{Family, Geodesic, TIE_TOLERANCE};
 use super::log::frame_angle;
 #[cfg(test)]
@@ -314,6 +314,12 @@ impl Follow {
             let guess = t.guess();
             let dt = st.dtheta0 + TAU * winding[0] as f64;
             let dp = st.dpsi0 + TAU * winding[1] as f64;
+            // a followed bound path that crosses p's reflected parallel: a full search
+            if t.turns > 0
+                && reflected_side(st.psi_p, t.displacement[1]) != reflected_side(st.psi_p, dp)
+            {
+                return None;
+            }
             // (a monotone arc over a psi-interval of length exactly pi has the same integrals up
             // or down: a has period pi)
             let dp_key = if t.turns == 0 && dp.abs() == PI {

@@ -160,3 +160,20 @@ pub(crate) fn velocities(st: &Setup, c: &Cand) -> ([f64; 2], [f64; 2]) {
         ),
     }
 }
+
+/// Which side of p's reflected parallel psi = -psi_p the end psi_p + dpsi lies on: -1, 1, or 0 on
+/// it (to the rounding with which the full search snaps twins, 4 eps). A bound path that crosses
+/// it is no longer minimal past it, and its twin may be (theory.md 10.2a); just before the
+/// crossing the full search can skip the twin's root (it lies in its family's dip), so a margin
+/// or lower bound from that search does not cover it. Continuations that follow a bound path
+/// stop at such a crossing.
+pub(crate) fn reflected_side(psi_p: f64, dpsi: f64) -> i8 {
+    let x = 2.0 * psi_p + dpsi;
+    if x.abs() <= 4.0 * f64::EPSILON {
+        0
+    } else if x > 0.0 {
+        1
+    } else {
+        -1
+    }
+}
