@@ -84,7 +84,8 @@ pub struct MinimalGeodesics {
     /// True when two or more minimal geodesics with distinct directions were found.
     pub on_cut_locus: bool,
     /// Length of the best competing geodesic (or pruning bound) minus the distance; 0 on the
-    /// cut locus.
+    /// cut locus. Roots skipped in the dip of a family past p's reflected parallel, never
+    /// minimal, are not counted (docs/theory.md 10.2a).
     pub margin: f64,
 }
 

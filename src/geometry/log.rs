@@ -54,7 +54,10 @@ pub struct LogResult {
     pub on_cut_locus: bool,
     /// Within [`NEAR_CUT_TOLERANCE`] of a tie (includes `on_cut_locus`).
     pub near_cut_locus: bool,
-    /// Certified gap to the next competing geodesic (0 on the cut locus).
+    /// Certified gap to the next competing geodesic (0 on the cut locus). Not counted: roots the
+    /// full search skips in the dip of a family past q's reflected parallel, which are never
+    /// minimal (docs/theory.md 10.2a); next to that parallel one can be the minimal path's twin,
+    /// closer than the margin.
     pub margin: f64,
     /// Whether the warm path was used.
     pub warm: bool,
