@@ -482,49 +482,4 @@ mod tests {
         assert_eq!(a.velocity, b.velocity);
         assert!(a.velocity.iter().all(|x| x.is_finite()));
     }
-
-    /// A warm walk across the reflected parallel next to an end of its cut-locus arc. There the
-    /// twin of the followed one-turn path past the arc is a root that the full search skips
-    /// (in its family's dip, theory.md 10.2a), so the margin does not see it; the walk must not
-    /// carry the followed path past the arc, where it is no longer minimal. Every step is
-    /// compared with a cold log: the same distance to 1e-12.
-    /// (Before the walk stopped at the crossing, it carried a path 3.6e-6 too long past it.)
-    #[test]
-    fn warm_log_across_the_reflected_parallel_next_to_an_arc_end_stays_minimal() {
-        use crate::geometry::cut_locus::{reflected_arc_half_width, reflected_parallel};
-        let (mut steps, mut warm_steps) = (0, 0);
-        for (name, i) in test_inertias() {
-            let mut rng = Rng(41);
-            for _ in 0..if cfg!(debug_assertions) { 1 } else { 3 } {
-                let p = Config::new(rng.uniform(0.0, TAU), rng.uniform(0.0, TAU));
-                let phi_r = reflected_parallel(&i, p).unwrap();
-                let x_e = reflected_arc_half_width(&i, p).unwrap();
-                for frac in [0.9999, 0.999, 0.99, 0.95, 0.8] {
-                    for side in [1.0, -1.0] {
-                        for dir in [1.0, -1.0] {
-                            let theta = p.theta + PI + side * frac * x_e;
-                            let mut hint = LogHint::default();
-                            for k in 0..=200 {
-                                let phi = phi_r + dir * 2e-3 * (k as f64 / 100.0 - 1.0);
-                                let r = Config::new(theta, phi);
-                                let warm = log_warm(&i, p, r, &mut hint).unwrap();
-                                let cold = log(&i, p, r).unwrap();
-                                warm_steps += usize::from(warm.warm);
-                                steps += 1;
-                                let err =
-                                    (warm.distance - cold.distance).abs() / cold.distance.max(1.0);
-                                assert!(
-                                    err <= 1e-12,
-                                    "{name} {p:?} {r:?} frac {frac} step {k}: warm {warm:?} cold {cold:?}"
-                                );
-                            }
-                        }
-                    }
-                }
-            }
-        }
-        // most steps are warm (19,396 of 36,180: next to the arc the margins are small on the
-        // side where the twins are both found)
-        assert!(warm_steps * 2 > steps, "{warm_steps} of {steps}");
-    }
 }

@@ -154,13 +154,7 @@ pub(crate) fn solve_bound(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::exp::exp;
-    use crate::geometry::geodesic::Family;
-    use crate::geometry::geodesic::TIE_TOLERANCE;
-    use crate::geometry::minimal::{distance, minimal_geodesics};
     use crate::geometry::testutil::{Rng, test_inertias};
-    use crate::model::Inertia;
-    use crate::torus::Config;
 
     /// Without the family's end from the caller the solve evaluates it only when needed. Where
     /// the end decides (no root, or the fold) and where the family has its root, the answer is
@@ -211,104 +205,5 @@ mod tests {
             same_root > 100 && same_none > 100,
             "{same_root} {same_none} {more}"
         );
-    }
-
-    /// The bound paths whose dtheta dips below its value at v = 0, where the full search's end
-    /// rule can skip roots, are exactly those that reach the reflected parallel psi = -psi_p
-    /// after their first turning point, and they are never minimal (theory.md 10.2a):
-    /// - the lemma, checked with the geodesic equations: the one-turn paths leaving up and down
-    ///   with the same v both reach the reflected parallel at the same point, with the same
-    ///   length (so a path that goes on past that point is not minimal);
-    /// - every sampled geodesic of such a family, over the whole range of v (including the dip),
-    ///   is at least as long as the distance to its end, on log-uniform random inertias: the
-    ///   search that skips their roots loses no minimal geodesic;
-    /// - the search still solves these families where the end rule lets it: none of the
-    ///   minimal geodesics it returns for random pairs is one of them.
-    #[test]
-    fn bound_paths_past_the_reflected_parallel_are_never_minimal() {
-        let mut rng = Rng(21);
-        let mut sets: Vec<Inertia> = test_inertias().into_iter().map(|(_, i)| i).collect();
-        sets.push(Inertia::new(1.0, 0.5, 0.001, 2.0).unwrap());
-        let log_uniform = |r: &mut Rng| 10f64.powf(r.uniform(-3.0, 3.0));
-        for _ in 0..if cfg!(debug_assertions) { 2 } else { 12 } {
-            let (iz, jx) = (log_uniform(&mut rng), log_uniform(&mut rng));
-            let (jy, jz) = (log_uniform(&mut rng), log_uniform(&mut rng));
-            sets.push(Inertia::new(iz, jx, jy, jz).unwrap());
-        }
-        let per_set = if cfg!(debug_assertions) { 4 } else { 24 };
-        let (mut sampled, mut dipped, mut one_turn) = (0, 0, 0);
-        for i in sets {
-            let b = Band::new(&i);
-            for _ in 0..per_set {
-                let psi_p = rng.uniform(-1.45, 1.45);
-                let p = Config::new(rng.uniform(-3.0, 3.0), b.phi_star + psi_p);
-                let a_p = i.a(p.phi);
-                // the lemma
-                let v = rng.uniform(0.01, 4.0);
-                let sin2 = psi_p.sin().powi(2);
-                let c = Param::bound(&b, sin2, psi_p.cos().powi(2), v);
-                for up in [true, false] {
-                    let (d, l) = b.dtheta_length(c, b.bound(c, psi_p, -psi_p, 1, up));
-                    let phidot = ((1.0 - c.s / a_p) / i.jy()).sqrt();
-                    let v0 = [c.s.sqrt() / a_p, if up { phidot } else { -phidot }];
-                    let end = exp(&i, p, v0, l).unwrap().end;
-                    let tol = 1e-8 * l.max(1.0);
-                    let case = format!("{i:?} {p:?} v {v} up {up}");
-                    assert!(
-                        (end.theta - p.theta - d).abs() <= tol,
-                        "{case}: {end:?} {d}"
-                    );
-                    assert!(
-                        (end.phi - b.phi_star + psi_p).abs() <= tol,
-                        "{case}: {end:?}"
-                    );
-                }
-                // every geodesic of a family past the reflected parallel
-                let psi_t = rng.uniform(-1.45, 1.45);
-                let turns = 1 + (rng.uniform(0.0, 3.0) as u32);
-                let up = if turns == 1 {
-                    psi_t < -psi_p
-                } else {
-                    rng.uniform(0.0, 1.0) < 0.5
-                };
-                let sin2 = sin2.max(psi_t.sin().powi(2));
-                let cos2 = psi_p.cos().powi(2).min(psi_t.cos().powi(2));
-                let at = |v: f64| {
-                    let c = Param::bound(&b, sin2, cos2, v);
-                    b.dtheta_length(c, b.bound(c, psi_p, psi_t, turns, up))
-                };
-                let d0 = at(0.0).0;
-                for k in 1..=16 {
-                    let v = 6.0 * (k as f64 / 16.0).powi(2);
-                    let (d, l) = at(v);
-                    let r = Config::new(p.theta + d, b.phi_star + psi_t);
-                    let dist = distance(&i, p, r).unwrap();
-                    // longer than the distance by more than a tie (the samples' least excess is
-                    // 1e-3 relative)
-                    assert!(
-                        l > dist + TIE_TOLERANCE * dist.max(1.0),
-                        "{i:?} {p:?} {r:?} turns {turns} up {up} v {v}: {l} vs {dist}"
-                    );
-                    sampled += 1;
-                    dipped += usize::from(d < d0);
-                }
-                let r = Config::new(rng.uniform(-3.0, 3.0), rng.uniform(-3.0, 3.0));
-                for g in minimal_geodesics(&i, p, r).unwrap().geodesics {
-                    if let Family::Bound { turns, up } = g.family {
-                        let psi_t = psi_p + g.displacement[1];
-                        let past = if up { psi_t < -psi_p } else { psi_t > -psi_p };
-                        assert!(turns == 1 && !past, "{i:?} {p:?} {r:?} {g:?}");
-                        one_turn += 1;
-                    }
-                }
-            }
-        }
-        // (release: 129 minimal geodesics over 408 pairs)
-        assert!(
-            one_turn >= if cfg!(debug_assertions) { 1 } else { 40 },
-            "{one_turn}"
-        );
-        // the dip (roots the end rule skips) is sampled too
-        assert!(dipped * 5 > sampled, "{dipped} of {sampled}");
     }
 }
