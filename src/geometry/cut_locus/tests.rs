@@ -241,8 +241,10 @@ fn distance_from_branch_samples_matches_the_standalone_minimization() {
 /// (Before the walk stopped at the crossing, it carried a path 3.6e-6 too long past it.)
 #[test]
 fn warm_log_across_the_reflected_parallel_next_to_an_arc_end_stays_minimal() {
-    let (mut steps, mut warm_steps) = (0, 0);
+    // warm steps before and after the crossing (k < 100, k > 100)
+    let mut warm_steps = [0usize; 2];
     for (name, i) in test_inertias() {
+        let (warm_before, mut steps) = (warm_steps, 0usize);
         let mut rng = Rng(41);
         for _ in 0..if cfg!(debug_assertions) { 1 } else { 3 } {
             let p = Config::new(rng.uniform(0.0, TAU), rng.uniform(0.0, TAU));
@@ -258,7 +260,9 @@ fn warm_log_across_the_reflected_parallel_next_to_an_arc_end_stays_minimal() {
                             let r = Config::new(theta, phi);
                             let warm = log_warm(&i, p, r, &mut hint).unwrap();
                             let cold = log(&i, p, r).unwrap();
-                            warm_steps += usize::from(warm.warm);
+                            if warm.warm && k != 100 {
+                                warm_steps[usize::from(k > 100)] += 1;
+                            }
                             steps += 1;
                             let err =
                                 (warm.distance - cold.distance).abs() / cold.distance.max(1.0);
@@ -271,8 +275,15 @@ fn warm_log_across_the_reflected_parallel_next_to_an_arc_end_stays_minimal() {
                 }
             }
         }
+        let w = [0, 1].map(|j| warm_steps[j] - warm_before[j]);
+        eprintln!("{name}: warm before / after the crossing {w:?} of {steps} steps");
     }
-    // most steps are warm (19,396 of 36,180: next to the arc the margins are small on the
-    // side where the twins are both found)
-    assert!(warm_steps * 2 > steps, "{warm_steps} of {steps}");
+    // The walks are warm on both sides of the crossing, so the warm path is exercised up to it
+    // and again past it. Next to the arc the margins are small on the side where the twins are
+    // both found, so many steps are cold: in release, none of Figure 10's, 7,856 of D < 0's and
+    // 11,540 of the anisotropic set's 12,060 are warm.
+    assert!(
+        warm_steps[0] > 0 && warm_steps[1] > 0,
+        "warm before / after the crossing {warm_steps:?}"
+    );
 }
