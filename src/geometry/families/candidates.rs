@@ -1,17 +1,17 @@
 //! Enumeration of the candidate geodesics of a target: every lift within the flat bounds and
-//! every family on it (monotone arc, parallel, bound paths pruned by their phi variation),
-//! each solved by [`super::monotone`] or [`super::bound`], with warm starts ([`Hints`]) for a
-//! continuation of nearby targets.
+//! every family on it (monotone arc, parallel, bound paths), pruned by lower bounds on their
+//! lengths, each solved by [`super::monotone`] or [`super::bound`], with warm starts ([`Hints`])
+//! for a continuation of nearby targets.
 
 use super::bound::solve_bound;
-use super::common::{Cand, FOLD_SLACK, Setup};
+use super::common::{Cand, FOLD_SLACK, Setup, monotone_smax};
 use super::monotone::solve_monotone;
 use crate::geometry::clairaut::{Band, Pair, Param};
 use crate::geometry::geodesic::{Family, PARALLEL_SNAP, TIE_TOLERANCE};
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
-/// Bound families are skipped by their lower bound (see [`candidates_hinted`]) only when it
-/// exceeds the best length so far by this fraction: a skipped family's bound then stands in for
+/// Families are skipped by their lower bounds ([`monotone_lb`], [`bound_family_lb`]) only when
+/// one exceeds the best length so far by this fraction: a skipped family's bound then stands in for
 /// its length in the reported margin, which so stays >= 5 % of the distance (most skipped
 /// families are far longer; the margin sizes the warm window of [`log_warm`](crate::geometry::log::log_warm)).
 const FAMILY_PRUNE_SLACK: f64 = 0.05;
@@ -173,10 +173,21 @@ pub(crate) fn candidates_hinted(st: &Setup, mut hints: Option<&mut Hints>) -> (V
                 *best = length;
             }
         };
+        let hopeless =
+            |lb: f64, best: f64| lb > best.min(upper) * (1.0 + FAMILY_PRUNE_SLACK) + TIE_TOLERANCE;
         let dp_key = if dp.abs() == PI { PI } else { dp };
         let hkey = (kt, kp, 0, true);
         let seed = hints.as_deref().and_then(|h| h.get(hkey));
+        // A family whose lower bound is hopeless is not solved; the bound joins `pruned`.
         if dp != 0.0
+            && {
+                let lb = monotone_lb(b, st.psi_p, psi_t, adt);
+                let h = hopeless(lb, best);
+                if h {
+                    pruned = pruned.min(lb);
+                }
+                !h
+            }
             && let Some((s, l, _)) = cached((adt.to_bits(), dp_key.to_bits(), 0, 2), &|| {
                 solve_monotone(b, st.psi_p, snap_twin(st, psi_t), adt, seed)
                     .map(|(p, l)| (p, l, p.s))
@@ -206,27 +217,7 @@ pub(crate) fn candidates_hinted(st: &Setup, mut hints: Option<&mut Hints>) -> (V
                 Family::Parallel,
             );
         }
-        // Lower bound of a bound path's length (n turns, leaving up or down): any curve has
-        // L >= sqrt(a_min dtheta^2 + jy V^2) with V its total phi variation, and the turning
-        // points satisfy |psi_T| >= psi_m = max(|psi_p|, |psi_t|), so V >= psi_m - psi_p
-        // + 2 (n - 1) psi_m + (psi_m -+ psi_t) (n odd / even; psi -> -psi when leaving down).
-        let psi_m = st.psi_p.abs().max(psi_t.abs());
-        let bound_lb = |n: u32, up: bool| {
-            let (p0, p1) = if up {
-                (st.psi_p, psi_t)
-            } else {
-                (-st.psi_p, -psi_t)
-            };
-            let last = if n.is_multiple_of(2) {
-                psi_m + p1
-            } else {
-                psi_m - p1
-            };
-            let var = psi_m - p0 + 2.0 * (n - 1) as f64 * psi_m + last;
-            (b.a_min * adt * adt + b.jy * var * var).sqrt()
-        };
-        let hopeless =
-            |lb: f64, best: f64| lb > best.min(upper) * (1.0 + FAMILY_PRUNE_SLACK) + TIE_TOLERANCE;
+        let bound_lb = |n: u32, up: bool| bound_family_lb(b, st.psi_p, psi_t, adt, (n, up));
         if adt > 0.0 && st.psi_p.abs() < FRAC_PI_2 && psi_t.abs() < FRAC_PI_2 && {
             let lb = bound_lb(1, true).min(bound_lb(1, false));
             let h = hopeless(lb, best);
@@ -301,6 +292,41 @@ pub(crate) fn candidates_hinted(st: &Setup, mut hints: Option<&mut Hints>) -> (V
         h.advance();
     }
     (out, pruned)
+}
+
+/// A lower bound on the length of the monotone arc psi_p -> psi_t advancing |dtheta| = adt: psi
+/// stays between psi_p and psi_t, where a is at least its least value a_lo on the arc (a_min when
+/// the arc meets an a_min parallel), and L >= sqrt(a_lo adt^2 + jy dpsi^2).
+pub(crate) fn monotone_lb(b: &Band, psi_p: f64, psi_t: f64, adt: f64) -> f64 {
+    let a_lo = monotone_smax(b, psi_p, psi_t).0;
+    (a_lo * adt * adt + b.jy * (psi_t - psi_p).powi(2)).sqrt()
+}
+
+/// A lower bound on the length of every bound path (cell 0) from psi_p to psi_t advancing
+/// |dtheta| = adt with `turns` = n turning points, leaving `up` or down. Its turning points are
+/// at +-psi_T with psi_m <= psi_T < pi/2, psi_m = max(|psi_p|, |psi_t|); along it |psi| <= psi_T,
+/// so a >= a(psi_T), and its total phi variation is V = 2 n psi_T - p0 -+ p1 (n odd / even;
+/// (p0, p1) = (psi_p, psi_t), negated when leaving down). Any curve has length at least
+/// sqrt(a_lo adt^2 + jy V^2), a_lo the least a along it. With y = pi/2 - psi_T, a(psi_T) =
+/// a_min + delta sin^2 y is at least a_min + (4 / pi^2) delta y^2 (sin y >= 2 y / pi on
+/// [0, pi/2]), so L^2 >= g(y) = a_min adt^2 + al y^2 + jy (w - 2 n y)^2, al = (4 / pi^2) delta
+/// adt^2, w = n pi - p0 -+ p1: a convex quadratic, whose least value over [0, pi/2 - psi_m] is
+/// the bound. It does not decrease with n (V grows with n for every psi_T), and it is at least
+/// the flat bound with a_min and psi_T = psi_m.
+pub(crate) fn bound_family_lb(
+    b: &Band,
+    psi_p: f64,
+    psi_t: f64,
+    adt: f64,
+    (turns, up): (u32, bool),
+) -> f64 {
+    let psi_m = psi_p.abs().max(psi_t.abs());
+    let al = 4.0 / (PI * PI) * b.delta * adt * adt;
+    let (p0, p1) = if up { (psi_p, psi_t) } else { (-psi_p, -psi_t) };
+    let n = turns as f64;
+    let w = n * PI - p0 + if turns.is_multiple_of(2) { p1 } else { -p1 };
+    let y = (2.0 * n * b.jy * w / (al + 4.0 * n * n * b.jy)).clamp(0.0, FRAC_PI_2 - psi_m);
+    (b.a_min * adt * adt + al * y * y + b.jy * (w - 2.0 * n * y).powi(2)).sqrt()
 }
 
 /// The end v = 0 of the bound families of one lift (an end is the turning point: the parameter
@@ -388,4 +414,76 @@ pub(crate) fn solve_family(
     let psi_t = snap_twin(st, psi_t);
     let (par, l, v) = solve_bound(b, st.psi_p, psi_t, adt, (turns, up), guess, None)?;
     Some((cand(par, l, Family::Bound { turns, up }), v))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::testutil::{Rng, test_inertias};
+    use crate::model::Inertia;
+
+    /// The families' lower bounds hold for the families' own solves: every solved monotone arc
+    /// and bound path (1-3 turns, up and down) is at least as long as its bound, on the test
+    /// inertias, a tiny-jy one (jy / a_min ~ 1e-3) and a large-jy one. The bound paths' bound
+    /// is never below the flat one (a_min, turning points at psi_m) and is above it by more than
+    /// 1 % in about half the cases (2,051 of 3,937): what lets the search skip more of them.
+    #[test]
+    fn family_lower_bounds_never_exceed_the_solved_lengths() {
+        let mut sets = test_inertias();
+        sets.push(("tiny_jy", Inertia::new(1.0, 0.5, 0.001, 2.0).unwrap()));
+        sets.push(("large_jy", Inertia::new(0.3, 0.2, 50.0, 5.0).unwrap()));
+        let (mut mono, mut bound, mut tighter) = (0, 0, 0);
+        let mut closest = f64::INFINITY;
+        for (name, i) in sets {
+            let b = Band::new(&i);
+            let mut rng = Rng(17);
+            for _ in 0..300 {
+                let psi_p = rng.uniform(-1.55, 1.55);
+                let adt = rng.uniform(0.01, 12.0);
+                // monotone arcs into the next cells too (through an a_min parallel)
+                let psi_t = rng.uniform(-4.0, 4.0);
+                if let Some((_, l)) = solve_monotone(&b, psi_p, psi_t, adt, None) {
+                    let lb = monotone_lb(&b, psi_p, psi_t, adt);
+                    assert!(
+                        lb <= l * (1.0 + 1e-12),
+                        "{name} {psi_p} {psi_t} {adt}: {lb} > {l}"
+                    );
+                    closest = closest.min(l / lb);
+                    mono += 1;
+                }
+                let psi_t = rng.uniform(-1.55, 1.55);
+                for turns in 1..=3 {
+                    for up in [true, false] {
+                        let Some((_, l, _)) =
+                            solve_bound(&b, psi_p, psi_t, adt, (turns, up), None, None)
+                        else {
+                            continue;
+                        };
+                        let lb = bound_family_lb(&b, psi_p, psi_t, adt, (turns, up));
+                        assert!(
+                            lb <= l * (1.0 + 1e-12),
+                            "{name} {psi_p} {psi_t} {adt} {turns} {up}: {lb} > {l}"
+                        );
+                        closest = closest.min(l / lb);
+                        // the flat bound: a_min, turning points at psi_m
+                        let psi_m = psi_p.abs().max(psi_t.abs());
+                        let (p0, p1) = if up { (psi_p, psi_t) } else { (-psi_p, -psi_t) };
+                        let sg = if turns % 2 == 0 { 1.0 } else { -1.0 };
+                        let var = 2.0 * turns as f64 * psi_m - p0 + sg * p1;
+                        let flat = (b.a_min * adt * adt + b.jy * var * var).sqrt();
+                        assert!(lb >= flat * (1.0 - 1e-15), "{name}: {lb} < {flat}");
+                        tighter += usize::from(lb > 1.01 * flat);
+                        bound += 1;
+                    }
+                }
+            }
+        }
+        eprintln!(
+            "{mono} monotone arcs, {bound} bound paths ({tighter} with a bound > 1.01 x the flat one); least length / bound {closest}"
+        );
+        assert!(
+            mono > 500 && bound > 500 && 2 * tighter > bound,
+            "{mono} {bound} {tighter}"
+        );
+    }
 }
