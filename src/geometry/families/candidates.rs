@@ -178,6 +178,9 @@ pub(crate) fn candidates_hinted(st: &Setup, mut hints: Option<&mut Hints>) -> (V
         let dp_key = if dp.abs() == PI { PI } else { dp };
         let hkey = (kt, kp, 0, true);
         let seed = hints.as_deref().and_then(|h| h.get(hkey));
+        // The end v = 0 of the lift's bound families, when computed (see below).
+        let in_cell = adt > 0.0 && st.psi_p.abs() < FRAC_PI_2 && psi_t.abs() < FRAC_PI_2;
+        let mut bound_end: Option<BoundEnd> = None;
         // A family whose lower bound is hopeless is not solved; the bound joins `pruned`.
         if dp != 0.0
             && {
@@ -188,6 +191,14 @@ pub(crate) fn candidates_hinted(st: &Setup, mut hints: Option<&mut Hints>) -> (V
                 }
                 !h
             }
+            // Within the cell the arc meets no a_min parallel, and its dtheta grows with s up to
+            // the fold with the bound families, where the arc's far end is the turning point:
+            // their common end v = 0. Below the target there, the arc has no root (the solve
+            // would say so only after its Newton and bracketing stages).
+            && (!in_cell
+                || !bound_end
+                    .get_or_insert_with(|| BoundEnd::new(st, psi_t))
+                    .monotone_short(b, dp, adt))
             && let Some((s, l, _)) = cached((adt.to_bits(), dp_key.to_bits(), 0, 2), &|| {
                 solve_monotone(b, st.psi_p, snap_twin(st, psi_t), adt, seed)
                     .map(|(p, l)| (p, l, p.s))
@@ -218,7 +229,7 @@ pub(crate) fn candidates_hinted(st: &Setup, mut hints: Option<&mut Hints>) -> (V
             );
         }
         let bound_lb = |n: u32, up: bool| bound_family_lb(b, st.psi_p, psi_t, adt, (n, up));
-        if adt > 0.0 && st.psi_p.abs() < FRAC_PI_2 && psi_t.abs() < FRAC_PI_2 && {
+        if in_cell && {
             let lb = bound_lb(1, true).min(bound_lb(1, false));
             let h = hopeless(lb, best);
             if h {
@@ -239,7 +250,7 @@ pub(crate) fn candidates_hinted(st: &Setup, mut hints: Option<&mut Hints>) -> (V
                 twin,
                 end,
                 parts: (q0, ht0, hp0),
-            } = BoundEnd::new(st, psi_t);
+            } = bound_end.unwrap_or_else(|| BoundEnd::new(st, psi_t));
             'turns: for n in 1..=nmax {
                 for up in [true, false] {
                     let lb = bound_lb(n, up);
@@ -359,6 +370,19 @@ fn snap_twin(st: &Setup, psi_t: f64) -> f64 {
 }
 
 impl BoundEnd {
+    /// Whether the monotone arc psi_p -> psi_t (in the cell, dp = psi_t - psi_p) falls short of
+    /// |dtheta| = adt even at this end, its fold with the bound families (by more than the
+    /// solves' tolerances): then it has no root, its dtheta growing with s up to the fold.
+    fn monotone_short(&self, b: &Band, dp: f64, adt: f64) -> bool {
+        let (_, ht, hp) = self.parts;
+        let i = if dp > 0.0 {
+            (ht.0 - hp.0, ht.1 - hp.1)
+        } else {
+            (hp.0 - ht.0, hp.1 - ht.1)
+        };
+        b.dtheta_length(self.end, i).0 - adt <= -4.0 * FOLD_SLACK * adt.max(1.0)
+    }
+
     fn new(st: &Setup, psi_t: f64) -> Self {
         let b = &st.band;
         let twin = (psi_t + st.psi_p).abs() <= 4.0 * f64::EPSILON;
@@ -421,6 +445,38 @@ mod tests {
     use super::*;
     use crate::geometry::testutil::{Rng, test_inertias};
     use crate::model::Inertia;
+    use crate::torus::Config;
+
+    /// Where the fold test says a monotone arc in the cell falls short of the target, the solve
+    /// finds no root either; where it does not, the solve finds one (random targets, three inertias).
+    #[test]
+    fn monotone_arcs_short_at_the_fold_have_no_root() {
+        let (mut short, mut solved) = (0, 0);
+        for (name, i) in test_inertias() {
+            let mut rng = Rng(23);
+            for _ in 0..500 {
+                let p = Config::new(0.0, rng.uniform(0.0, TAU));
+                let r = Config::new(rng.uniform(-PI, PI), rng.uniform(0.0, TAU));
+                let st = Setup::new(&i, p, r);
+                let (b, adt, dp) = (&st.band, st.dtheta0.abs(), st.dpsi0);
+                let psi_t = snap_twin(&st, st.psi_p + dp);
+                if adt == 0.0 || dp == 0.0 || psi_t.abs() >= FRAC_PI_2 {
+                    continue;
+                }
+                let is_short = BoundEnd::new(&st, st.psi_p + dp).monotone_short(b, dp, adt);
+                let root = solve_monotone(b, st.psi_p, psi_t, adt, None);
+                let case = format!("{name} {p:?} {r:?}");
+                if is_short {
+                    assert!(root.is_none(), "{case}");
+                    short += 1;
+                } else {
+                    assert!(root.is_some(), "{case}");
+                    solved += 1;
+                }
+            }
+        }
+        assert!(short > 100 && solved > 100, "{short} {solved}");
+    }
 
     /// The families' lower bounds hold for the families' own solves: every solved monotone arc
     /// and bound path (1-3 turns, up and down) is at least as long as its bound, on the test
