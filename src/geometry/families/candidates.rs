@@ -11,9 +11,10 @@ use crate::geometry::geodesic::{Family, PARALLEL_SNAP, TIE_TOLERANCE};
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
 /// Families are skipped by their lower bounds ([`monotone_lb`], [`bound_family_lb`]) only when
-/// one exceeds the best length so far by this fraction: a skipped family's bound then stands in for
-/// its length in the reported margin, which so stays >= 5 % of the distance (most skipped
-/// families are far longer; the margin sizes the warm window of [`log_warm`](crate::geometry::log::log_warm)).
+/// one exceeds the best length so far by this fraction: a skipped family's bound then stands in
+/// for its length in the reported margin, which so stays >= 5 % of the distance (most skipped
+/// families are far longer; the margin sizes the warm window of
+/// [`log_warm`](crate::geometry::log::log_warm)).
 const FAMILY_PRUNE_SLACK: f64 = 0.05;
 
 /// Warm starts for a continuation of nearby targets (e.g. the points of a cut-locus branch):
@@ -178,8 +179,9 @@ pub(crate) fn candidates_hinted(st: &Setup, mut hints: Option<&mut Hints>) -> (V
         let dp_key = if dp.abs() == PI { PI } else { dp };
         let hkey = (kt, kp, 0, true);
         let seed = hints.as_deref().and_then(|h| h.get(hkey));
-        // The end v = 0 of the lift's bound families, when computed (see below).
         let in_cell = adt > 0.0 && st.psi_p.abs() < FRAC_PI_2 && psi_t.abs() < FRAC_PI_2;
+        // The end v = 0 of the lift's bound families, computed once when first needed (the
+        // monotone arc's fold test, then the bound families).
         let mut bound_end: Option<BoundEnd> = None;
         // A family whose lower bound is hopeless is not solved; the bound joins `pruned`.
         if dp != 0.0
