@@ -131,7 +131,9 @@ fn cut_point(x: Config, geodesics: &[Geodesic]) -> CutPoint {
 /// then they are the minimal geodesics the full search would return. A member of N that has
 /// moved well above the tie is dropped, its length joining the bound C0. Otherwise (the bound
 /// used up, a family gone, the tie broken) the point gets a full search, which restarts the
-/// bound.
+/// bound. That search is seeded with the followed families' own roots (solved at the point, or
+/// extrapolated from the last ones), and a geodesic it finds again keeps its history of roots
+/// for the next seeds: the hints' roots are from the last full search, several steps back.
 struct Follow {
     /// Hints of the full searches.
     hints: Hints,
@@ -144,6 +146,9 @@ struct Follow {
     followed_last: bool,
     /// The bound on the metric length of the last step.
     step_length: f64,
+    /// Whether the roots of `tied` (after a failed follow) are those at the current target
+    /// (all solved, the check failed) rather than at the last one (see [`Follow::certify`]).
+    tied_at_x: bool,
 }
 
 #[derive(Clone, Copy)]
@@ -179,6 +184,23 @@ impl Tracked {
             }
         }
     }
+    /// The lift (winding) of the target x that this geodesic ends on: its displacement, at x
+    /// when `at_x`, else at the last target and moved by `step`.
+    fn winding_at(&self, p: Config, x: Config, step: [f64; 2], at_x: bool) -> Option<[i64; 2]> {
+        let want = if at_x {
+            self.displacement
+        } else {
+            [
+                self.displacement[0] + step[0],
+                self.displacement[1] + step[1],
+            ]
+        };
+        let d0 = [shortest_diff(x.theta, p.theta), shortest_diff(x.phi, p.phi)];
+        let k = [(want[0] - d0[0]) / TAU, (want[1] - d0[1]) / TAU];
+        k.iter()
+            .all(|k| k.is_finite() && (k - k.round()).abs() < 0.25)
+            .then(|| [k[0].round() as i64, k[1].round() as i64])
+    }
     fn record(&mut self, root: Root) {
         self.roots = [root, self.roots[0], self.roots[1]];
         self.known = (self.known + 1).min(3);
@@ -194,6 +216,7 @@ impl Follow {
             last: None,
             followed_last: false,
             step_length: 0.0,
+            tied_at_x: false,
         }
     }
 
@@ -205,17 +228,29 @@ impl Follow {
         });
         self.last = Some(x);
         self.step_length = step_length(inertia, x, step);
+        self.tied_at_x = false;
         if let Some(cp) = self.follow(inertia, p, x, step) {
             self.followed_last = true;
             return Ok(Some(cp));
         }
-        if self.followed_last {
-            // the full search's hints are from several steps back: no extrapolation from them
+        // The followed geodesics' roots, up to this target or the last one: they seed the full
+        // search and carry on as the history of the geodesics it finds again.
+        let carried = std::mem::take(&mut self.tied);
+        let at_x = self.tied_at_x;
+        let after_follow = self.followed_last;
+        if after_follow {
+            // the full search's hints are from several steps back: no extrapolation from them,
+            // but the followed families are seeded from their own roots
             self.hints.restart_line();
             self.followed_last = false;
+            for c in &carried {
+                let seed = if at_x { Some(c.roots[0]) } else { c.guess() };
+                if let (Some(seed), Some(w)) = (seed, c.winding_at(p, x, step, at_x)) {
+                    self.hints.seed(w, c.turns, c.up, seed);
+                }
+            }
         }
         let (m, others, pruned) = minimal_geodesics_ranked(inertia, p, x, Some(&mut self.hints))?;
-        self.tied.clear();
         if !m.on_cut_locus {
             return Ok(None);
         }
@@ -273,12 +308,32 @@ impl Follow {
                         roots: [f64::NAN; 3],
                         known: 0,
                     };
-                    if let Some((root, before)) = self.hints.last(g.winding, turns, up) {
-                        if let Some(b) = before {
-                            t.record(b);
+                    let Some((root, before)) = self.hints.last(g.winding, turns, up) else {
+                        return t;
+                    };
+                    // a geodesic followed up to here goes on with its own roots (at this target
+                    // the full search's, solved from them)
+                    let same = |c: &&Tracked| {
+                        c.turns == turns
+                            && c.up == up
+                            && c.winding_at(p, x, step, at_x) == Some(g.winding)
+                    };
+                    if let Some(c) = carried.iter().find(same) {
+                        t.roots = c.roots;
+                        t.known = c.known;
+                        if at_x {
+                            t.roots[0] = root;
+                        } else {
+                            t.record(root);
                         }
-                        t.record(root);
+                        return t;
                     }
+                    // (the hints' roots before are from the last full search: several steps
+                    // back after a follow)
+                    if let Some(b) = before.filter(|_| !after_follow) {
+                        t.record(b);
+                    }
+                    t.record(root);
                     t
                 })
                 .collect();
@@ -374,7 +429,9 @@ impl Follow {
                 .all(|h| distinct(inertia, p.phi, g.initial_velocity, h.initial_velocity))
         });
         if !(tied && alone && apart) {
-            self.tied.clear();
+            // (the roots at x seed the full search)
+            self.tied = next;
+            self.tied_at_x = true;
             return None;
         }
         // a competitor that has moved far enough above the tie is dropped, its length joining

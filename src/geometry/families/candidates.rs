@@ -61,6 +61,16 @@ impl Hints {
         let find = |v: &[(HintKey, Root)]| v.iter().find(|(kk, _)| *kk == k).map(|x| x.1);
         Some((find(&self.prev)?, find(&self.before)))
     }
+    /// Seed the next call's solve of the family `turns`, `up` on the lift `winding` with
+    /// `root` (replacing the last call's root), e.g. from a continuation's own history.
+    pub(crate) fn seed(&mut self, winding: [i64; 2], turns: u32, up: bool, root: Root) {
+        let k = (winding[0], winding[1], turns, up || turns == 0);
+        self.before.retain(|(kk, _)| *kk != k);
+        match self.prev.iter_mut().find(|(kk, _)| *kk == k) {
+            Some(e) => e.1 = root,
+            None => self.prev.push((k, root)),
+        }
+    }
     fn get(&self, k: HintKey) -> Option<Root> {
         let find = |v: &[(HintKey, Root)]| v.iter().find(|(kk, _)| *kk == k).map(|x| x.1);
         let last = find(&self.prev)?;
