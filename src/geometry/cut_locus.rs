@@ -137,7 +137,7 @@ fn cut_point(x: Config, geodesics: &[Geodesic]) -> CutPoint {
 struct Follow {
     /// Hints of the full searches.
     hints: Hints,
-    /// The followed geodesics: (displacement, turns, up, last root, root before).
+    /// The followed geodesics: (displacement, turns, up, their recent roots).
     tied: Vec<Tracked>,
     /// Lower bound on the length of every geodesic to the current target outside `tied`.
     competitor: f64,
@@ -160,29 +160,35 @@ struct Tracked {
     displacement: [f64; 2],
     turns: u32,
     up: bool,
-    /// The roots of the last three points, newest first; `known` of them are set.
-    roots: [Root; 3],
+    /// The roots of the last [`FOLLOWED_ROOTS`] points, newest first; `known` of them are set.
+    roots: [Root; FOLLOWED_ROOTS],
     known: usize,
 }
 
 impl Tracked {
-    /// The seed of the next solve: the last three roots extrapolated quadratically (two:
-    /// linearly), kept within a factor 2 of the last root.
+    /// The seed of the next solve: the polynomial through the last `known` roots (equally
+    /// spaced targets), one step on, kept within a factor 2 of the last root (else the linear
+    /// extrapolation). It only seeds the solve, which still meets its tolerance from there.
     fn guess(&self) -> Option<Root> {
-        let [r1, r2, r3] = self.roots;
-        match self.known {
-            0 => None,
-            1 => Some(r1),
-            2 => Some(extrapolate(r1, r2)),
-            _ => {
-                let q = 3.0 * r1 - 3.0 * r2 + r3;
-                Some(if q > 0.5 * r1 && q < 2.0 * r1 {
-                    q
-                } else {
-                    extrapolate(r1, r2)
-                })
-            }
+        let n = self.known;
+        if n == 0 {
+            return None;
         }
+        // next = sum_j (-1)^j C(n, j + 1) r_j (r_0 the newest): the (n - 1)-th difference
+        // held constant
+        let (mut q, mut c) = (0.0, n as f64);
+        for (j, r) in self.roots[..n].iter().enumerate() {
+            q += if j % 2 == 0 { c * r } else { -c * r };
+            c *= (n - j - 1) as f64 / (j + 2) as f64;
+        }
+        let r = self.roots;
+        Some(if q > 0.5 * r[0] && q < 2.0 * r[0] {
+            q
+        } else if n >= 2 {
+            extrapolate(r[0], r[1])
+        } else {
+            r[0]
+        })
     }
     /// The lift (winding) of the target x that this geodesic ends on: its displacement, at x
     /// when `at_x`, else at the last target and moved by `step`.
@@ -202,8 +208,9 @@ impl Tracked {
             .then(|| [k[0].round() as i64, k[1].round() as i64])
     }
     fn record(&mut self, root: Root) {
-        self.roots = [root, self.roots[0], self.roots[1]];
-        self.known = (self.known + 1).min(3);
+        self.roots.copy_within(0..FOLLOWED_ROOTS - 1, 1);
+        self.roots[0] = root;
+        self.known = (self.known + 1).min(FOLLOWED_ROOTS);
     }
 }
 
@@ -305,7 +312,7 @@ impl Follow {
                         displacement: g.displacement,
                         turns,
                         up,
-                        roots: [f64::NAN; 3],
+                        roots: [f64::NAN; FOLLOWED_ROOTS],
                         known: 0,
                     };
                     let Some((root, before)) = self.hints.last(g.winding, turns, up) else {
@@ -445,6 +452,14 @@ impl Follow {
         Some(cut_point(x, &found))
     }
 }
+
+/// Roots kept per followed geodesic, for its next seed ([`Tracked::guess`]): a degree-6
+/// extrapolation. Its error falls with the degree like h^(degree + 1) (h the step): on the
+/// benchmark's anisotropic cut locus the followed bound solves' first residual is 1e-7 - 1e-5
+/// (relative) at degree 2 and mostly 1e-12 - 1e-8 at degree 6, below the one-step exit of
+/// the solves (one quadrature instead of two). Rounding does not limit it: the roots are
+/// resolved to ~1e-12 and the coefficients sum to 2^7 - 1 in magnitude.
+const FOLLOWED_ROOTS: usize = 7;
 
 /// Competitors followed beside the tied geodesics along a branch, at most (see [`Follow`]).
 const MAX_FOLLOWED_COMPETITORS: usize = 2;
