@@ -29,6 +29,46 @@ pub enum OdeError {
     /// The state became NaN or infinite.
     #[error("state became non-finite at t = {t}")]
     NonFinite { t: f64 },
+    /// The caller's [`Interrupt`] asked the integration to stop (at `t`, mid-call).
+    #[error("integration interrupted at t = {t}")]
+    Interrupted { t: f64 },
+}
+
+/// A caller's way to stop a long adaptive call between steps: a predicate [`Dopri5`] asks
+/// every [`Interrupt::EVERY`] steps of one call (never otherwise), so that an output interval
+/// needing up to its whole step budget (a stiff system can take seconds) can still be cut
+/// short by whoever owns the wall clock. The integrator stays pure: what the predicate reads
+/// (a deadline, a cancel flag) is the caller's business. None by default.
+#[derive(Clone, Default)]
+pub struct Interrupt(Option<std::sync::Arc<dyn Fn() -> bool + Send + Sync>>);
+
+impl Interrupt {
+    /// Steps of one call between two questions to the predicate.
+    pub const EVERY: u64 = 1024;
+
+    /// Ask `stop` every [`Interrupt::EVERY`] steps; it returns true to stop.
+    pub fn new(stop: impl Fn() -> bool + Send + Sync + 'static) -> Self {
+        Self(Some(std::sync::Arc::new(stop)))
+    }
+
+    /// Never stop.
+    pub fn none() -> Self {
+        Self(None)
+    }
+
+    fn raised(&self) -> bool {
+        self.0.as_ref().is_some_and(|stop| stop())
+    }
+}
+
+impl std::fmt::Debug for Interrupt {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if self.0.is_some() {
+            "Interrupt(set)"
+        } else {
+            "Interrupt(none)"
+        })
+    }
 }
 
 /// A right-hand side y' = f(t, y) as the integrators call it: any `FnMut(f64, &[f64; N]) ->
@@ -211,6 +251,7 @@ pub struct Dopri5<const N: usize> {
     rcont: [[f64; N]; 5],
     have_dense: bool,
     stats: StepStats,
+    interrupt: Interrupt,
 }
 
 impl<const N: usize> Dopri5<N> {
@@ -232,7 +273,15 @@ impl<const N: usize> Dopri5<N> {
             rcont: [[0.0; N]; 5],
             have_dense: false,
             stats: StepStats::default(),
+            interrupt: Interrupt::none(),
         }
+    }
+
+    /// Install (or, with [`Interrupt::none`], remove) the predicate asked during long calls.
+    /// A call it stops returns [`OdeError::Interrupted`] having taken the steps before it: the
+    /// integrator is consistent there and a later call goes on from it.
+    pub fn set_interrupt(&mut self, interrupt: Interrupt) {
+        self.interrupt = interrupt;
     }
 
     /// Restart at (t, x), discarding FSAL and dense data but keeping the step-size guess.
@@ -342,6 +391,9 @@ impl<const N: usize> Dopri5<N> {
         while self.t < t_out {
             if work >= max_steps {
                 return Err(OdeError::WorkLimit { steps: work });
+            }
+            if work % Interrupt::EVERY == Interrupt::EVERY - 1 && self.interrupt.raised() {
+                return Err(OdeError::Interrupted { t: self.t });
             }
             work += 1;
             let landing = exact && self.t + self.h >= t_out;
@@ -459,4 +511,46 @@ fn lin<const N: usize>(x: &[f64; N], h: f64, terms: &[(f64, &[f64; N])]) -> [f64
         out[i] += h * s;
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An interrupted call stops at the first question after it is raised, with the integrator
+    /// consistent: going on from there takes exactly the steps an uninterrupted call takes, to
+    /// the same bits, and both match the harmonic oscillator's closed form cos t.
+    #[test]
+    fn an_interrupted_call_goes_on_where_it_stopped() {
+        let mut f = |_t: f64, y: &[f64; 2]| [y[1], -y[0]];
+        let t_out = 200.0;
+        let mut whole = Dopri5::new(0.0, [1.0, 0.0], 1e-12, 1e-14);
+        let x_whole = whole.advance_to(&mut f, t_out, 1_000_000).unwrap();
+        assert!(
+            whole.stats().steps > 2 * Interrupt::EVERY,
+            "{:?}",
+            whole.stats()
+        );
+
+        let asked = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+        let count = asked.clone();
+        let mut cut = Dopri5::new(0.0, [1.0, 0.0], 1e-12, 1e-14);
+        cut.set_interrupt(Interrupt::new(move || {
+            count.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            true
+        }));
+        let Err(OdeError::Interrupted { t }) = cut.advance_to(&mut f, t_out, 1_000_000) else {
+            panic!("not interrupted");
+        };
+        assert_eq!(asked.load(std::sync::atomic::Ordering::Relaxed), 1);
+        let s = cut.stats();
+        assert_eq!(s.steps + s.rejected, Interrupt::EVERY - 1);
+        assert!(t > 0.0 && t < t_out && t == cut.time());
+        cut.set_interrupt(Interrupt::none());
+        let x_cut = cut.advance_to(&mut f, t_out, 1_000_000).unwrap();
+        assert_eq!(x_cut, x_whole);
+        assert_eq!(cut.stats(), whole.stats());
+        assert!((x_whole[0] - t_out.cos()).abs() < 1e-8, "{x_whole:?}");
+        assert!((x_whole[1] + t_out.sin()).abs() < 1e-8, "{x_whole:?}");
+    }
 }

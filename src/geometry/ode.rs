@@ -27,6 +27,12 @@ pub fn dopri5<const N: usize>(
             iterations: steps as usize,
             residual: (t1 - t0).abs(),
         },
+        // The geometry installs no interrupt: kept total rather than unreachable.
+        OdeError::Interrupted { t } => GeometryError::NotConverged {
+            what: "dopri5 (interrupted)",
+            iterations: 0,
+            residual: (t1 - t).abs(),
+        },
         OdeError::NotConverged {
             iterations,
             residual,

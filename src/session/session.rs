@@ -2,7 +2,7 @@
 //! path every mutation goes through ([`Session::mutate`]).
 
 use std::collections::VecDeque;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 
 use uuid::Uuid;
@@ -18,6 +18,7 @@ use super::journal::{Entry, Journal, Op, Record};
 use super::progress::{Progress, ProgressReport};
 use super::publish::Published;
 use super::run::{BATCH_BUDGET, RunControl, RunInfo};
+use crate::ode::{Interrupt, OdeError};
 use crate::sim::{Sample, SimError, Simulation, StepStats};
 
 /// Largest |rate| a session may reach, rad/s: beyond it the kinetic energy a(phi) qdot^2
@@ -121,6 +122,9 @@ pub struct Session {
     pub restored: Option<Restored>,
     /// A delete is waiting for the step lock: a long step in progress gives up.
     abandoning: AtomicBool,
+    /// Mutations waiting for the step lock: a runner batch gives way to them, even part-way
+    /// through an output interval ([`Interrupt`]).
+    waiting: AtomicUsize,
     /// The operation stepping the session, if any: other changes are refused meanwhile.
     operation: Mutex<Option<Uuid>>,
     /// Progress of the long step in progress, if any, for streams.
@@ -212,14 +216,21 @@ pub(super) struct Draft {
 impl Draft {
     /// Advance `n` output intervals, keeping the last `capacity` samples. A `deadline`
     /// (checked every 16 intervals) ends the batch early: `Partial` keeps what was done (runner
-    /// batches), `Refuse` fails the whole request (hand steps).
+    /// batches), `Refuse` fails the whole request (hand steps). `interrupt` may stop an
+    /// adaptive interval part-way (one stiff interval can take seconds): the interval is then
+    /// undone and the batch ends as the hook or the deadline says, else (`Partial`) with the
+    /// intervals before it.
     fn advance(
         &mut self,
         n: u64,
         deadline: Option<(std::time::Instant, Budget)>,
         hook: Option<&mut Hook<'_>>,
+        interrupt: Interrupt,
     ) -> Result<StepStats, SessionError> {
-        self.advance_limited(n, deadline, true, hook)
+        self.sim.set_interrupt(interrupt);
+        let r = self.advance_limited(n, deadline, true, hook);
+        self.sim.set_interrupt(Interrupt::none());
+        r
     }
 
     /// [`Draft::advance`], with the per-request work limit only when `limited` (a replay
@@ -283,7 +294,22 @@ impl Draft {
             }
             Ok(true)
         });
-        run.map_err(|Stepping(e)| e)?;
+        match run {
+            Ok(_) => {}
+            Err(Stepping(SessionError::Sim(SimError::Ode(OdeError::Interrupted { .. })))) => {
+                // Why it was interrupted: the hook's verdict first (deleted, cancelled,
+                // stopping), then the deadline; a runner batch interrupted for a waiting
+                // mutation keeps the intervals before it.
+                let t = self.sim.time();
+                if let Some(h) = hook.as_mut() {
+                    h(done, t)?;
+                }
+                if let Some((_, Budget::Refuse(seconds))) = deadline {
+                    return Err(WorkLimit::WallTime { seconds, t }.into());
+                }
+            }
+            Err(Stepping(e)) => return Err(e),
+        }
         let after = self.sim.stats();
         Ok(StepStats {
             steps: after.steps - before.steps,
@@ -394,6 +420,7 @@ impl Session {
             journal,
             restored: None,
             abandoning: AtomicBool::new(false),
+            waiting: AtomicUsize::new(0),
             operation: Mutex::new(None),
             progress: tokio::sync::watch::Sender::new(None),
         }
@@ -532,7 +559,10 @@ impl Session {
         F: FnOnce(&mut Draft) -> Result<R, SessionError> + Send + 'static,
         T: FnOnce(&R),
     {
-        let _serial = self.step_lock.lock().await;
+        let _serial = {
+            let _waiting = Waiting::new(&self.waiting);
+            self.step_lock.lock().await
+        };
         if self.is_closed() {
             return Err(SessionError::NotFound(self.id));
         }
@@ -616,7 +646,16 @@ impl Session {
                 let (t0, dt) = (d.sim.time(), d.sim.method().dt());
                 let started = std::time::Instant::now();
                 let deadline = started + BATCH_BUDGET;
-                let r = d.advance(n, Some((deadline, Budget::Partial)), None);
+                // A batch gives way part-way through a long interval to any mutation waiting
+                // (a pause, a change, a delete) and to the server stopping: it keeps the
+                // intervals before it, and the runner goes on at its next tick.
+                let s = this.clone();
+                let give_way = Interrupt::new(move || {
+                    s.waiting.load(Ordering::Relaxed) > 0
+                        || s.abandoning.load(Ordering::Relaxed)
+                        || *s.shutdown.borrow()
+                });
+                let r = d.advance(n, Some((deadline, Budget::Partial)), None, give_way);
                 let busy = started.elapsed();
                 super::load::record(busy);
                 r.map(|_| {
@@ -752,10 +791,19 @@ impl Session {
                         }
                         Ok(())
                     };
+                    // The same limits part-way through one long interval.
+                    let (s, p) = (this.clone(), progress.clone());
+                    let stop = Interrupt::new(move || {
+                        std::time::Instant::now() > deadline
+                            || s.abandoning.load(Ordering::Relaxed)
+                            || p.as_ref()
+                                .is_some_and(|p| *s.shutdown.borrow() || p.is_cancelled())
+                    });
                     d.advance(
                         n,
                         Some((deadline, Budget::Refuse(budget.as_secs()))),
                         Some(&mut hook),
+                        stop,
                     )
                 },
                 |_| {},
@@ -774,6 +822,22 @@ impl Session {
             evicted,
             work,
         })
+    }
+}
+
+/// Counts a mutation waiting for the step lock while it lives (a dropped request too).
+struct Waiting<'a>(&'a AtomicUsize);
+
+impl<'a> Waiting<'a> {
+    fn new(count: &'a AtomicUsize) -> Self {
+        count.fetch_add(1, Ordering::Relaxed);
+        Self(count)
+    }
+}
+
+impl Drop for Waiting<'_> {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, Ordering::Relaxed);
     }
 }
 

@@ -373,6 +373,10 @@ impl Closed {
         self.run.stepper.stats()
     }
 
+    pub(super) fn set_interrupt(&mut self, interrupt: crate::ode::Interrupt) {
+        self.run.stepper.set_interrupt(interrupt);
+    }
+
     fn restart_adaptive(&mut self, t: f64, state: &State) {
         self.run.stepper.restart(t, x6(state, self.run.ls.integral));
     }

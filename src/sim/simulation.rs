@@ -9,7 +9,7 @@ use super::sample::{Sample, SampleControl};
 use super::stepper::{Flow, Stepper};
 use crate::control::Controller;
 use crate::model::{Inertia, State, state_derivative};
-use crate::ode::{OdeError, StepStats};
+use crate::ode::{Interrupt, OdeError, StepStats};
 use crate::plant::Plant;
 use crate::reference::Reference;
 
@@ -164,6 +164,15 @@ impl Simulation {
         match &self.engine {
             Engine::Open(s) => s.stats(),
             Engine::Closed(c) => c.stats(),
+        }
+    }
+    /// Let `interrupt` stop an adaptive output interval part-way ([`Interrupt`]); the interval
+    /// then fails with [`OdeError::Interrupted`] and the simulation is left as it was before it
+    /// (the intervals before it stay done). [`Interrupt::none`] removes it.
+    pub fn set_interrupt(&mut self, interrupt: Interrupt) {
+        match &mut self.engine {
+            Engine::Open(s) => s.set_interrupt(interrupt),
+            Engine::Closed(c) => c.set_interrupt(interrupt),
         }
     }
     /// The actuator torque that applies now.

@@ -8,7 +8,7 @@
 
 use super::error::SimError;
 use super::method::{MAX_INTERNAL_STEPS_PER_INTERVAL, Method};
-use crate::ode::{Dopri5, OdeError, Rhs, StepStats, implicit_midpoint_step, rk4_step};
+use crate::ode::{Dopri5, Interrupt, OdeError, Rhs, StepStats, implicit_midpoint_step, rk4_step};
 
 /// Fixed-point tolerance of the implicit midpoint solve (relative, per component).
 const MIDPOINT_TOL: f64 = 1e-15;
@@ -95,6 +95,14 @@ impl<const N: usize> Stepper<N> {
         match self {
             Stepper::Rk4 { stats } | Stepper::ImplicitMidpoint { stats } => *stats,
             Stepper::Dopri5(d) => d.stats(),
+        }
+    }
+
+    /// Install an adaptive integrator's [`Interrupt`] (the one-step methods take one step per
+    /// interval: nothing to interrupt).
+    pub(super) fn set_interrupt(&mut self, interrupt: Interrupt) {
+        if let Stepper::Dopri5(d) = self {
+            d.set_interrupt(interrupt);
         }
     }
 

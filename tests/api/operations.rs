@@ -459,3 +459,30 @@ async fn heavy_work_beyond_the_quota_or_the_queue_is_refused() {
     assert_eq!(r.body["status"], "cancelled");
     assert_eq!(f(&a.state(&id).await.body["t"]), 0.0);
 }
+
+/// Cancelling an operation stuck inside one long interval (geometric PD with alpha = 1e9 and
+/// no damping under DOPRI5 at rtol 1e-10: ~1e6 adaptive steps per 10 ms interval) is answered
+/// at once, not when the interval ends, and leaves the session as it was.
+#[tokio::test]
+async fn cancelling_inside_one_long_interval_is_prompt() {
+    let app = TestApp::spawn().await;
+    let id = app
+        .create(&json!({"inertia": fig10_inertia(),
+            "initial": {"theta_dot": 0.6123, "phi_dot": 0.3535},
+            "integrator": {"method": "dopri5", "dt": 0.01, "rtol": 1e-10, "atol": 1e-12},
+            "controller": {"type": "geometric_pd", "alpha": 1e9, "beta": 0},
+            "reference": {"type": "setpoint", "theta": 1, "phi": 0.5}}))
+        .await;
+    let before = app.state(&id).await.body;
+    let location = start_long(&app, &id).await;
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let r = tokio::time::timeout(
+        Duration::from_secs(3),
+        app.request(Method::DELETE, &location, None, ""),
+    )
+    .await
+    .expect("the cancel does not wait for the interval");
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text);
+    assert_eq!(r.body["status"], "cancelled", "{}", r.body);
+    same_place(&app.state(&id).await.body, &before);
+}

@@ -3,7 +3,7 @@
 use reqwest::{Method as M, StatusCode};
 use serde_json::{Value, json};
 
-use crate::helpers::{TestApp, assert_problem, f};
+use crate::helpers::{TestApp, assert_problem, f, fig10_inertia};
 
 fn fig10_session(method: &str) -> Value {
     json!({
@@ -436,4 +436,79 @@ async fn a_small_history_downloads_whole_while_the_session_runs_flat_out() {
         }
     }
     app.pause(&id).await;
+}
+
+/// A loop so stiff that one output interval is more work than a request may do: geometric PD
+/// with alpha = 1e9 and no damping on the Figure-10 inertia, DOPRI5 at rtol 1e-10. It swings
+/// through the setpoint at ~3e4 rad/s, so one 10 ms interval needs ~1e6 adaptive steps (seconds
+/// in a release build, far longer here).
+fn stiff_body() -> Value {
+    json!({"inertia": fig10_inertia(),
+           "initial": {"theta_dot": 0.6123, "phi_dot": 0.3535},
+           "integrator": {"method": "dopri5", "dt": 0.01, "rtol": 1e-10, "atol": 1e-12},
+           "controller": {"type": "geometric_pd", "alpha": 1e9, "beta": 0},
+           "reference": {"type": "setpoint", "theta": 1, "phi": 0.5}})
+}
+
+/// Nothing waits on one long interval: a hand step stops at its wall-time budget part-way
+/// through it (422 `work-limit`, session unchanged), a delete stops a hand step stuck in one, a
+/// running session stuck in one gives way at once to a controller change and a pause, and runs
+/// on after the change. Without the interrupt each of these would wait for the interval's
+/// whole step budget (or its failure), minutes in this debug build.
+#[tokio::test]
+async fn one_long_interval_holds_no_request() {
+    use std::time::Duration;
+    let app = TestApp::spawn().await;
+    let id = app.create(&stiff_body()).await;
+    let before = app.state(&id).await.body;
+
+    let r = app.step(&id, &json!({"steps": 10})).await;
+    let p = assert_problem(&r, StatusCode::UNPROCESSABLE_ENTITY, "work-limit");
+    assert!(p["detail"].as_str().unwrap().contains("5 s"), "{p}");
+    assert_eq!(app.state(&id).await.body, before);
+
+    // A delete while a hand step is inside the interval: answered without waiting for it.
+    let doomed = app.create(&stiff_body()).await;
+    let stepping = {
+        let (client, url) = (
+            app.client.clone(),
+            app.url(&format!("/v1/sessions/{doomed}/step")),
+        );
+        tokio::spawn(async move { client.post(url).json(&json!({"steps": 1})).send().await })
+    };
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let r = tokio::time::timeout(Duration::from_secs(3), app.delete_session(&doomed))
+        .await
+        .expect("the delete does not wait for the interval");
+    assert_eq!(r.status, StatusCode::NO_CONTENT, "{}", r.text);
+    let stepped = stepping.await.unwrap().unwrap();
+    assert_eq!(stepped.status(), StatusCode::NOT_FOUND);
+
+    // A run stuck in its first interval gives way to a change and a pause.
+    let r = app.run(&id, &json!({"rate": "max", "until": 1e6})).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text);
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let calm = json!({"type": "geometric_pd", "alpha": 1, "beta": 2});
+    let r = tokio::time::timeout(Duration::from_secs(3), app.put_controller(&id, &calm))
+        .await
+        .expect("the change does not wait for the interval");
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text);
+    // The run goes on with the calm controller.
+    let mut t = 0.0;
+    for _ in 0..100 {
+        t = f(&app.state(&id).await.body["t"]);
+        if t > 0.0 {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    assert!(t > 0.0, "the run advanced after the change");
+    let r = app.put_controller(&id, &stiff_body()["controller"]).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text);
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let r = tokio::time::timeout(Duration::from_secs(3), app.pause(&id))
+        .await
+        .expect("the pause does not wait for the interval");
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text);
+    assert_eq!(app.state(&id).await.body["running"], false);
 }
