@@ -517,8 +517,8 @@ fn lin<const N: usize>(x: &[f64; N], h: f64, terms: &[(f64, &[f64; N])]) -> [f64
 mod tests {
     use super::*;
 
-    /// An interrupted call stops at the first question after it is raised, with the integrator
-    /// consistent: going on from there takes exactly the steps an uninterrupted call takes, to
+    /// An interrupted call stops at the first question after it is raised (one every
+    /// [`Interrupt::EVERY`] steps), with the integrator consistent: going on from there takes exactly the steps an uninterrupted call takes, to
     /// the same bits, and both match the harmonic oscillator's closed form cos t.
     #[test]
     fn an_interrupted_call_goes_on_where_it_stopped() {
@@ -535,16 +535,16 @@ mod tests {
         let asked = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
         let count = asked.clone();
         let mut cut = Dopri5::new(0.0, [1.0, 0.0], 1e-12, 1e-14);
+        // Raised at the second question: asked after EVERY - 1 steps, again EVERY later.
         cut.set_interrupt(Interrupt::new(move || {
-            count.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-            true
+            count.fetch_add(1, std::sync::atomic::Ordering::Relaxed) >= 1
         }));
         let Err(OdeError::Interrupted { t }) = cut.advance_to(&mut f, t_out, 1_000_000) else {
             panic!("not interrupted");
         };
-        assert_eq!(asked.load(std::sync::atomic::Ordering::Relaxed), 1);
+        assert_eq!(asked.load(std::sync::atomic::Ordering::Relaxed), 2);
         let s = cut.stats();
-        assert_eq!(s.steps + s.rejected, Interrupt::EVERY - 1);
+        assert_eq!(s.steps + s.rejected, 2 * Interrupt::EVERY - 1);
         assert!(t > 0.0 && t < t_out && t == cut.time());
         cut.set_interrupt(Interrupt::none());
         let x_cut = cut.advance_to(&mut f, t_out, 1_000_000).unwrap();

@@ -31,6 +31,12 @@ impl Cost {
 
     fn note(&mut self, batch: BatchCost) {
         if batch.intervals == 0 {
+            // Interrupted inside its first interval (it gave way to a waiting mutation): one
+            // interval costs at least that much, so it is not predicted free and run inline.
+            if !batch.busy.is_zero() {
+                let c = batch.busy.as_secs_f64();
+                self.0 = Some(self.0.map_or(c, |p| p.max(c)));
+            }
             return;
         }
         let c = batch.busy.as_secs_f64() / batch.intervals as f64;
@@ -71,6 +77,14 @@ impl Session {
         }
         if rate == RunRate::Max && until.is_none() {
             return Err(RequestError::MaxNeedsUntil.into());
+        }
+        // Checked again in turn below; here so that a run refused anyway does not make a running
+        // session give way part-way through an interval (time only moves forward).
+        let t = self.time_dt().0;
+        if let Some(u) = until
+            && !(u.is_finite() && u > t)
+        {
+            return Err(RequestError::Until { t, until: u }.into());
         }
         self.check_free()?;
         let this = self.clone();
@@ -337,9 +351,16 @@ mod tests {
             c.note(batch(ticks, 3));
         }
         assert!(c.predict(ticks) <= budget);
-        // A batch that advanced nothing tells nothing.
-        let before = c.predict(ticks);
+        // A batch that gave way inside its first interval after 50 ms: one interval costs at
+        // least that, so even a single interval goes to the blocking pool.
         c.note(batch(0, 50_000));
+        assert!(c.predict(1) >= 0.05);
+        // A batch that took no time and advanced nothing (its run was over) tells nothing.
+        let before = c.predict(ticks);
+        c.note(batch(0, 0));
         assert_eq!(c.predict(ticks), before);
+        let mut fresh = Cost::default();
+        fresh.note(batch(0, 50_000));
+        assert!(fresh.predict(1) > budget, "a first batch that gave way");
     }
 }

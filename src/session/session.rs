@@ -691,6 +691,23 @@ impl Session {
         notes: Vec<String>,
     ) -> Result<Snapshot, SessionError> {
         self.check_free()?;
+        // Refused before waiting for the step lock too (a waiting mutation makes a running
+        // session give way part-way through an interval, which is then redone): a change that
+        // would leave a feedback controller without a reference.
+        {
+            let d = self.lock();
+            let (controller, has_reference) = match &change {
+                Change::Controller(c) => (c.clone(), d.control.reference.is_some()),
+                Change::Reference(r) => (d.control.controller.clone(), r.is_some()),
+            };
+            if controller.needs_reference() && !has_reference {
+                return Err(SessionError::Conflict(SimError::Loop(
+                    crate::sim::LoopError::NeedsReference {
+                        controller: controller.name(),
+                    },
+                )));
+            }
+        }
         let this = self.clone();
         let op = match change.kind() {
             ChangeKind::Controller => Op::Controller {

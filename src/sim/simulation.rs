@@ -167,8 +167,9 @@ impl Simulation {
         }
     }
     /// Let `interrupt` stop an adaptive output interval part-way ([`Interrupt`]); the interval
-    /// then fails with [`OdeError::Interrupted`] and the simulation is left as it was before it
-    /// (the intervals before it stay done). [`Interrupt::none`] removes it.
+    /// then fails with [`OdeError::Interrupted`], and the simulation is where it was before it
+    /// (time, state, integrator position; the intervals before it stay done), so that doing the
+    /// interval again gives the same bits as doing it once. [`Interrupt::none`] removes it.
     pub fn set_interrupt(&mut self, interrupt: Interrupt) {
         match &mut self.engine {
             Engine::Open(s) => s.set_interrupt(interrupt),

@@ -455,3 +455,77 @@ fn geometric_pd_waypoints_follow_the_minimal_geodesics() {
     println!("geometric PD waypoint maneuver: max distance from the minimal geodesic = {worst:e}");
     assert!(worst < 1e-4, "q left the minimal geodesic by {worst}");
 }
+
+/// An output interval stopped part-way by an interrupt (what a session does when a deadline
+/// passes or a request waits) is undone: time, state and step counters are those before it,
+/// and doing it again gives the same bits as a simulation never interrupted, through `step`
+/// and through the batched `steps`, in closed loop (a stiff geometric PD, over 1,500 DOPRI5
+/// steps per interval) and in open loop (a fast free spin).
+#[test]
+fn an_interrupted_interval_is_undone_and_redone_to_the_bit() {
+    use gimbald::ode::Interrupt;
+    use gimbald::sim::{Input, OdeError, SimError};
+    let method = Method::Dopri5 {
+        dt: 0.05,
+        rtol: 1e-10,
+        atol: 1e-12,
+    };
+    let fig10 = Inertia::figure10();
+    let stiff = closed(
+        fig10,
+        method,
+        Arc::new(GeometricPd::new(0.0, 1e5).unwrap()),
+        setpoint(1.0, 0.5),
+        Plant::default(),
+        None,
+        State::new(0.0, 0.0, 0.6123, 0.3535),
+    );
+    let spin = Simulation::new(
+        fig10,
+        Method::Dopri5 {
+            dt: 1.0,
+            rtol: 1e-10,
+            atol: 1e-12,
+        },
+        Input::None,
+        0.0,
+        State::new(0.0, 0.3, 200.0, 100.0),
+    )
+    .unwrap();
+    for (name, sim) in [("closed loop", stiff), ("open loop", spin)] {
+        for batched in [false, true] {
+            let mut cut = sim.clone();
+            let mut whole = sim.clone();
+            let advance = |s: &mut Simulation, n: u64| -> Result<Vec<Sample>, SimError> {
+                if batched {
+                    let mut v = Vec::new();
+                    s.steps(n, |smp: &Sample, _| {
+                        v.push(*smp);
+                        Ok::<bool, SimError>(true)
+                    })?;
+                    Ok(v)
+                } else {
+                    (0..n).map(|_| s.step()).collect()
+                }
+            };
+            cut.set_interrupt(Interrupt::new(|| true));
+            match advance(&mut cut, 2) {
+                Err(SimError::Ode(OdeError::Interrupted { t })) => {
+                    assert!(t > 0.0, "{name}: stopped at {t}")
+                }
+                other => panic!("{name}: not interrupted: {other:?}"),
+            }
+            assert_eq!(cut.time(), 0.0, "{name}");
+            assert_eq!(cut.state(), sim.state(), "{name}");
+            assert_eq!(cut.stats(), sim.stats(), "{name}");
+            cut.set_interrupt(Interrupt::none());
+            let redone = advance(&mut cut, 2).unwrap();
+            let once = advance(&mut whole, 2).unwrap();
+            assert_eq!(redone, once, "{name}, batched {batched}");
+            assert_eq!(cut.stats(), whole.stats(), "{name}");
+            let per = whole.stats().steps / 2;
+            println!("{name}, batched {batched}: {per} steps per interval");
+            assert!(per > Interrupt::EVERY, "{name}: {per} steps per interval");
+        }
+    }
+}
