@@ -4,6 +4,7 @@
 use super::common::{CORRECTED_FTOL, FOLD_SLACK, ONE_STEP_FTOL, Recent, monotone_smax};
 use crate::geometry::clairaut::{Band, Param};
 use crate::geometry::roots::brent_root;
+use std::f64::consts::FRAC_PI_2;
 
 /// Largest separatrix variable v (eps = a_min e^-v) searched. The theta advance near the
 /// separatrix grows like sqrt(jy / delta) v, so a target advance X needs v ~ X sqrt(delta / jy):
@@ -32,8 +33,12 @@ fn newton_monotone(
         return None;
     }
     let (mut lo, mut hi) = (0.0, s_cap.sqrt());
-    // a warm start (the root of a nearby solve) when it lies in the crossing regime
-    let s0 = seed.filter(|&g| g > 0.0 && g < 0.98 * s_cap).unwrap_or(s0);
+    // a warm start (the root of a nearby solve) when it lies in the crossing regime, else the
+    // root of a low-order quadrature model, started from the constant-a one
+    let s0 = match seed.filter(|&g| g > 0.0 && g < 0.98 * s_cap) {
+        Some(g) => g,
+        None => model_root(b, psi_p, psi_t, adt, s_cap, s0),
+    };
     let mut c = s0.sqrt();
     for _ in 0..16 {
         let cp = Param::from_s(b, c * c);
@@ -44,17 +49,20 @@ fn newton_monotone(
         let f = b.sqrt_jy() * c * i.0 - adt;
         // length at the target (first-order residual correction, see CORRECTED_FTOL)
         let len = b.sqrt_jy() * (cp.s * i.0 + i.1) - c * f;
+        // i.2 = eps dI1/ds (see [`crate::geometry::clairaut::Triple`])
+        let df = b.sqrt_jy() * (i.0 + 2.0 * c * c * i.2 / cp.eps);
+        let mut cn = c - f / df;
         if f.abs() <= CORRECTED_FTOL * adt {
-            return Some((cp, len));
+            // the length is corrected to O(f^2); the Newton step does the same for c (the
+            // direction), for free
+            let c1 = if (cn - c).abs() <= 1e-9 * c { cn } else { c };
+            return Some((Param::from_s(b, c1 * c1), len));
         }
         if f < 0.0 {
             lo = c
         } else {
             hi = c
         }
-        // i.2 = eps dI1/ds (see [`crate::geometry::clairaut::Triple`])
-        let df = b.sqrt_jy() * (i.0 + 2.0 * c * c * i.2 / cp.eps);
-        let mut cn = c - f / df;
         if !(cn > lo && cn < hi) {
             cn = 0.5 * (lo + hi);
         } else if f.abs() <= ONE_STEP_FTOL * adt {
@@ -67,6 +75,74 @@ fn newton_monotone(
         c = cn;
     }
     None
+}
+
+/// The root s of a model of the monotone arc's theta advance in the crossing regime: I1(s) =
+/// int dpsi / (sqrt(a) sqrt(a - s)) by 16-point Gauss-Legendre on each piece of [psi_p, psi_t]
+/// between multiples of pi/2 (a is symmetric about them, so the whole pieces share one sum),
+/// solved by safeguarded Newton from `s0`. A seed only: the solve meets its tolerance from any
+/// start. Where the model's iteration does not settle it returns `s0`.
+fn model_root(b: &Band, psi_p: f64, psi_t: f64, adt: f64, s_cap: f64, s0: f64) -> f64 {
+    use crate::geometry::quad::{W16 as W, X16 as X};
+    let (lo, hi) = (psi_p.min(psi_t), psi_p.max(psi_t));
+    // (a, sqrt(a), weight) at the nodes
+    let mut nodes = [(0.0, 0.0, 0.0); 48];
+    let mut n = 0;
+    let mut piece = |u: f64, v: f64, times: f64| {
+        if v <= u || times <= 0.0 {
+            return;
+        }
+        let (m, h) = (0.5 * (u + v), 0.5 * (v - u));
+        for (x, w) in X.iter().zip(W) {
+            for psi in [m - h * x, m + h * x] {
+                let a = b.a(psi);
+                nodes[n] = (a, a.sqrt(), times * h * w);
+                n += 1;
+            }
+        }
+    };
+    let q = FRAC_PI_2;
+    let (k0, k1) = ((lo / q).ceil(), (hi / q).floor());
+    if k0 > k1 {
+        piece(lo, hi, 1.0);
+    } else {
+        piece(lo, k0 * q, 1.0);
+        piece(0.0, q, k1 - k0);
+        piece(k1 * q, hi, 1.0);
+    }
+    let nodes = &nodes[..n];
+    let sj = b.sqrt_jy();
+    let (mut c_lo, mut c_hi) = (0.0, s_cap.sqrt());
+    let mut c = s0.sqrt();
+    for _ in 0..30 {
+        let s = c * c;
+        let (mut i1, mut j) = (0.0, 0.0);
+        for &(a, sa, w) in nodes {
+            let r = 1.0 / (a - s);
+            let f = w * r.sqrt() / sa;
+            i1 += f;
+            j += 0.5 * f * r;
+        }
+        let g = sj * c * i1 - adt;
+        if g.abs() <= 1e-12 * adt {
+            return s;
+        }
+        if g < 0.0 {
+            c_lo = c
+        } else {
+            c_hi = c
+        }
+        let cn = c - g / (sj * (i1 + 2.0 * s * j));
+        c = if cn > c_lo && cn < c_hi {
+            cn
+        } else {
+            0.5 * (c_lo + c_hi)
+        };
+        if c_hi - c_lo <= 1e-15 * c_hi {
+            return c * c;
+        }
+    }
+    s0
 }
 
 /// Safeguarded Newton in v (eps = a_min e^-v) for a monotone arc through an a_min parallel,
@@ -178,11 +254,12 @@ pub(crate) fn solve_monotone(
         let am = 0.5 * (b.a_min + b.a_max);
         let dps = psi_t - psi_p;
         let s0 = (am * am * adt * adt / (b.jy * dps * dps + am * adt * adt)).min(0.999 * amin);
-        let g = -(-s0 / amin).ln_1p();
-        // a warm start, else the model's guess
-        let g = seed
-            .filter(|&sd| sd > 0.0 && sd < amin)
-            .map_or(g, |sd| -(-sd / amin).ln_1p());
+        // a warm start, else the quadrature model's root (from the constant-a one)
+        let sd = match seed.filter(|&sd| sd > 0.0 && sd < amin) {
+            Some(sd) => sd,
+            None => model_root(b, psi_p, psi_t, adt, amin, s0),
+        };
+        let g = -(-sd / amin).ln_1p();
         if g > 0.0
             && let Some(r) = newton_monotone_v(b, psi_p, psi_t, adt, g)
         {
