@@ -85,8 +85,8 @@ fn newton_monotone(
 fn model_root(b: &Band, psi_p: f64, psi_t: f64, adt: f64, s_cap: f64, s0: f64) -> f64 {
     use crate::geometry::quad::{W16 as W, X16 as X};
     let (lo, hi) = (psi_p.min(psi_t), psi_p.max(psi_t));
-    // (a, sqrt(a), weight) at the nodes
-    let mut nodes = [(0.0, 0.0, 0.0); 48];
+    // (a, weight / sqrt(a)) at the nodes
+    let mut nodes = [(0.0, 0.0); 48];
     let mut n = 0;
     let mut piece = |u: f64, v: f64, times: f64| {
         if v <= u || times <= 0.0 {
@@ -96,7 +96,7 @@ fn model_root(b: &Band, psi_p: f64, psi_t: f64, adt: f64, s_cap: f64, s0: f64) -
         for (x, w) in X.iter().zip(W) {
             for psi in [m - h * x, m + h * x] {
                 let a = b.a(psi);
-                nodes[n] = (a, a.sqrt(), times * h * w);
+                nodes[n] = (a, times * h * w / a.sqrt());
                 n += 1;
             }
         }
@@ -117,14 +117,15 @@ fn model_root(b: &Band, psi_p: f64, psi_t: f64, adt: f64, s_cap: f64, s0: f64) -
     for _ in 0..30 {
         let s = c * c;
         let (mut i1, mut j) = (0.0, 0.0);
-        for &(a, sa, w) in nodes {
+        for &(a, w) in nodes {
             let r = 1.0 / (a - s);
-            let f = w * r.sqrt() / sa;
+            let f = w * r.sqrt();
             i1 += f;
             j += 0.5 * f * r;
         }
         let g = sj * c * i1 - adt;
-        if g.abs() <= 1e-12 * adt {
+        // a seed: the model itself is 1e-5 to 1e-2 off, so no need to resolve it further
+        if g.abs() <= 1e-8 * adt {
             return s;
         }
         if g < 0.0 {
