@@ -488,6 +488,13 @@ async fn one_long_interval_holds_no_request() {
     let r = app.run(&id, &json!({"rate": "max", "until": 1e6})).await;
     assert_eq!(r.status, StatusCode::OK, "{}", r.text);
     tokio::time::sleep(Duration::from_millis(300)).await;
+    // Still inside its first interval: what follows exercises the interrupt.
+    let st = app.state(&id).await.body;
+    assert_eq!(
+        (st["running"].clone(), f(&st["t"])),
+        (json!(true), 0.0),
+        "{st}"
+    );
     let calm = json!({"type": "geometric_pd", "alpha": 1, "beta": 2});
     let r = tokio::time::timeout(Duration::from_secs(3), app.put_controller(&id, &calm))
         .await
@@ -506,6 +513,15 @@ async fn one_long_interval_holds_no_request() {
     let r = app.put_controller(&id, &stiff_body()["controller"]).await;
     assert_eq!(r.status, StatusCode::OK, "{}", r.text);
     tokio::time::sleep(Duration::from_millis(300)).await;
+    // Stuck in one interval again (the time stands still while it runs).
+    let t_stiff = f(&app.state(&id).await.body["t"]);
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let st = app.state(&id).await.body;
+    assert_eq!(
+        (st["running"].clone(), f(&st["t"])),
+        (json!(true), t_stiff),
+        "{st}"
+    );
     let r = tokio::time::timeout(Duration::from_secs(3), app.pause(&id))
         .await
         .expect("the pause does not wait for the interval");
