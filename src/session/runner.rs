@@ -63,6 +63,14 @@ fn rate_op(rate: RunRate, until: Option<f64>) -> Op {
     }
 }
 
+/// A run's `until` must lie after the session's time `t`.
+fn check_until(t: f64, until: Option<f64>) -> Result<(), SessionError> {
+    match until {
+        Some(u) if !(u.is_finite() && u > t) => Err(RequestError::Until { t, until: u }.into()),
+        _ => Ok(()),
+    }
+}
+
 impl Session {
     /// Start (or re-rate) a run, durably. Errors when `rate` or `until` is invalid.
     pub async fn run(
@@ -80,12 +88,7 @@ impl Session {
         }
         // Checked again in turn below; here so that a run refused anyway does not make a running
         // session give way part-way through an interval (time only moves forward).
-        let t = self.time_dt().0;
-        if let Some(u) = until
-            && !(u.is_finite() && u > t)
-        {
-            return Err(RequestError::Until { t, until: u }.into());
-        }
+        check_until(self.time_dt().0, until)?;
         self.check_free()?;
         let this = self.clone();
         let mut generation = 0;
@@ -94,13 +97,7 @@ impl Session {
             Log::Op(rate_op(rate, until)),
             move |d| {
                 // Checked in turn: the time cannot move between the check and the run start.
-                let t = d.sim.time();
-                match until {
-                    Some(u) if !(u.is_finite() && u > t) => {
-                        Err(RequestError::Until { t, until: u }.into())
-                    }
-                    _ => Ok(()),
-                }
+                check_until(d.sim.time(), until)
             },
             |_| generation = this.start_running(rate, until),
         )

@@ -555,6 +555,18 @@ pub fn fig10_inertia() -> Value {
     json!({"iz": 2, "jx": 1, "jy": 4, "jz": 2})
 }
 
+/// A loop so stiff that one output interval is more work than a request may do: geometric PD
+/// with alpha = 1e9 and no damping on the Figure-10 inertia, DOPRI5 at rtol 1e-10. It swings
+/// through the setpoint at ~3e4 rad/s, so one 10 ms interval needs ~1e6 adaptive steps (seconds
+/// in a release build, far longer in a debug one).
+pub fn stiff_body() -> Value {
+    json!({"inertia": fig10_inertia(),
+           "initial": {"theta_dot": 0.6123, "phi_dot": 0.3535},
+           "integrator": {"method": "dopri5", "dt": 0.01, "rtol": 1e-10, "atol": 1e-12},
+           "controller": {"type": "geometric_pd", "alpha": 1e9, "beta": 0},
+           "reference": {"type": "setpoint", "theta": 1, "phi": 0.5}})
+}
+
 /// Next JSON text frame (skipping control and binary frames), with a deadline.
 pub async fn next_json(ws: &mut Ws) -> Value {
     loop {

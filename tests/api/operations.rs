@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 use reqwest::{Method, StatusCode};
 use serde_json::{Value, json};
 
-use crate::helpers::{Reply, TestApp, assert_problem, f, fig10_inertia, next_json};
+use crate::helpers::{Reply, TestApp, assert_problem, f, fig10_inertia, next_json, stiff_body};
 
 /// A free motion (open loop, RK4): deterministic, so two sessions made alike stay alike.
 fn body() -> Value {
@@ -460,22 +460,19 @@ async fn heavy_work_beyond_the_quota_or_the_queue_is_refused() {
     assert_eq!(f(&a.state(&id).await.body["t"]), 0.0);
 }
 
-/// Cancelling an operation stuck inside one long interval (geometric PD with alpha = 1e9 and
-/// no damping under DOPRI5 at rtol 1e-10: ~1e6 adaptive steps per 10 ms interval) is answered
+/// Cancelling an operation stuck inside one long interval ([`stiff_body`]) is answered
 /// at once, not when the interval ends, and leaves the session as it was.
 #[tokio::test]
 async fn cancelling_inside_one_long_interval_is_prompt() {
     let app = TestApp::spawn().await;
-    let id = app
-        .create(&json!({"inertia": fig10_inertia(),
-            "initial": {"theta_dot": 0.6123, "phi_dot": 0.3535},
-            "integrator": {"method": "dopri5", "dt": 0.01, "rtol": 1e-10, "atol": 1e-12},
-            "controller": {"type": "geometric_pd", "alpha": 1e9, "beta": 0},
-            "reference": {"type": "setpoint", "theta": 1, "phi": 0.5}}))
-        .await;
+    let id = app.create(&stiff_body()).await;
     let before = app.state(&id).await.body;
     let location = start_long(&app, &id).await;
     tokio::time::sleep(Duration::from_millis(300)).await;
+    // Still inside its first interval: the cancel meets a long interval.
+    let r = get_op(&app, &location).await;
+    assert_eq!(r.body["status"], "running", "{}", r.text);
+    assert_eq!(f(&r.body["progress"]), 0.0, "{}", r.text);
     let r = tokio::time::timeout(
         Duration::from_secs(3),
         app.request(Method::DELETE, &location, None, ""),

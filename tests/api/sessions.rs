@@ -3,7 +3,7 @@
 use reqwest::{Method as M, StatusCode};
 use serde_json::{Value, json};
 
-use crate::helpers::{TestApp, assert_problem, f, fig10_inertia};
+use crate::helpers::{TestApp, assert_problem, f, stiff_body};
 
 fn fig10_session(method: &str) -> Value {
     json!({
@@ -436,18 +436,6 @@ async fn a_small_history_downloads_whole_while_the_session_runs_flat_out() {
         }
     }
     app.pause(&id).await;
-}
-
-/// A loop so stiff that one output interval is more work than a request may do: geometric PD
-/// with alpha = 1e9 and no damping on the Figure-10 inertia, DOPRI5 at rtol 1e-10. It swings
-/// through the setpoint at ~3e4 rad/s, so one 10 ms interval needs ~1e6 adaptive steps (seconds
-/// in a release build, far longer here).
-fn stiff_body() -> Value {
-    json!({"inertia": fig10_inertia(),
-           "initial": {"theta_dot": 0.6123, "phi_dot": 0.3535},
-           "integrator": {"method": "dopri5", "dt": 0.01, "rtol": 1e-10, "atol": 1e-12},
-           "controller": {"type": "geometric_pd", "alpha": 1e9, "beta": 0},
-           "reference": {"type": "setpoint", "theta": 1, "phi": 0.5}})
 }
 
 /// Nothing waits on one long interval: a hand step stops at its wall-time budget part-way
