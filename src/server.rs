@@ -397,21 +397,29 @@ async fn bootstrap(
         Some(Location::Dir { path, .. }) => {
             let file = path.join(ADMIN_TOKEN_FILE);
             write_private(&file, &secret).map_err(|e| b(format!("{}: {e}", file.display())))?;
-            eprintln!(
+            say(&format!(
                 "gimbald: created an admin token, saved in {file} (readable by you only). Use it with\n  \
                  export GIMBALD_TOKEN=$(cat {file})\n  \
                  curl -H \"Authorization: Bearer $GIMBALD_TOKEN\" ...\n\
-                 Make tokens for others with `gimbald token create --tenant NAME`.",
+                 Make tokens for others with `gimbald token create --tenant NAME`.\n",
                 file = file.display()
-            );
+            ));
         }
-        _ => eprintln!(
+        _ => say(&format!(
             "gimbald: created an admin token (shown only now; this store keeps only its hash):\n  \
              export GIMBALD_TOKEN={secret}\n  \
-             curl -H \"Authorization: Bearer $GIMBALD_TOKEN\" ..."
-        ),
+             curl -H \"Authorization: Bearer $GIMBALD_TOKEN\" ...\n"
+        )),
     }
     Ok(Some(secret))
+}
+
+/// Print a message to standard error in one write. `eprintln!` with arguments writes it in
+/// pieces, and the log lines, which a background thread writes to standard output, can land
+/// between them when both go to one file: a token cut in two by a log line can't be copied.
+fn say(text: &str) {
+    use std::io::Write;
+    let _ = std::io::stderr().lock().write_all(text.as_bytes());
 }
 
 /// Write a file only its owner can read.
