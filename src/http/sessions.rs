@@ -366,10 +366,23 @@ pub async fn get_state(
     AxState(state): AxState<AppState>,
     Extension(who): Extension<Principal>,
     ApiPath(id): ApiPath<String>,
-) -> Result<ApiJson<StateView>, ApiError> {
-    Ok(ApiJson(StateView::of(
-        &lookup(&state, &who, &id)?.snapshot(),
-    )?))
+) -> Result<Response, ApiError> {
+    // Encoded once per change of the session: pollers of a paused session, or of a running
+    // one faster than its runner ticks, share the bytes.
+    let body = lookup(&state, &who, &id)?.encoded_view(|snap| {
+        let view = StateView::of(snap)?;
+        serde_json::to_vec(&view)
+            .map(axum::body::Bytes::from)
+            .map_err(|e| ApiError::new(ProblemType::Internal, e.to_string()))
+    })?;
+    Ok((
+        [(
+            axum::http::header::CONTENT_TYPE,
+            axum::http::HeaderValue::from_static("application/json"),
+        )],
+        body,
+    )
+        .into_response())
 }
 
 /// The recorded history of a session, as JSON, CSV or MCAP.

@@ -2,6 +2,7 @@
 //! path every mutation goes through ([`Session::mutate`]).
 
 use std::collections::VecDeque;
+use std::ops::{Deref, DerefMut};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 
@@ -51,6 +52,35 @@ pub(super) struct SessionData {
     pub(super) changes: u64,
     /// Where the session's durable log stands.
     pub(super) log: LogPosition,
+    /// Counts mutable accesses ([`DataGuard`]): while it stands still, nothing here changed.
+    version: u64,
+}
+
+/// The locked data of a session. Every mutable access counts as a change
+/// ([`SessionData::version`], even one that writes back the same values), so a view made from
+/// a version is current for as long as the version stays.
+pub(super) struct DataGuard<'a>(MutexGuard<'a, SessionData>);
+
+impl Deref for DataGuard<'_> {
+    type Target = SessionData;
+    fn deref(&self) -> &SessionData {
+        &self.0
+    }
+}
+
+impl DerefMut for DataGuard<'_> {
+    fn deref_mut(&mut self) -> &mut SessionData {
+        self.0.version = self.0.version.wrapping_add(1);
+        &mut self.0
+    }
+}
+
+/// A session's state as the HTTP layer last encoded it, and what it was made from.
+#[derive(Debug)]
+struct EncodedView {
+    version: u64,
+    run: RunInfo,
+    body: bytes::Bytes,
 }
 
 /// Where a session's durable log stands (unused without a journal).
@@ -129,6 +159,8 @@ pub struct Session {
     operation: Mutex<Option<Uuid>>,
     /// Progress of the long step in progress, if any, for streams.
     pub(super) progress: tokio::sync::watch::Sender<Option<ProgressReport>>,
+    /// The last encoded state ([`Session::encoded_view`]).
+    view: Mutex<Option<EncodedView>>,
 }
 
 /// A consistent copy of a session's current state.
@@ -146,6 +178,8 @@ pub struct Snapshot {
     pub run: RunInfo,
     /// How it was restored, if it was.
     pub restored: Option<Restored>,
+    /// The data's version this copy was taken at ([`SessionData::version`]).
+    pub version: u64,
 }
 
 /// What a step did.
@@ -405,6 +439,7 @@ impl Session {
             events: VecDeque::new(),
             changes: 0,
             log: LogPosition::default(),
+            version: 0,
         };
         Self {
             id,
@@ -423,13 +458,14 @@ impl Session {
             waiting: AtomicUsize::new(0),
             operation: Mutex::new(None),
             progress: tokio::sync::watch::Sender::new(None),
+            view: Mutex::new(None),
         }
     }
 
-    pub(super) fn lock(&self) -> MutexGuard<'_, SessionData> {
+    pub(super) fn lock(&self) -> DataGuard<'_> {
         // A panic while holding the lock cannot leave the data half-written (commits are
         // single assignments), so a poisoned lock is still safe to use.
-        self.data.lock().unwrap_or_else(|e| e.into_inner())
+        DataGuard(self.data.lock().unwrap_or_else(|e| e.into_inner()))
     }
 
     /// Where a restored session's log stands.
@@ -462,7 +498,35 @@ impl Session {
             evicted: d.history.evicted(),
             run,
             restored: self.restored,
+            version: d.version,
         }
+    }
+
+    /// The state encoded by `encode` from a [`Snapshot`], made again only when the session
+    /// changed since the last call (its data's version or its run state): a state polled
+    /// faster than the session steps, or a paused one, is encoded once. What `encode` fails
+    /// with is not kept.
+    pub fn encoded_view<E>(
+        &self,
+        encode: impl FnOnce(&Snapshot) -> Result<bytes::Bytes, E>,
+    ) -> Result<bytes::Bytes, E> {
+        let view = || self.view.lock().unwrap_or_else(|e| e.into_inner());
+        let run = self.run_info();
+        let version = self.lock().version;
+        if let Some(v) = &*view()
+            && v.version == version
+            && v.run == run
+        {
+            return Ok(v.body.clone());
+        }
+        let snap = self.snapshot();
+        let body = encode(&snap)?;
+        *view() = Some(EncodedView {
+            version: snap.version,
+            run: snap.run,
+            body: body.clone(),
+        });
+        Ok(body)
     }
 
     /// Mark the session deleted (durably first): its run stops and its streams close.

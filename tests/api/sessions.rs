@@ -3,7 +3,7 @@
 use reqwest::{Method as M, StatusCode};
 use serde_json::{Value, json};
 
-use crate::helpers::{TestApp, assert_problem, f, stiff_body};
+use crate::helpers::{TestApp, assert_problem, f, fig10_inertia, stiff_body};
 
 fn fig10_session(method: &str) -> Value {
     json!({
@@ -515,4 +515,61 @@ async fn one_long_interval_holds_no_request() {
         .expect("the pause does not wait for the interval");
     assert_eq!(r.status, StatusCode::OK, "{}", r.text);
     assert_eq!(app.state(&id).await.body["running"], false);
+}
+
+/// GET state is encoded once per change of the session and reused while nothing changes: after
+/// every kind of change it equals the state the change itself answered with (made afresh from
+/// the session), and two reads with nothing between them give the same bytes.
+#[tokio::test]
+async fn the_state_read_after_each_change_is_the_state_the_change_answered() {
+    let app = TestApp::spawn().await;
+    let r = app
+        .create_session(&json!({"inertia": fig10_inertia(),
+            "controller": {"type": "pid", "kp": [4, 4], "kd": [4, 4]},
+            "reference": {"type": "setpoint", "theta": 1, "phi": 0.5}}))
+        .await;
+    assert_eq!(r.status, StatusCode::CREATED, "{}", r.text);
+    let id = r.body["id"].as_str().unwrap().to_string();
+    let read = || app.state(&id);
+    let first = read().await;
+    assert_eq!(first.body, r.body["state"]);
+    assert_eq!(read().await.text, first.text);
+
+    let r = app.step(&id, &json!({"steps": 7})).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text);
+    let after = read().await.body;
+    assert_eq!(after, r.body["state"]);
+    assert!((f(&after["t"]) - 0.07).abs() < 1e-12, "{after}");
+
+    let r = app
+        .put_controller(
+            &id,
+            &json!({"type": "computed_torque", "kp": [9, 9], "kd": [6, 6]}),
+        )
+        .await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text);
+    let after = read().await.body;
+    assert_eq!(after, r.body["state"]);
+    assert_eq!(after["controller"], "computed_torque");
+
+    let r = app
+        .put_reference(&id, &json!({"type": "setpoint", "theta": -1, "phi": 0.25}))
+        .await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text);
+    let after = read().await.body;
+    assert_eq!(after, r.body["state"]);
+    assert_eq!(f(&after["reference"]["theta"]), -1.0, "{after}");
+
+    // A run changes the run state and then the state at every tick; paused, it stands still.
+    let r = app.run(&id, &json!({"rate": 1.0})).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text);
+    assert_eq!(read().await.body["running"], true);
+    tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    let r = app.pause(&id).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.text);
+    let after = read().await;
+    assert_eq!(after.body, r.body);
+    assert_eq!(after.body["running"], false);
+    assert!(f(&after.body["t"]) > 0.07, "{}", after.text);
+    assert_eq!(read().await.text, after.text);
 }
