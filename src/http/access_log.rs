@@ -8,7 +8,6 @@
 //! and an access event inside a span, goes to the generic formatter.
 
 use std::fmt;
-use std::io::Write as _;
 
 use tracing::field::{Field, Visit};
 use tracing::{Event, Subscriber};
@@ -47,39 +46,38 @@ where
         if event.metadata().target() != TARGET || ctx.lookup_current().is_some() {
             return self.inner.format_event(ctx, writer, event);
         }
-        let mut line = Vec::with_capacity(256);
-        line.extend_from_slice(b"{\"timestamp\":\"");
+        let mut line = String::with_capacity(512);
+        line.push_str("{\"timestamp\":\"");
         rfc3339_micros(&mut line, std::time::SystemTime::now());
-        line.extend_from_slice(b"\",\"level\":\"");
-        line.extend_from_slice(event.metadata().level().as_str().as_bytes());
-        line.extend_from_slice(b"\",\"fields\":{");
+        line.push_str("\",\"level\":\"");
+        line.push_str(event.metadata().level().as_str());
+        line.push_str("\",\"fields\":{");
         let mut fields = Fields {
             out: &mut line,
             first: true,
         };
         event.record(&mut fields);
-        line.extend_from_slice(b"},\"target\":");
+        line.push_str("},\"target\":");
         json_str(&mut line, TARGET);
-        line.extend_from_slice(b"}\n");
-        // Only whole UTF-8 strings and ASCII went in.
-        writer.write_str(std::str::from_utf8(&line).map_err(|_| fmt::Error)?)
+        line.push_str("}\n");
+        writer.write_str(&line)
     }
 }
 
 /// Writes an event's fields as JSON members.
 struct Fields<'a> {
-    out: &'a mut Vec<u8>,
+    out: &'a mut String,
     first: bool,
 }
 
 impl Fields<'_> {
     fn key(&mut self, field: &Field) {
         if !self.first {
-            self.out.push(b',');
+            self.out.push(',');
         }
         self.first = false;
         json_str(self.out, field.name());
-        self.out.push(b':');
+        self.out.push(':');
     }
 }
 
@@ -91,46 +89,118 @@ impl Visit for Fields<'_> {
 
     fn record_u64(&mut self, field: &Field, value: u64) {
         self.key(field);
-        let _ = write!(self.out, "{value}");
+        digits(self.out, value, 1);
     }
 
     fn record_i64(&mut self, field: &Field, value: i64) {
         self.key(field);
-        let _ = write!(self.out, "{value}");
+        if value < 0 {
+            self.out.push('-');
+        }
+        digits(self.out, value.unsigned_abs(), 1);
     }
 
     fn record_bool(&mut self, field: &Field, value: bool) {
         self.key(field);
-        self.out
-            .extend_from_slice(if value { b"true" } else { b"false" });
+        self.out.push_str(if value { "true" } else { "false" });
     }
 
     fn record_debug(&mut self, field: &Field, value: &dyn fmt::Debug) {
         self.key(field);
-        json_str(self.out, &format!("{value:?}"));
+        self.out.push('"');
+        let _ = fmt::Write::write_fmt(&mut Escaping(self.out), format_args!("{value:?}"));
+        self.out.push('"');
     }
 }
 
-/// `s` as a JSON string (quoted and escaped by serde_json).
-fn json_str(out: &mut Vec<u8>, s: &str) {
-    let _ = serde_json::to_writer(&mut *out, s);
+/// `s` as a JSON string, escaped as serde_json escapes it (`"`, `\\`, and the control
+/// characters below U+0020: the short escapes where JSON has them, `\u00XX` otherwise). Field
+/// names, methods, routes and tenants need none: they are copied whole.
+fn json_str(out: &mut String, s: &str) {
+    out.push('"');
+    escape_into(out, s);
+    out.push('"');
+}
+
+/// The inside of [`json_str`]: `s` escaped, without the quotes.
+fn escape_into(out: &mut String, s: &str) {
+    let plain = |b: &u8| *b >= 0x20 && *b != b'"' && *b != b'\\';
+    if s.as_bytes().iter().all(plain) {
+        out.push_str(s);
+        return;
+    }
+    let mut start = 0;
+    for (i, b) in s.bytes().enumerate() {
+        let short = match b {
+            b'"' => "\\\"",
+            b'\\' => "\\\\",
+            b'\n' => "\\n",
+            b'\r' => "\\r",
+            b'\t' => "\\t",
+            0x08 => "\\b",
+            0x0c => "\\f",
+            0..=0x1f => "",
+            _ => continue,
+        };
+        out.push_str(&s[start..i]);
+        if short.is_empty() {
+            const HEX: &[u8; 16] = b"0123456789abcdef";
+            out.push_str("\\u00");
+            out.push(char::from(HEX[usize::from(b >> 4)]));
+            out.push(char::from(HEX[usize::from(b & 15)]));
+        } else {
+            out.push_str(short);
+        }
+        start = i + 1;
+    }
+    out.push_str(&s[start..]);
+}
+
+/// Writes what is formatted into it as the inside of a JSON string.
+struct Escaping<'a>(&'a mut String);
+
+impl fmt::Write for Escaping<'_> {
+    fn write_str(&mut self, s: &str) -> fmt::Result {
+        escape_into(self.0, s);
+        Ok(())
+    }
+}
+
+/// `v` in decimal, zero-padded to at least `width` digits.
+fn digits(out: &mut String, mut v: u64, width: usize) {
+    let mut buf = [0u8; 20];
+    let mut n = 0;
+    while v > 0 || n < width {
+        buf[19 - n] = b'0' + (v % 10) as u8;
+        v /= 10;
+        n += 1;
+    }
+    for &d in &buf[20 - n..] {
+        out.push(char::from(d));
+    }
 }
 
 /// `t` as RFC 3339 UTC with microseconds (`2026-12-23T23:09:51.252760Z`), the generic
 /// formatter's timestamp.
-fn rfc3339_micros(out: &mut Vec<u8>, t: std::time::SystemTime) {
+fn rfc3339_micros(out: &mut String, t: std::time::SystemTime) {
     let d = t.duration_since(std::time::UNIX_EPOCH).unwrap_or_default();
     let secs = d.as_secs();
     let (days, rem) = (secs / 86_400, secs % 86_400);
     let (y, m, dd) = civil_from_days(days as i64);
-    let _ = write!(
-        out,
-        "{y:04}-{m:02}-{dd:02}T{:02}:{:02}:{:02}.{:06}Z",
-        rem / 3600,
-        rem / 60 % 60,
-        rem % 60,
-        d.subsec_micros()
-    );
+    digits(out, y.max(0) as u64, 4);
+    out.push('-');
+    digits(out, m.into(), 2);
+    out.push('-');
+    digits(out, dd.into(), 2);
+    out.push('T');
+    digits(out, rem / 3600, 2);
+    out.push(':');
+    digits(out, rem / 60 % 60, 2);
+    out.push(':');
+    digits(out, rem % 60, 2);
+    out.push('.');
+    digits(out, d.subsec_micros().into(), 6);
+    out.push('Z');
 }
 
 /// The proleptic Gregorian date of a day count from 1970-01-01 (H. Hinnant's `civil_from_days`).
@@ -218,16 +288,38 @@ mod tests {
     }
 
     #[test]
+    fn strings_are_escaped_as_serde_json_escapes_them() {
+        let mut all: String = (0u8..0x80).map(char::from).collect();
+        all.push_str("ü€😀 end");
+        for s in [all.as_str(), "", "plain", "\\\"", "a\u{1f}b\u{7f}"] {
+            let mut out = String::new();
+            json_str(&mut out, s);
+            assert_eq!(out, serde_json::to_string(s).unwrap());
+        }
+        let mut out = String::new();
+        for (v, w, text) in [
+            (0, 1, "0"),
+            (7, 2, "07"),
+            (123_456, 6, "123456"),
+            (u64::MAX, 1, "18446744073709551615"),
+        ] {
+            out.clear();
+            digits(&mut out, v, w);
+            assert_eq!(out, text);
+        }
+    }
+
+    #[test]
     fn dates_from_day_counts() {
         // Known dates: the epoch, a leap day, the turn of a century, and Unix time 2e9.
         assert_eq!(civil_from_days(0), (1970, 1, 1));
         assert_eq!(civil_from_days(11_016), (2000, 2, 29));
         assert_eq!(civil_from_days(10_957), (2000, 1, 1));
-        let mut s = Vec::new();
+        let mut s = String::new();
         rfc3339_micros(
             &mut s,
             std::time::UNIX_EPOCH + std::time::Duration::from_micros(2_000_000_000_000_001),
         );
-        assert_eq!(s, b"2033-05-18T03:33:20.000001Z");
+        assert_eq!(s, "2033-05-18T03:33:20.000001Z");
     }
 }
