@@ -12,10 +12,6 @@ use super::state::AppState;
 use super::wire::{ApiError, ProblemType};
 use crate::auth::Principal;
 
-/// The tenant a request acted for, left in its response's extensions for the access log.
-#[derive(Debug, Clone)]
-pub struct Tenant(pub String);
-
 fn unauthorized(detail: &str) -> Response {
     let mut r = ApiError::new(ProblemType::Unauthorized, detail).into_response();
     r.headers_mut().insert(
@@ -39,10 +35,15 @@ fn ticket_of(req: &Request) -> Option<String> {
     })
 }
 
-/// The middleware: authenticate `/v1` requests and attach their [`Principal`].
-pub async fn authenticate(State(state): State<AppState>, mut req: Request, next: Next) -> Response {
+/// Authenticate a `/v1` request, attach its [`Principal`] and run it. Also returns the tenant it
+/// acted for, if any, for the access log.
+pub async fn authenticate(
+    State(state): State<AppState>,
+    mut req: Request,
+    next: Next,
+) -> (Response, Option<String>) {
     if !req.uri().path().starts_with("/v1/") {
-        return next.run(req).await;
+        return (next.run(req).await, None);
     }
     let auth = &state.auth;
     let who = if !auth.enabled {
@@ -52,23 +53,28 @@ pub async fn authenticate(State(state): State<AppState>, mut req: Request, next:
             v.strip_prefix("Bearer ")
                 .or_else(|| v.strip_prefix("bearer "))
         }) else {
-            return unauthorized("the Authorization header must be `Bearer <token>`");
+            return (
+                unauthorized("the Authorization header must be `Bearer <token>`"),
+                None,
+            );
         };
         match auth.keyring.lookup(secret.trim()) {
             Some(p) => Some(p),
-            None => return unauthorized("unknown or revoked token"),
+            None => return (unauthorized("unknown or revoked token"), None),
         }
     } else if let Some(t) = ticket_of(&req) {
         match auth.redeem(&t) {
             Some(p) => Some(p),
-            None => return unauthorized("unknown, used or expired stream ticket"),
+            None => {
+                return (unauthorized("unknown, used or expired stream ticket"), None);
+            }
         }
     } else {
         None
     };
     match who {
         Some(p) => {
-            let tenant = Tenant(p.tenant.clone());
+            let tenant = Some(p.tenant.clone());
             if let Err(wait) = state.limits.admit(&p) {
                 super::gate::rejected("rate");
                 let mut r = ApiError::new(
@@ -80,17 +86,17 @@ pub async fn authenticate(State(state): State<AppState>, mut req: Request, next:
                 if let Ok(v) = axum::http::HeaderValue::from_str(&secs.to_string()) {
                     r.headers_mut().insert(axum::http::header::RETRY_AFTER, v);
                 }
-                r.extensions_mut().insert(tenant);
-                return r;
+                return (r, tenant);
             }
             req.extensions_mut().insert(p);
-            let mut r = next.run(req).await;
-            r.extensions_mut().insert(tenant);
-            r
+            (next.run(req).await, tenant)
         }
-        None => unauthorized(
-            "authentication required: send `Authorization: Bearer <token>` (a stream may use \
-             `?ticket=` from POST /v1/stream-tickets instead)",
+        None => (
+            unauthorized(
+                "authentication required: send `Authorization: Bearer <token>` (a stream may use \
+                 `?ticket=` from POST /v1/stream-tickets instead)",
+            ),
+            None,
         ),
     }
 }

@@ -10,12 +10,16 @@ use utoipa::PartialSchema;
 use super::contract;
 use super::wire::{ApiError, ProblemType};
 
-/// How long a handler waits for a request's body (set per request from the server's edges).
+/// How long a handler waits for a request's body: the server's edge setting, taken from the
+/// router's state (`FromRef`), so nothing is attached to each request.
 #[derive(Debug, Clone, Copy)]
 pub struct BodyReadTimeout(pub std::time::Duration);
 
-/// Without a server's setting (a router driven directly).
-const DEFAULT_BODY_READ_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(30);
+impl axum::extract::FromRef<super::state::AppState> for BodyReadTimeout {
+    fn from_ref(state: &super::state::AppState) -> Self {
+        Self(state.body_read_timeout)
+    }
+}
 
 /// A JSON body, validated against its published schema ([`contract`]) and then parsed:
 /// 415 without a JSON content type, 413 over the body limit, 408 `request-timeout` for a body
@@ -51,6 +55,7 @@ impl<T, S> FromRequest<S> for ApiJson<T>
 where
     T: DeserializeOwned + PartialSchema,
     S: Send + Sync,
+    BodyReadTimeout: axum::extract::FromRef<S>,
 {
     type Rejection = ApiError;
 
@@ -67,10 +72,7 @@ where
                 "Expected request with `Content-Type: application/json`",
             ));
         }
-        let wait = req
-            .extensions()
-            .get::<BodyReadTimeout>()
-            .map_or(DEFAULT_BODY_READ_TIMEOUT, |t| t.0);
+        let wait = <BodyReadTimeout as axum::extract::FromRef<S>>::from_ref(state).0;
         let read = tokio::time::timeout(wait, Bytes::from_request(req, state))
             .await
             .map_err(|_| {

@@ -145,19 +145,13 @@ pub async fn record(state: State<AppState>, req: Request, next: Next) -> Respons
     let method = method_name(req.method());
     let request_id = req.headers().get("x-request-id").cloned();
     let t0 = Instant::now();
-    let mut req = req;
-    req.extensions_mut()
-        .insert(super::extract::BodyReadTimeout(state.body_read_timeout));
-    let resp = super::auth::authenticate(state, req, next).await;
+    let (resp, tenant) = super::auth::authenticate(state, req, next).await;
     let elapsed = t0.elapsed();
     let status = resp.status().as_u16();
     request_metrics(route, &method, status).record(elapsed.as_secs_f64());
     // Target `super::access_log::TARGET` (a macro needs the literal).
     if tracing::enabled!(target: "gimbald::access", tracing::Level::INFO) {
-        let tenant = resp
-            .extensions()
-            .get::<super::auth::Tenant>()
-            .map_or("", |t| t.0.as_str());
+        let tenant = tenant.as_deref().unwrap_or("");
         let id = request_id
             .as_ref()
             .and_then(|v| v.to_str().ok())
