@@ -103,10 +103,48 @@ pub fn valid_tenant(name: &str) -> Result<(), String> {
     }
 }
 
+/// A token's SHA-256, as the keyring's key.
+type TokenDigest = [u8; 32];
+
+/// Hashes a [`TokenDigest`] by its first eight bytes: they are already uniform, so the map
+/// needs no hashing of its own (a lookup is one SHA-256, not also a hex string and a SipHash).
+/// Only live tokens are ever inserted, so a caller cannot crowd a bucket.
+#[derive(Debug, Default, Clone, Copy)]
+struct DigestHasher(u64);
+
+impl std::hash::Hasher for DigestHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for (i, b) in bytes.iter().take(8).enumerate() {
+            self.0 ^= u64::from(*b) << (8 * i);
+        }
+    }
+    // The array's length prefix carries nothing.
+    fn write_usize(&mut self, _: usize) {}
+}
+
+type DigestMap = HashMap<TokenDigest, Principal, std::hash::BuildHasherDefault<DigestHasher>>;
+
+/// A stored hash (64 hex digits) as bytes; `None` if it is not one.
+fn digest_of_hex(hex: &str) -> Option<TokenDigest> {
+    let b = hex.as_bytes();
+    if b.len() != 64 {
+        return None;
+    }
+    let nibble = |c: u8| char::from(c).to_digit(16).map(|d| d as u8);
+    let mut out = [0u8; 32];
+    for (i, o) in out.iter_mut().enumerate() {
+        *o = (nibble(b[2 * i])? << 4) | nibble(b[2 * i + 1])?;
+    }
+    Some(out)
+}
+
 /// The live tokens, by hash.
 #[derive(Debug, Default)]
 pub struct Keyring {
-    by_hash: RwLock<HashMap<String, Principal>>,
+    by_hash: RwLock<DigestMap>,
 }
 
 impl Keyring {
@@ -115,14 +153,14 @@ impl Keyring {
         let map = records
             .iter()
             .filter(|r| r.revoked.is_none())
-            .map(|r| {
-                (
-                    r.hash.clone(),
+            .filter_map(|r| {
+                Some((
+                    digest_of_hex(&r.hash)?,
                     Principal {
                         tenant: r.tenant.clone(),
                         admin: r.admin,
                     },
-                )
+                ))
             })
             .collect();
         *self.by_hash.write().unwrap_or_else(|e| e.into_inner()) = map;
@@ -130,12 +168,14 @@ impl Keyring {
 
     /// Add one live token.
     pub fn insert(&self, record: &TokenRecord) {
-        if record.revoked.is_none() {
+        if record.revoked.is_none()
+            && let Some(digest) = digest_of_hex(&record.hash)
+        {
             self.by_hash
                 .write()
                 .unwrap_or_else(|e| e.into_inner())
                 .insert(
-                    record.hash.clone(),
+                    digest,
                     Principal {
                         tenant: record.tenant.clone(),
                         admin: record.admin,
@@ -152,7 +192,7 @@ impl Keyring {
         self.by_hash
             .read()
             .unwrap_or_else(|e| e.into_inner())
-            .get(&hash(secret))
+            .get(&<TokenDigest>::from(Sha256::digest(secret.as_bytes())))
             .cloned()
     }
 }
@@ -185,6 +225,33 @@ mod tests {
         rec.revoked = Some(1);
         k.replace(&[rec]);
         assert_eq!(k.lookup(&secret), None);
+    }
+
+    #[test]
+    fn the_keyring_finds_each_of_many_tokens_and_nothing_else() {
+        // The stored hex hash and the digest the lookup computes are the same bytes.
+        let abc: TokenDigest = Sha256::digest(b"abc").into();
+        assert_eq!(digest_of_hex(&hash("abc")), Some(abc));
+        assert_eq!(digest_of_hex("xyz"), None);
+        assert_eq!(digest_of_hex(&"g".repeat(64)), None);
+        let k = Keyring::default();
+        let tokens: Vec<_> = (0..2_000)
+            .map(|i| new_token(&format!("t{}", i % 7), i % 3 == 0, 0))
+            .collect();
+        let (first, rest) = tokens.split_at(1_000);
+        k.replace(&first.iter().map(|(_, r)| r.clone()).collect::<Vec<_>>());
+        for (_, r) in rest {
+            k.insert(r);
+        }
+        for (secret, r) in &tokens {
+            let p = k.lookup(secret).expect("a live token is found");
+            assert_eq!((p.tenant.as_str(), p.admin), (r.tenant.as_str(), r.admin));
+            // The same hash under another prefix, or one digit changed, is nobody.
+            assert_eq!(k.lookup(&secret.replacen("gmb_", "gmx_", 1)), None);
+            let mut wrong = secret.clone().into_bytes();
+            wrong[40] = if wrong[40] == b'0' { b'1' } else { b'0' };
+            assert_eq!(k.lookup(std::str::from_utf8(&wrong).unwrap()), None);
+        }
     }
 
     #[test]
