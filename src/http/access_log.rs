@@ -124,8 +124,11 @@ fn json_str(out: &mut String, s: &str) {
 
 /// The inside of [`json_str`]: `s` escaped, without the quotes.
 fn escape_into(out: &mut String, s: &str) {
-    let plain = |b: &u8| *b >= 0x20 && *b != b'"' && *b != b'\\';
-    if s.as_bytes().iter().all(plain) {
+    // Without early exit, so the compiler can test many bytes at a time.
+    let special = s.as_bytes().iter().fold(false, |any, &b| {
+        any | (b < 0x20) | (b == b'"') | (b == b'\\')
+    });
+    if !special {
         out.push_str(s);
         return;
     }
