@@ -692,6 +692,7 @@ fn here_at_end<L: StageLaw + ?Sized, const SP: bool>(
     let (t1, plant, reference) = (i.t1, flow.plant, flow.at.reference);
     let trig = next.phi.sin_cos();
     let evaluated = flow.at.eval(t1, next, trig, integral, flow.scratch);
+    let evaluated_ok = evaluated.is_ok();
     let (u, r) = match evaluated {
         Ok((u, dz, r)) => {
             if fsal {
@@ -701,19 +702,23 @@ fn here_at_end<L: StageLaw + ?Sized, const SP: bool>(
                     run.here_scratch = *flow.scratch;
                 }
             }
-            // The sample records the reference even where the law does not read it.
-            let r = if L::READS_REFERENCE {
-                r
-            } else {
-                flow.at.reference_at(t1, [next.theta, next.phi])
-            };
             (u, r)
         }
         // As the report does: a controller that fails here records zero torque (and the next
         // interval fails at its first stage).
-        Err(_) => ([0.0; 2], flow.at.reference_at(t1, [next.theta, next.phi])),
+        Err(_) => ([0.0; 2], RefSample::default()),
     };
-    i.record.then(|| Recorded {
+    if !i.record {
+        return None;
+    }
+    // The sample records the reference even where the law does not read it (or failed); an
+    // interval that is not recorded (`Simulation::advance`) skips that evaluation.
+    let r = if L::READS_REFERENCE && evaluated_ok {
+        r
+    } else {
+        flow.at.reference_at(t1, [next.theta, next.phi])
+    };
+    Some(Recorded {
         torque: plant.saturate(u),
         reference: reference.is_some().then_some(r),
         measured: None,

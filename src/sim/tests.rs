@@ -233,3 +233,55 @@ fn bad_settings_are_rejected() {
     let bad = State::new(f64::NAN, 0.0, 0.0, 0.0);
     assert!(Simulation::new(fig10(), Method::Rk4 { dt: 0.1 }, Input::None, 0.0, bad).is_err());
 }
+
+#[test]
+fn recorded_samples_do_not_depend_on_the_unrecorded_steps_between_them() {
+    use crate::control::{ConstantTorque, Controller, NoControl, Pid};
+    use crate::plant::Plant;
+    use crate::reference::{Reference, Sinusoid};
+    use std::sync::Arc;
+
+    let sinusoid = Sinusoid::new([0.1, -0.2], [0.5, 0.2], [0.2, 0.1], [0.3, 0.0]).unwrap();
+    let laws: [Arc<dyn Controller>; 3] = [
+        Arc::new(NoControl),
+        Arc::new(ConstantTorque::new([0.1, -0.05]).unwrap()),
+        Arc::new(Pid::new([4.0; 2], [0.5; 2], [4.0; 2]).unwrap()),
+    ];
+    let methods = [
+        Method::Rk4 { dt: 1e-3 },
+        Method::Dopri5 {
+            dt: 1e-2,
+            rtol: 1e-9,
+            atol: 1e-9,
+        },
+    ];
+    for law in laws {
+        for method in methods {
+            let sim = || {
+                let control = ControlLoop {
+                    controller: law.clone(),
+                    reference: Some(Arc::new(Reference::Sinusoid(sinusoid))),
+                    control_rate_hz: None,
+                };
+                let s0 = State::new(0.3, -0.2, 0.0, 0.0);
+                Simulation::with_control(fig10(), method, control, Plant::default(), 0.0, s0)
+                    .unwrap()
+            };
+            let (mut every, mut alternate) = (sim(), sim());
+            for k in 0..300 {
+                let recorded = every.step().unwrap();
+                if k % 2 == 0 {
+                    // Not recorded: the sample below must not miss what this skipped.
+                    alternate.advance().unwrap();
+                    continue;
+                }
+                assert_eq!(alternate.step().unwrap(), recorded, "{method:?}, step {k}");
+                // The recorded reference is the reference at the sample's time, whether or
+                // not the law reads it.
+                let r = sinusoid.sample(recorded.t);
+                let want = [r.q[0], r.q[1], r.qdot[0], r.qdot[1]];
+                assert_eq!(recorded.control.unwrap().reference, Some(want));
+            }
+        }
+    }
+}
