@@ -4,8 +4,7 @@
 //! acts for the token's [`Principal`]: its tenant's sessions only, or every session for an
 //! admin. With authentication off every request is the default tenant's admin.
 
-use axum::extract::{Request, State};
-use axum::middleware::Next;
+use axum::extract::Request;
 use axum::response::{IntoResponse, Response};
 
 use super::state::AppState;
@@ -35,15 +34,13 @@ fn ticket_of(req: &Request) -> Option<String> {
     })
 }
 
-/// Authenticate a `/v1` request, attach its [`Principal`] and run it. Also returns the tenant it
-/// acted for, if any, for the access log.
-pub async fn authenticate(
-    State(state): State<AppState>,
-    mut req: Request,
-    next: Next,
-) -> (Response, Option<String>) {
+/// Authenticate a `/v1` request and attach its [`Principal`], before it runs (all of this is
+/// synchronous: the keyring is in memory). `Err` is the answer to give instead (401, or 429 when
+/// the tenant's request rate is used up). Either way, also the tenant it acted for, if any, for
+/// the access log.
+pub fn authenticate(state: &AppState, req: &mut Request) -> (Result<(), Response>, Option<String>) {
     if !req.uri().path().starts_with("/v1/") {
-        return (next.run(req).await, None);
+        return (Ok(()), None);
     }
     let auth = &state.auth;
     let who = if !auth.enabled {
@@ -54,49 +51,52 @@ pub async fn authenticate(
                 .or_else(|| v.strip_prefix("bearer "))
         }) else {
             return (
-                unauthorized("the Authorization header must be `Bearer <token>`"),
+                Err(unauthorized(
+                    "the Authorization header must be `Bearer <token>`",
+                )),
                 None,
             );
         };
         match auth.keyring.lookup(secret.trim()) {
             Some(p) => Some(p),
-            None => return (unauthorized("unknown or revoked token"), None),
+            None => return (Err(unauthorized("unknown or revoked token")), None),
         }
-    } else if let Some(t) = ticket_of(&req) {
+    } else if let Some(t) = ticket_of(req) {
         match auth.redeem(&t) {
             Some(p) => Some(p),
             None => {
-                return (unauthorized("unknown, used or expired stream ticket"), None);
+                return (
+                    Err(unauthorized("unknown, used or expired stream ticket")),
+                    None,
+                );
             }
         }
     } else {
         None
     };
-    match who {
-        Some(p) => {
-            let tenant = Some(p.tenant.clone());
-            if let Err(wait) = state.limits.admit(&p) {
-                super::gate::rejected("rate");
-                let mut r = ApiError::new(
-                    ProblemType::QuotaExceeded,
-                    "request rate: this tenant's requests per second are used up",
-                )
-                .into_response();
-                let secs = wait.ceil().max(1.0) as u64;
-                if let Ok(v) = axum::http::HeaderValue::from_str(&secs.to_string()) {
-                    r.headers_mut().insert(axum::http::header::RETRY_AFTER, v);
-                }
-                return (r, tenant);
-            }
-            req.extensions_mut().insert(p);
-            (next.run(req).await, tenant)
-        }
-        None => (
-            unauthorized(
+    let Some(p) = who else {
+        return (
+            Err(unauthorized(
                 "authentication required: send `Authorization: Bearer <token>` (a stream may use \
                  `?ticket=` from POST /v1/stream-tickets instead)",
-            ),
+            )),
             None,
-        ),
+        );
+    };
+    let tenant = Some(p.tenant.clone());
+    if let Err(wait) = state.limits.admit(&p) {
+        super::gate::rejected("rate");
+        let mut r = ApiError::new(
+            ProblemType::QuotaExceeded,
+            "request rate: this tenant's requests per second are used up",
+        )
+        .into_response();
+        let secs = wait.ceil().max(1.0) as u64;
+        if let Ok(v) = axum::http::HeaderValue::from_str(&secs.to_string()) {
+            r.headers_mut().insert(axum::http::header::RETRY_AFTER, v);
+        }
+        return (Err(r), tenant);
     }
+    req.extensions_mut().insert(p);
+    (Ok(()), tenant)
 }

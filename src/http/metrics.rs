@@ -8,7 +8,6 @@ use std::sync::{Mutex, OnceLock};
 use std::time::Instant;
 
 use axum::extract::{MatchedPath, Request, State};
-use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 use metrics_exporter_prometheus::{Matcher, PrometheusBuilder, PrometheusHandle};
 
@@ -136,32 +135,144 @@ fn method_name(m: &axum::http::Method) -> metrics::SharedString {
     }
 }
 
-/// The middleware around every route: authenticate the request ([`super::auth::authenticate`]),
-/// count and time it by route template, and write its access-log line (INFO, target `gimbald::access`): method, route template (never the concrete path with
-/// its ids), status, latency, request id and tenant; never bodies or tokens.
-pub async fn record(state: State<AppState>, req: Request, next: Next) -> Response {
-    let route = req.extensions().get::<MatchedPath>().cloned();
-    let route = route.as_ref().map_or("(unmatched)", MatchedPath::as_str);
-    let method = method_name(req.method());
-    let request_id = req.headers().get("x-request-id").cloned();
-    let t0 = Instant::now();
-    let (resp, tenant) = super::auth::authenticate(state, req, next).await;
-    let elapsed = t0.elapsed();
-    let status = resp.status().as_u16();
-    request_metrics(route, &method, status).record(elapsed.as_secs_f64());
-    // Target `super::access_log::TARGET` (a macro needs the literal).
-    if tracing::enabled!(target: "gimbald::access", tracing::Level::INFO) {
-        let tenant = tenant.as_deref().unwrap_or("");
-        let id = request_id
-            .as_ref()
-            .and_then(|v| v.to_str().ok())
-            .unwrap_or("");
-        // Fields as `&str` (recorded as strings), not `%` (formatted through `Display`).
-        let method: &str = &method;
-        tracing::info!(target: "gimbald::access", method, route, status,
-            latency_us = elapsed.as_micros() as u64, request_id = id, tenant, "request");
+/// The layer around every route: authenticate the request ([`super::auth::authenticate`]),
+/// count and time it by route template, and write its access-log line (INFO, target
+/// `gimbald::access`): method, route template (never the concrete path with its ids), status,
+/// latency, request id and tenant; never bodies or tokens.
+///
+/// Written out as a service rather than `axum::middleware::from_fn`: authentication is
+/// synchronous, so the route is called directly in `call` and its future wrapped, with no clone
+/// of the route's service and no boxed future or boxed `Next` per request.
+#[derive(Clone)]
+pub struct ObserveLayer(pub AppState);
+
+impl<S> tower::Layer<S> for ObserveLayer {
+    type Service = Observe<S>;
+
+    fn layer(&self, inner: S) -> Observe<S> {
+        Observe {
+            inner,
+            state: self.0.clone(),
+        }
     }
-    resp
+}
+
+/// The service of [`ObserveLayer`].
+#[derive(Clone)]
+pub struct Observe<S> {
+    inner: S,
+    state: AppState,
+}
+
+/// What a request's line and metrics need once its answer is there.
+struct Observed {
+    route: Option<MatchedPath>,
+    method: metrics::SharedString,
+    request_id: Option<axum::http::HeaderValue>,
+    tenant: Option<String>,
+    t0: Instant,
+}
+
+impl Observed {
+    fn finish(self, resp: &Response) {
+        let elapsed = self.t0.elapsed();
+        let route = self
+            .route
+            .as_ref()
+            .map_or("(unmatched)", MatchedPath::as_str);
+        let status = resp.status().as_u16();
+        request_metrics(route, &self.method, status).record(elapsed.as_secs_f64());
+        // Target `super::access_log::TARGET` (a macro needs the literal).
+        if tracing::enabled!(target: "gimbald::access", tracing::Level::INFO) {
+            let tenant = self.tenant.as_deref().unwrap_or("");
+            let id = self
+                .request_id
+                .as_ref()
+                .and_then(|v| v.to_str().ok())
+                .unwrap_or("");
+            // Fields as `&str` (recorded as strings), not `%` (formatted through `Display`).
+            let method: &str = &self.method;
+            tracing::info!(target: "gimbald::access", method, route, status,
+                latency_us = elapsed.as_micros() as u64, request_id = id, tenant, "request");
+        }
+    }
+}
+
+impl<S> tower::Service<Request> for Observe<S>
+where
+    S: tower::Service<Request, Response = Response, Error = std::convert::Infallible>,
+{
+    type Response = Response;
+    type Error = std::convert::Infallible;
+    type Future = ObserveFuture<S::Future>;
+
+    fn poll_ready(
+        &mut self,
+        cx: &mut std::task::Context<'_>,
+    ) -> std::task::Poll<Result<(), Self::Error>> {
+        self.inner.poll_ready(cx)
+    }
+
+    fn call(&mut self, mut req: Request) -> Self::Future {
+        let t0 = Instant::now();
+        let route = req.extensions().get::<MatchedPath>().cloned();
+        let method = method_name(req.method());
+        let request_id = req.headers().get("x-request-id").cloned();
+        let (verdict, tenant) = super::auth::authenticate(&self.state, &mut req);
+        let observed = Some(Observed {
+            route,
+            method,
+            request_id,
+            tenant,
+            t0,
+        });
+        match verdict {
+            Ok(()) => ObserveFuture::Inner {
+                inner: self.inner.call(req),
+                observed,
+            },
+            Err(resp) => ObserveFuture::Refused {
+                resp: Some(resp),
+                observed,
+            },
+        }
+    }
+}
+
+pin_project_lite::pin_project! {
+    /// The future of [`Observe`]: the route's, or the refusal; either way the request is
+    /// counted and logged when it yields its answer.
+    #[project = ObserveProj]
+    pub enum ObserveFuture<F> {
+        Inner { #[pin] inner: F, observed: Option<Observed> },
+        Refused { resp: Option<Response>, observed: Option<Observed> },
+    }
+}
+
+impl<F> std::future::Future for ObserveFuture<F>
+where
+    F: std::future::Future<Output = Result<Response, std::convert::Infallible>>,
+{
+    type Output = Result<Response, std::convert::Infallible>;
+
+    fn poll(
+        self: std::pin::Pin<&mut Self>,
+        cx: &mut std::task::Context<'_>,
+    ) -> std::task::Poll<Self::Output> {
+        let (resp, observed) = match self.project() {
+            ObserveProj::Inner { inner, observed } => {
+                let Ok(resp) = std::task::ready!(inner.poll(cx));
+                (resp, observed)
+            }
+            ObserveProj::Refused { resp, observed } => {
+                (resp.take().expect("polled after completion"), observed)
+            }
+        };
+        if let Some(o) = observed.take() {
+            o.finish(&resp);
+        }
+        std::task::Poll::Ready(Ok(resp))
+    }
 }
 
 /// The request counter and latency histogram of one route, method and status.

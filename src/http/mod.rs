@@ -172,12 +172,12 @@ pub fn app(state: AppState) -> Router {
         .layer(
             tower::ServiceBuilder::new()
                 .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
-                .layer(axum::middleware::from_fn_with_state(state, metrics::record)),
+                .layer(metrics::ObserveLayer(state)),
         );
     let outer = tower::ServiceBuilder::new()
         .layer(SetRequestIdLayer::x_request_id(MakeRequestUuid))
         .layer(PropagateRequestIdLayer::x_request_id())
-        .layer(axum::middleware::from_fn(edge_checks))
+        .layer(EdgeLayer)
         .option_layer(cors);
     Router::new().fallback_service(outer.service(routes))
 }
@@ -211,32 +211,128 @@ fn cors(origins: &[String]) -> Option<CorsLayer> {
 /// `headers-too-large` (the HTTP layer takes one more, so this answer, not a bare 431, is what
 /// a client sees); and every problem body gets the request's id, so a user's report names its
 /// log line.
-async fn edge_checks(
-    req: axum::extract::Request,
-    next: axum::middleware::Next,
-) -> axum::response::Response {
-    use axum::response::IntoResponse;
-    // Kept as the header value (shared bytes); made a string only for a problem.
-    let id = req.headers().get("x-request-id").cloned();
-    let resp = if req.headers().len() > MAX_HEADERS {
-        ApiError::new(
-            ProblemType::HeadersTooLarge,
-            format!("at most {MAX_HEADERS} request headers"),
-        )
-        .into_response()
-    } else {
-        next.run(req).await
-    };
+///
+/// Written out as a service (not `axum::middleware::from_fn`, which clones and boxes the inner
+/// service and boxes its future per request): a request that passes is handed on in `call`, and
+/// only a problem answer, whose body is rewritten, takes a boxed future.
+#[derive(Clone)]
+struct EdgeLayer;
+
+impl<S> tower::Layer<S> for EdgeLayer {
+    type Service = Edge<S>;
+
+    fn layer(&self, inner: S) -> Edge<S> {
+        Edge(inner)
+    }
+}
+
+/// The service of [`EdgeLayer`].
+#[derive(Clone)]
+struct Edge<S>(S);
+
+impl<S> tower::Service<axum::extract::Request> for Edge<S>
+where
+    S: tower::Service<
+            axum::extract::Request,
+            Response = axum::response::Response,
+            Error = std::convert::Infallible,
+        >,
+{
+    type Response = axum::response::Response;
+    type Error = std::convert::Infallible;
+    type Future = EdgeFuture<S::Future>;
+
+    fn poll_ready(
+        &mut self,
+        cx: &mut std::task::Context<'_>,
+    ) -> std::task::Poll<Result<(), Self::Error>> {
+        self.0.poll_ready(cx)
+    }
+
+    fn call(&mut self, req: axum::extract::Request) -> Self::Future {
+        use axum::response::IntoResponse;
+        // Kept as the header value (shared bytes); made a string only for a problem.
+        let id = req.headers().get("x-request-id").cloned();
+        if req.headers().len() > MAX_HEADERS {
+            let resp = ApiError::new(
+                ProblemType::HeadersTooLarge,
+                format!("at most {MAX_HEADERS} request headers"),
+            )
+            .into_response();
+            return EdgeFuture::answered(resp, id);
+        }
+        EdgeFuture::Inner {
+            inner: self.0.call(req),
+            id,
+        }
+    }
+}
+
+pin_project_lite::pin_project! {
+    /// The future of [`Edge`]: the inner service's, then, for a problem answer, the rewrite of
+    /// its body with the request id.
+    #[project = EdgeProj]
+    enum EdgeFuture<F> {
+        Inner { #[pin] inner: F, id: Option<axum::http::HeaderValue> },
+        Rewrite { fut: futures_util::future::BoxFuture<'static, axum::response::Response> },
+        Done { resp: Option<axum::response::Response> },
+    }
+}
+
+impl<F> EdgeFuture<F> {
+    /// The answer `resp`, with the request id `id` added if it is a problem.
+    fn answered(resp: axum::response::Response, id: Option<axum::http::HeaderValue>) -> Self {
+        match problem_id(&resp, id) {
+            Some(id) => EdgeFuture::Rewrite {
+                fut: Box::pin(with_request_id(resp, id)),
+            },
+            None => EdgeFuture::Done { resp: Some(resp) },
+        }
+    }
+}
+
+impl<F> std::future::Future for EdgeFuture<F>
+where
+    F: std::future::Future<Output = Result<axum::response::Response, std::convert::Infallible>>,
+{
+    type Output = Result<axum::response::Response, std::convert::Infallible>;
+
+    fn poll(
+        mut self: std::pin::Pin<&mut Self>,
+        cx: &mut std::task::Context<'_>,
+    ) -> std::task::Poll<Self::Output> {
+        loop {
+            let next = match self.as_mut().project() {
+                EdgeProj::Inner { inner, id } => {
+                    let Ok(resp) = std::task::ready!(inner.poll(cx));
+                    EdgeFuture::answered(resp, id.take())
+                }
+                EdgeProj::Rewrite { fut } => return fut.as_mut().poll(cx).map(Ok),
+                EdgeProj::Done { resp } => {
+                    let resp = resp.take().expect("polled after completion");
+                    return std::task::Poll::Ready(Ok(resp));
+                }
+            };
+            self.set(next);
+        }
+    }
+}
+
+/// The request id to write into `resp`'s body, if `resp` is a problem (and the id is text).
+fn problem_id(
+    resp: &axum::response::Response,
+    id: Option<axum::http::HeaderValue>,
+) -> Option<String> {
     let is_problem = resp
         .headers()
         .get(axum::http::header::CONTENT_TYPE)
         .is_some_and(|v| v.as_bytes() == b"application/problem+json");
-    let Some(id) = id
-        .filter(|_| is_problem)
+    id.filter(|_| is_problem)
         .and_then(|v| v.to_str().ok().map(str::to_string))
-    else {
-        return resp;
-    };
+}
+
+/// Problem answer `resp` with `request_id` in its body.
+async fn with_request_id(resp: axum::response::Response, id: String) -> axum::response::Response {
     let (parts, body) = resp.into_parts();
     // Problem bodies are made here, with details capped (wire::problem): small.
     let Ok(bytes) = axum::body::to_bytes(body, 1 << 20).await else {

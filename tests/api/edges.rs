@@ -267,6 +267,9 @@ async fn too_many_headers_get_a_problem_431() {
     let r = rb.send().await.unwrap();
     assert_eq!(r.status(), StatusCode::REQUEST_HEADER_FIELDS_TOO_LARGE);
     assert_eq!(r.headers()["content-type"], "application/problem+json");
+    // Answered before routing, and still with the request's id.
+    let id = r.headers()["x-request-id"].to_str().unwrap().to_string();
     let v: serde_json::Value = r.json().await.unwrap();
     assert_eq!(v["type"], "/problems/headers-too-large", "{v}");
+    assert_eq!(v["request_id"], id.as_str(), "{v}");
 }
