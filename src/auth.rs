@@ -14,8 +14,10 @@ use sha2::{Digest, Sha256};
 /// Who a request acts for.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Principal {
-    /// The tenant: it owns the sessions it creates and sees only those.
-    pub tenant: String,
+    /// The tenant: it owns the sessions it creates and sees only those. Shared, so that the
+    /// copies a request makes (the keyring's answer, the handler's, the access line's) do not
+    /// each allocate.
+    pub tenant: std::sync::Arc<str>,
     /// Admins see and act on every tenant's sessions.
     pub admin: bool,
 }
@@ -31,7 +33,7 @@ impl Principal {
 
     /// True when this principal may act on a session owned by `owner`.
     pub fn may_use(&self, owner: &str) -> bool {
-        self.admin || self.tenant == owner
+        self.admin || &*self.tenant == owner
     }
 }
 
@@ -157,7 +159,7 @@ impl Keyring {
                 Some((
                     digest_of_hex(&r.hash)?,
                     Principal {
-                        tenant: r.tenant.clone(),
+                        tenant: r.tenant.as_str().into(),
                         admin: r.admin,
                     },
                 ))
@@ -177,7 +179,7 @@ impl Keyring {
                 .insert(
                     digest,
                     Principal {
-                        tenant: record.tenant.clone(),
+                        tenant: record.tenant.as_str().into(),
                         admin: record.admin,
                     },
                 );
@@ -245,7 +247,7 @@ mod tests {
         }
         for (secret, r) in &tokens {
             let p = k.lookup(secret).expect("a live token is found");
-            assert_eq!((p.tenant.as_str(), p.admin), (r.tenant.as_str(), r.admin));
+            assert_eq!((&*p.tenant, p.admin), (r.tenant.as_str(), r.admin));
             // The same hash under another prefix, or one digit changed, is nobody.
             assert_eq!(k.lookup(&secret.replacen("gmb_", "gmx_", 1)), None);
             let mut wrong = secret.clone().into_bytes();

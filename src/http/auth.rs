@@ -38,7 +38,10 @@ fn ticket_of(req: &Request) -> Option<String> {
 /// synchronous: the keyring is in memory). `Err` is the answer to give instead (401, or 429 when
 /// the tenant's request rate is used up). Either way, also the tenant it acted for, if any, for
 /// the access log.
-pub fn authenticate(state: &AppState, req: &mut Request) -> (Result<(), Response>, Option<String>) {
+pub fn authenticate(
+    state: &AppState,
+    req: &mut Request,
+) -> (Result<(), Response>, Option<std::sync::Arc<str>>) {
     if !req.uri().path().starts_with("/v1/") {
         return (Ok(()), None);
     }

@@ -152,7 +152,7 @@ impl Operations {
         let missing = || ApiError::not_found(format!("no operation with id {id:?}"));
         let id = Uuid::parse_str(id).map_err(|_| missing())?;
         let op = self.map().get(&id).cloned().ok_or_else(missing)?;
-        if !who.admin && op.owner != who.tenant {
+        if !who.admin && *op.owner != *who.tenant {
             return Err(missing());
         }
         Ok(op)

@@ -169,7 +169,7 @@ struct Observed {
     route: Option<MatchedPath>,
     method: metrics::SharedString,
     request_id: Option<axum::http::HeaderValue>,
-    tenant: Option<String>,
+    tenant: Option<std::sync::Arc<str>>,
     t0: Instant,
 }
 

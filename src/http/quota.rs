@@ -75,7 +75,7 @@ impl Limits {
         if who.admin {
             return None;
         }
-        Some(*self.tenants.get(&who.tenant).unwrap_or(&self.default))
+        Some(*self.tenants.get(&*who.tenant).unwrap_or(&self.default))
     }
 
     /// Take one request from `who`'s bucket; `Err(seconds to wait)` when it is empty.
@@ -86,10 +86,10 @@ impl Limits {
         let mut b = self.buckets.lock().unwrap_or_else(|e| e.into_inner());
         let now = Instant::now();
         // Looked up by `&str` first: the tenant's name is copied once, not per request.
-        if !b.contains_key(who.tenant.as_str()) {
-            b.insert(who.tenant.clone(), (q.burst.max(1.0), now));
+        if !b.contains_key(&*who.tenant) {
+            b.insert(who.tenant.to_string(), (q.burst.max(1.0), now));
         }
-        let Some((tokens, at)) = b.get_mut(who.tenant.as_str()) else {
+        let Some((tokens, at)) = b.get_mut(&*who.tenant) else {
             return Ok(());
         };
         *tokens = (*tokens + now.duration_since(*at).as_secs_f64() * q.rate).min(q.burst.max(1.0));

@@ -420,7 +420,7 @@ pub async fn get_trajectory(
         Some(super::download::Heavy {
             permit: state.heavy(&who).await?,
             gate: state.gate.clone(),
-            tenant: who.tenant.clone(),
+            tenant: who.tenant.to_string(),
         })
     } else {
         None
