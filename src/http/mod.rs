@@ -35,7 +35,6 @@ pub mod wire;
 use axum::Router;
 use axum::extract::DefaultBodyLimit;
 use tower_http::cors::{AllowOrigin, CorsLayer};
-use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetRequestIdLayer};
 use utoipa::OpenApi;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
@@ -175,8 +174,6 @@ pub fn app(state: AppState) -> Router {
                 .layer(metrics::ObserveLayer(state)),
         );
     let outer = tower::ServiceBuilder::new()
-        .layer(SetRequestIdLayer::x_request_id(MakeRequestUuid))
-        .layer(PropagateRequestIdLayer::x_request_id())
         .layer(EdgeLayer)
         .option_layer(cors);
     Router::new().fallback_service(outer.service(routes))
@@ -207,10 +204,11 @@ fn cors(origins: &[String]) -> Option<CorsLayer> {
     )
 }
 
-/// The checks every request passes before routing: more than [`MAX_HEADERS`] headers is 431
-/// `headers-too-large` (the HTTP layer takes one more, so this answer, not a bare 431, is what
-/// a client sees); and every problem body gets the request's id, so a user's report names its
-/// log line.
+/// The checks every request passes before routing: its request id (`x-request-id`: the
+/// client's own, else a new UUID), put on the request (for the access line) and on its answer;
+/// more than [`MAX_HEADERS`] headers is 431 `headers-too-large` (the HTTP layer takes one more,
+/// so this answer, not a bare 431, is what a client sees); and every problem body gets the
+/// request's id, so a user's report names its log line.
 ///
 /// Written out as a service (not `axum::middleware::from_fn`, which clones and boxes the inner
 /// service and boxes its future per request): a request that passes is handed on in `call`, and
@@ -249,10 +247,17 @@ where
         self.0.poll_ready(cx)
     }
 
-    fn call(&mut self, req: axum::extract::Request) -> Self::Future {
+    fn call(&mut self, mut req: axum::extract::Request) -> Self::Future {
         use axum::response::IntoResponse;
         // Kept as the header value (shared bytes); made a string only for a problem.
-        let id = req.headers().get("x-request-id").cloned();
+        let id = match req.headers().get(X_REQUEST_ID) {
+            Some(id) => id.clone(),
+            None => {
+                let id = new_request_id();
+                req.headers_mut().insert(X_REQUEST_ID, id.clone());
+                id
+            }
+        };
         if req.headers().len() > MAX_HEADERS {
             let resp = ApiError::new(
                 ProblemType::HeadersTooLarge,
@@ -263,7 +268,7 @@ where
         }
         EdgeFuture::Inner {
             inner: self.0.call(req),
-            id,
+            id: Some(id),
         }
     }
 }
@@ -280,8 +285,13 @@ pin_project_lite::pin_project! {
 }
 
 impl<F> EdgeFuture<F> {
-    /// The answer `resp`, with the request id `id` added if it is a problem.
-    fn answered(resp: axum::response::Response, id: Option<axum::http::HeaderValue>) -> Self {
+    /// The answer `resp`, with the request id `id` in its headers (unless it has one) and, if it
+    /// is a problem, in its body.
+    fn answered(mut resp: axum::response::Response, id: axum::http::HeaderValue) -> Self {
+        let headers = resp.headers_mut();
+        if !headers.contains_key(X_REQUEST_ID) {
+            headers.insert(X_REQUEST_ID, id.clone());
+        }
         match problem_id(&resp, id) {
             Some(id) => EdgeFuture::Rewrite {
                 fut: Box::pin(with_request_id(resp, id)),
@@ -305,7 +315,8 @@ where
             let next = match self.as_mut().project() {
                 EdgeProj::Inner { inner, id } => {
                     let Ok(resp) = std::task::ready!(inner.poll(cx));
-                    EdgeFuture::answered(resp, id.take())
+                    let id = id.take().expect("polled after completion");
+                    EdgeFuture::answered(resp, id)
                 }
                 EdgeProj::Rewrite { fut } => return fut.as_mut().poll(cx).map(Ok),
                 EdgeProj::Done { resp } => {
@@ -319,16 +330,26 @@ where
 }
 
 /// The request id to write into `resp`'s body, if `resp` is a problem (and the id is text).
-fn problem_id(
-    resp: &axum::response::Response,
-    id: Option<axum::http::HeaderValue>,
-) -> Option<String> {
+fn problem_id(resp: &axum::response::Response, id: axum::http::HeaderValue) -> Option<String> {
     let is_problem = resp
         .headers()
         .get(axum::http::header::CONTENT_TYPE)
         .is_some_and(|v| v.as_bytes() == b"application/problem+json");
-    id.filter(|_| is_problem)
-        .and_then(|v| v.to_str().ok().map(str::to_string))
+    is_problem
+        .then(|| id.to_str().ok().map(str::to_string))
+        .flatten()
+}
+
+/// The request id header: a client's own is kept, else the server makes one.
+const X_REQUEST_ID: axum::http::HeaderName = axum::http::HeaderName::from_static("x-request-id");
+
+/// A new request id: a random UUID, formatted without a temporary string.
+fn new_request_id() -> axum::http::HeaderValue {
+    let mut buf = [0u8; uuid::fmt::Hyphenated::LENGTH];
+    let text = uuid::Uuid::new_v4().hyphenated().encode_lower(&mut buf);
+    // Hex digits and hyphens: always a valid header value.
+    axum::http::HeaderValue::from_str(text)
+        .unwrap_or_else(|_| axum::http::HeaderValue::from_static("unknown"))
 }
 
 /// Problem answer `resp` with `request_id` in its body.
