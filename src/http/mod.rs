@@ -200,7 +200,7 @@ fn cors(origins: &[String]) -> Option<CorsLayer> {
                 axum::http::header::AUTHORIZATION,
                 axum::http::header::CONTENT_TYPE,
             ])
-            .expose_headers([axum::http::HeaderName::from_static("x-request-id")]),
+            .expose_headers([X_REQUEST_ID]),
     )
 }
 
