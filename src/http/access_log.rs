@@ -15,6 +15,11 @@ use tracing_subscriber::fmt::format::{Format, Json, JsonFields, Writer};
 use tracing_subscriber::fmt::{FmtContext, FormatEvent};
 use tracing_subscriber::registry::LookupSpan;
 
+/// The request id header, which every access line records: a client's own is kept, else the
+/// edge layer (`super::EdgeLayer`) makes one.
+pub const X_REQUEST_ID: axum::http::HeaderName =
+    axum::http::HeaderName::from_static("x-request-id");
+
 /// The target of the access log's events.
 pub const TARGET: &str = "gimbald::access";
 

@@ -217,7 +217,7 @@ where
         let t0 = Instant::now();
         let route = req.extensions().get::<MatchedPath>().cloned();
         let method = method_name(req.method());
-        let request_id = req.headers().get(super::X_REQUEST_ID).cloned();
+        let request_id = req.headers().get(super::access_log::X_REQUEST_ID).cloned();
         let (verdict, tenant) = super::auth::authenticate(&self.state, &mut req);
         let observed = Some(Observed {
             route,

@@ -32,6 +32,7 @@ pub mod tokens;
 pub mod web;
 pub mod wire;
 
+use access_log::X_REQUEST_ID;
 use axum::Router;
 use axum::extract::DefaultBodyLimit;
 use tower_http::cors::{AllowOrigin, CorsLayer};
@@ -339,9 +340,6 @@ fn problem_id(resp: &axum::response::Response, id: axum::http::HeaderValue) -> O
         .then(|| id.to_str().ok().map(str::to_string))
         .flatten()
 }
-
-/// The request id header: a client's own is kept, else the server makes one.
-const X_REQUEST_ID: axum::http::HeaderName = axum::http::HeaderName::from_static("x-request-id");
 
 /// A new request id: a random UUID, formatted without a temporary string.
 fn new_request_id() -> axum::http::HeaderValue {
